@@ -1,0 +1,28 @@
+# Two entry points for a fresh machine: `make demo` (the main job on built-in data) and
+# `make test`. Both create .venv and install the package on first use.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+export NO_ALBUMENTATIONS_UPDATE := 1
+export PYTHONHASHSEED := 0
+
+.PHONY: install demo test bench clean
+
+$(VENV)/.installed: pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[dev]"
+	touch $@
+
+install: $(VENV)/.installed
+
+test: install
+	$(PY) -m pytest -q
+
+demo: install
+	$(PY) -m src.demo
+
+bench: install
+	$(PY) -m benchmarks.run_all
+
+clean:
+	rm -rf outputs multirun demo_out

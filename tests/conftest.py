@@ -1,0 +1,27 @@
+"""Shared fixtures. Real data lives in ../shared/data; tests that need it skip when absent."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+import torch
+
+from src.config import CONFIG_DIR, default_data_dir
+
+os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
+torch.set_num_threads(min(2, os.cpu_count() or 1))
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """Root of the real data (../shared/data); skips the test when it is not there."""
+    root = Path(default_data_dir())
+    if not (root / "README.md").is_file() and not any(root.glob("*")) if root.exists() else True:
+        pytest.skip(f"real data not found at {root}")
+    return root
+
+
+@pytest.fixture(scope="session")
+def config_dir() -> Path:
+    return CONFIG_DIR
