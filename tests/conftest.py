@@ -17,7 +17,7 @@ torch.set_num_threads(min(2, os.cpu_count() or 1))
 def shared_data() -> Path:
     """Root of the real data (../shared/data); skips the test when it is not there."""
     root = Path(default_data_dir())
-    if not (root / "README.md").is_file() and not any(root.glob("*")) if root.exists() else True:
+    if not root.is_dir() or not any(root.iterdir()):
         pytest.skip(f"real data not found at {root}")
     return root
 
