@@ -1,0 +1,264 @@
+"""What every annotated-image dataset shares: the record index, lazy RGB image reading,
+corner validation, and the bad-input policy (error naming the file, or warn + count).
+
+A subclass only turns its files into :class:`Record` objects (``_load_records``); annotations
+are parsed once at construction so a malformed file fails before training starts, images are
+decoded in ``__getitem__`` only.
+"""
+from __future__ import annotations
+
+import warnings
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from PIL import Image
+from torch.utils.data import Dataset
+
+from src.datasets.splits import check_split
+from src.structures import FacadeSample
+
+IMAGE_EXTS: tuple[str, ...] = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+BAD_IMAGE_POLICIES = ("warn", "error")
+# Corners at most this fraction of the image width/height outside the image are clipped onto
+# it (annotation tools let a click land a pixel or two past the border); farther is an error.
+DEFAULT_CLIP_TOLERANCE = 0.02
+
+
+class DatasetWarning(UserWarning):
+    """Something was skipped or repaired while reading a dataset (always with a count)."""
+
+
+@dataclass
+class Record:
+    """One image of a dataset, its windows already in pixels and CORNER_ORDER."""
+
+    image_path: str
+    ann_path: str  # the file the windows came from (named in errors)
+    facade_id: str
+    quads: np.ndarray  # (N, 4, 2) float32
+    ignore: np.ndarray  # (N,) bool
+    size: tuple[int, int]  # (height, width) of the image file
+
+
+def require_dir(path: str | Path, what: str) -> Path:
+    p = Path(str(path)).expanduser()
+    if not p.is_dir():
+        raise FileNotFoundError(f"{what}: root folder {str(p)!r} does not exist (set data.root=PATH)")
+    return p
+
+
+def image_size(path: str | Path) -> tuple[int, int]:
+    """(height, width) from the file header only (no decoding); OSError when unreadable."""
+    try:
+        with Image.open(path) as im:
+            w, h = im.size
+    except Exception as e:  # PIL raises several types for bad files
+        raise OSError(f"{path}: unreadable image ({type(e).__name__}: {e})") from e
+    return int(h), int(w)
+
+
+def read_rgb(path: str | Path) -> np.ndarray | None:
+    """HxWx3 uint8 RGB, or None when the file cannot be decoded.
+
+    EXIF orientation is ignored on purpose: annotations refer to the stored pixel grid, which is
+    also what :func:`image_size` reports.
+    """
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
+    if img is None:
+        return None
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def index_images(folder: Path, exts: Sequence[str] = IMAGE_EXTS) -> dict[str, list[Path]]:
+    """stem -> image files with that stem in ``folder`` (one listing, not one stat per lookup)."""
+    exts = tuple(e.lower() for e in exts)
+    out: dict[str, list[Path]] = defaultdict(list)
+    if folder.is_dir():
+        for p in sorted(folder.iterdir()):
+            if p.is_file() and p.suffix.lower() in exts:
+                out[p.stem].append(p)
+    return out
+
+
+def find_image(images: dict[str, list[Path]], folder: Path, stem: str, ann_path: Path, hint: str | None = None) -> Path:
+    """The image of an annotation file: ``hint`` (e.g. LabelMe ``imagePath``) if it is there,
+    else the single image with the annotation's stem; a clear error otherwise."""
+    if hint:
+        cand = folder / Path(str(hint).replace("\\", "/")).name
+        if cand.is_file():
+            return cand
+    found = images.get(stem, [])
+    if len(found) == 1:
+        return found[0]
+    if not found:
+        raise FileNotFoundError(
+            f"{ann_path}: no image for this annotation in {folder} "
+            f"(looked for {stem}.<image extension>" + (f" and {hint!r}" if hint else "") + ")"
+        )
+    raise ValueError(f"{ann_path}: several images share the stem {stem!r}: {[p.name for p in found]}")
+
+
+class ProblemLog:
+    """Counts repaired/skipped things per kind and reports them as one warning each."""
+
+    def __init__(self, dataset: str) -> None:
+        self.dataset = dataset
+        self.files: dict[str, list[str]] = defaultdict(list)
+
+    def note(self, kind: str, file: str | Path) -> None:
+        self.files[kind].append(str(file))
+
+    def count(self, kind: str) -> int:
+        return len(self.files.get(kind, []))
+
+    def report(self) -> None:
+        for kind, files in self.files.items():
+            eg = ", ".join(files[:3]) + (", ..." if len(files) > 3 else "")
+            warnings.warn(f"{self.dataset}: {kind}: {len(files)} (e.g. {eg})", DatasetWarning, stacklevel=3)
+
+
+def check_quads(
+    quads: np.ndarray,
+    size: tuple[int, int],
+    where: str | Path,
+    entries: Sequence[object],
+    tolerance: float,
+    log: ProblemLog,
+) -> np.ndarray:
+    """Validate (N, 4, 2) pixel quads against an image of ``size`` = (h, w).
+
+    Non-finite corners or corners farther than ``tolerance`` * width/height outside the image
+    raise ValueError naming the file and the entry; nearer ones are clipped onto the image and
+    counted in ``log``.
+    """
+    q = np.asarray(quads, dtype=np.float32).reshape(-1, 4, 2)
+    if len(q) == 0:
+        return q
+    h, w = size
+    bad = ~np.isfinite(q).all(axis=(1, 2))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{where}: entry {entries[k]}: corner coordinates are not finite numbers: {q[k].tolist()}")
+    lim = np.array([w, h], np.float32)
+    tol = lim * float(tolerance)
+    outside = (q < 0) | (q > lim)
+    far = ((q < -tol) | (q > lim + tol)).any(axis=(1, 2))
+    if far.any():
+        k = int(np.flatnonzero(far)[0])
+        raise ValueError(
+            f"{where}: entry {entries[k]}: corners {np.round(q[k], 1).tolist()} lie outside the "
+            f"{w}x{h} image (more than {tolerance:.0%} of its size; expected pixels inside [0, W] x [0, H])"
+        )
+    if outside.any():
+        log.note(f"corners clipped onto the image (within {tolerance:.0%})", where)
+        q = np.clip(q, 0, lim)
+    return q
+
+
+class FacadeDataset(Dataset):
+    """Base of every window dataset: ``Dataset(root, split, ...)`` -> :class:`FacadeSample`.
+
+    ``on_bad_image``: what to do with an image that exists but cannot be read. ``"warn"``
+    (default, for training on large sets): skip it with a DatasetWarning naming the file and
+    the running count (``skipped_images``); ``"error"``: raise. A missing image file is always
+    an error.
+    """
+
+    default_source = "facade"
+
+    def __init__(
+        self,
+        root: str | Path,
+        split: str = "train",
+        source: str | None = None,
+        on_bad_image: str = "warn",
+        clip_tolerance: float = DEFAULT_CLIP_TOLERANCE,
+    ) -> None:
+        name = type(self).__name__
+        self.root = require_dir(root, name)
+        self.split = check_split(split, name)
+        self.source = source or self.default_source
+        if on_bad_image not in BAD_IMAGE_POLICIES:
+            raise ValueError(f"{name}: on_bad_image must be one of {BAD_IMAGE_POLICIES}, got {on_bad_image!r}")
+        self.on_bad_image = on_bad_image
+        self.clip_tolerance = float(clip_tolerance)
+        self.problems = ProblemLog(f"{self.source} ({self.root}, split={self.split})")
+        # Unreadable images skipped (at construction, or in __getitem__ of this process).
+        self.skipped_images: list[str] = []
+        self.records: list[Record] = self._load_records()
+        self.problems.report()
+
+    # -- subclass hook -------------------------------------------------------------------------
+    def _load_records(self) -> list[Record]:
+        raise NotImplementedError
+
+    # -- helpers for subclasses ----------------------------------------------------------------
+    def _image_size_or_skip(self, path: Path) -> tuple[int, int] | None:
+        """Header size, or None (warned and counted) for an unreadable image under "warn"."""
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: image file is missing")
+        try:
+            return image_size(path)
+        except OSError:
+            if self.on_bad_image == "error":
+                raise
+            self.problems.note("unreadable images skipped", path)
+            self.skipped_images.append(str(path))
+            return None
+
+    def _record(self, image_path: Path, ann_path: Path, facade_id: str, quads: np.ndarray,
+                ignore: np.ndarray | None, entries: Sequence[object], size: tuple[int, int]) -> Record:
+        quads = check_quads(quads, size, ann_path, entries, self.clip_tolerance, self.problems)
+        ign = np.zeros(len(quads), bool) if ignore is None else np.asarray(ignore, bool).reshape(-1)
+        return Record(str(image_path), str(ann_path), facade_id, quads, ign, size)
+
+    # -- Dataset interface ---------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def _sample(self, rec: Record, image: np.ndarray) -> FacadeSample:
+        return FacadeSample(image=image, quads=rec.quads.copy(), path=rec.image_path, source=self.source,
+                            facade_id=rec.facade_id, ignore=rec.ignore.copy())
+
+    def annotations(self, i: int) -> FacadeSample:
+        """The sample without decoding the image: ``image`` is a zero-size (H, W, 0) array whose
+        shape still carries the image size."""
+        rec = self.records[i]
+        return self._sample(rec, np.zeros((rec.size[0], rec.size[1], 0), np.uint8))
+
+    def __getitem__(self, i: int) -> FacadeSample:
+        n = len(self.records)
+        if not -n <= i < n:
+            raise IndexError(f"index {i} out of range for {n} images")
+        i %= n
+        for step in range(n):
+            rec = self.records[(i + step) % n]
+            img = read_rgb(rec.image_path)
+            if img is not None:
+                if img.shape[:2] != tuple(rec.size):
+                    raise ValueError(
+                        f"{rec.image_path}: decoded size {img.shape[1]}x{img.shape[0]} differs from the "
+                        f"header size {rec.size[1]}x{rec.size[0]} the annotations were checked against"
+                    )
+                return self._sample(rec, img)
+            if self.on_bad_image == "error":
+                raise OSError(f"{rec.image_path}: image cannot be decoded")
+            self.skipped_images.append(rec.image_path)
+            warnings.warn(
+                f"{self.source}: {rec.image_path}: image cannot be decoded, skipped "
+                f"({len(self.skipped_images)} skipped so far); using the next image instead",
+                DatasetWarning,
+                stacklevel=2,
+            )
+        raise OSError(f"{self.source}: none of the {n} images of {self.root} can be decoded")
+
+    def sample_weights(self) -> np.ndarray:
+        """Per-item weights for weighted sampling (uniform)."""
+        return np.full(len(self), 1.0 / max(len(self), 1))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(root={str(self.root)!r}, split={self.split!r}, images={len(self)})"

@@ -1,0 +1,144 @@
+"""COCO JSON detection files, the common exchange format.
+
+``CocoDataset(root, split, ann_file)``: ``ann_file`` (relative to ``root`` unless absolute) is a
+COCO object with ``images`` (``id``, ``file_name`` relative to ``root``, ``width``, ``height``),
+``annotations`` (``image_id``, ``category_id``, ``bbox`` ``[x, y, w, h]`` pixels, optional
+``segmentation``, ``iscrowd``) and ``categories``. Windows are the annotations of the category
+named ``window`` (``category``, case-insensitive). The quad is the segmentation when it is a
+single 4-point polygon (reordered into CORNER_ORDER), else the ``bbox``. ``iscrowd: 1`` ->
+``ignore=True`` (neither a window to find nor a false positive).
+
+Splits: if ``ann_file`` contains ``{split}`` (e.g. ``annotations/{split}.json``) each split is
+its own file (``all``: the train/val/test files that exist); otherwise ``all`` is the whole file
+and train/val/test are the seeded 70/10/20 split of its images by ``file_name``.
+"""
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from src.datasets.base import FacadeDataset, Record
+from src.datasets.splits import hash_split
+from src.structures import boxes_to_quads, order_corners
+
+EXPECTED_FORM = (
+    'a COCO object {"images": [{"id", "file_name", "width", "height"}], "annotations": '
+    '[{"image_id", "category_id", "bbox": [x, y, w, h], "segmentation"?, "iscrowd"?}], '
+    '"categories": [{"id", "name"}]}'
+)
+
+
+def _load_json(path: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: malformed JSON at line {e.lineno}, column {e.colno} ({e.msg}); expected {EXPECTED_FORM}") from e
+    if not isinstance(doc, dict) or not all(isinstance(doc.get(k), list) for k in ("images", "annotations", "categories")):
+        raise ValueError(f"{path}: needs 'images', 'annotations' and 'categories' lists; expected {EXPECTED_FORM}")
+    return doc
+
+
+def annotation_quad(path: Path, ann: dict[str, Any]) -> np.ndarray:
+    """(4, 2) quad of one COCO annotation: a 4-point polygon segmentation, else its bbox."""
+    aid = ann.get("id", "?")
+    seg = ann.get("segmentation")
+    if isinstance(seg, list) and len(seg) == 1 and isinstance(seg[0], list) and len(seg[0]) == 8:
+        try:
+            return order_corners(np.asarray(seg[0], np.float32).reshape(4, 2))[0]
+        except (TypeError, ValueError):
+            raise ValueError(f"{path}: annotation id {aid}: segmentation is not 8 numbers: {seg!r:.80}") from None
+    bbox = ann.get("bbox")
+    try:
+        x, y, w, h = (float(v) for v in bbox)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{path}: annotation id {aid}: needs 'bbox': [x, y, w, h] (or a single 4-point polygon "
+            f"'segmentation'), got bbox={bbox!r:.80}"
+        ) from None
+    if w < 0 or h < 0:
+        raise ValueError(f"{path}: annotation id {aid}: negative bbox width/height {bbox}")
+    return boxes_to_quads(np.array([x, y, x + w, y + h], np.float32))[0]
+
+
+class CocoDataset(FacadeDataset):
+    """``CocoDataset(root, split, ann_file, category="window")``."""
+
+    default_source = "coco"
+
+    def __init__(
+        self,
+        root: str | Path,
+        split: str = "train",
+        ann_file: str = "annotations.json",
+        category: str = "window",
+        fractions: dict[str, float] | None = None,
+        seed: int = 0,
+        **kwargs,
+    ) -> None:
+        self.ann_file = str(ann_file)
+        self.category = category
+        self.fractions = None if fractions is None else dict(fractions)
+        self.seed = int(seed)
+        super().__init__(root, split, **kwargs)
+
+    def _ann_path(self, split: str) -> Path:
+        p = Path(self.ann_file.replace("{split}", split)).expanduser()
+        return p if p.is_absolute() else self.root / p
+
+    def _load_records(self) -> list[Record]:
+        if "{split}" in self.ann_file:
+            splits = [self.split] if self.split != "all" else ["train", "val", "test"]
+            files = [self._ann_path(s) for s in splits]
+            if self.split == "all":
+                files = [f for f in files if f.is_file()]
+                if not files:
+                    raise FileNotFoundError(f"CocoDataset: none of {[str(self._ann_path(s)) for s in splits]} exists")
+            return [r for f in files for r in self._read(f, None)]
+        return self._read(self._ann_path(self.split), self.split)
+
+    def _read(self, path: Path, hash_split_name: str | None) -> list[Record]:
+        if not path.is_file():
+            raise FileNotFoundError(f"CocoDataset: annotation file {path} does not exist (set data.ann_file=FILE)")
+        doc = _load_json(path)
+        cats = [c for c in doc["categories"] if str(c.get("name", "")).strip().lower() == self.category.lower()]
+        if not cats:
+            names = [c.get("name") for c in doc["categories"]]
+            raise ValueError(f"{path}: no category named {self.category!r} (categories: {names})")
+        cat_ids = {c.get("id") for c in cats}
+        images: dict[Any, dict[str, Any]] = {}
+        for k, im in enumerate(doc["images"]):
+            if not isinstance(im, dict) or "id" not in im or not isinstance(im.get("file_name"), str):
+                raise ValueError(f"{path}: images[{k}]: needs 'id' and 'file_name'; expected {EXPECTED_FORM}")
+            images[im["id"]] = im
+        per_image: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+        for k, ann in enumerate(doc["annotations"]):
+            if not isinstance(ann, dict) or "image_id" not in ann:
+                raise ValueError(f"{path}: annotations[{k}]: needs 'image_id'; expected {EXPECTED_FORM}")
+            if ann.get("category_id") not in cat_ids:
+                continue
+            if ann["image_id"] not in images:
+                raise ValueError(f"{path}: annotation id {ann.get('id', k)}: image_id {ann['image_id']!r} is not in 'images'")
+            per_image[ann["image_id"]].append(ann)
+        by_name = {im["file_name"]: iid for iid, im in images.items()}
+        if len(by_name) != len(images):
+            raise ValueError(f"{path}: several images share a file_name")
+        names = sorted(by_name) if hash_split_name is None else hash_split(list(by_name), hash_split_name, self.fractions, self.seed)
+        out: list[Record] = []
+        for name in names:
+            im = images[by_name[name]]
+            img_path = self.root / name
+            size = self._image_size_or_skip(img_path)
+            if size is None:
+                continue
+            if (im.get("height"), im.get("width")) not in ((None, None), size):
+                self.problems.note("image width/height differ from the image file (the file's size is used)", img_path)
+            anns = per_image.get(im["id"], [])
+            quads = np.asarray([annotation_quad(path, a) for a in anns], np.float32).reshape(-1, 4, 2)
+            ignore = np.array([bool(a.get("iscrowd", 0)) for a in anns], bool)
+            out.append(self._record(img_path, path, Path(name).stem, quads, ignore,
+                                    [f"annotation id {a.get('id', '?')}" for a in anns], size))
+        return out

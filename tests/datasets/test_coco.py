@@ -1,0 +1,78 @@
+import numpy as np
+import pytest
+
+from src.datasets.coco import CocoDataset
+from tests.datasets.writers import write_image, write_json
+
+
+def coco_doc(n_images=10, w=64, h=48):
+    images = [{"id": k + 1, "file_name": f"imgs/im{k}.png", "width": w, "height": h} for k in range(n_images)]
+    anns = []
+    for im in images:
+        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 7, "bbox": [4, 6, 10, 12], "iscrowd": 0})
+        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 7, "bbox": [30, 5, 20, 20],
+                     "segmentation": [[50, 25, 30, 5, 50, 5, 30, 25]], "iscrowd": 0})
+        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 7, "bbox": [0, 30, 60, 15], "iscrowd": 1,
+                     "segmentation": {"counts": [0, 10], "size": [h, w]}})
+        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 2, "bbox": [1, 1, 2, 2], "iscrowd": 0})
+    cats = [{"id": 2, "name": "door"}, {"id": 7, "name": "Window"}]
+    return {"images": images, "annotations": anns, "categories": cats}
+
+
+def write_coco(root, doc, ann="ann.json"):
+    for im in doc["images"]:
+        write_image(root / im["file_name"], im["width"], im["height"])
+    return write_json(root / ann, doc)
+
+
+def test_bbox_polygon_and_crowd(tmp_path):
+    write_coco(tmp_path, coco_doc())
+    ds = CocoDataset(tmp_path, split="all", ann_file="ann.json")
+    assert len(ds) == 10
+    s = ds.annotations(0)
+    np.testing.assert_allclose(s.quads[0], [[4, 6], [14, 6], [14, 18], [4, 18]])
+    np.testing.assert_allclose(s.quads[1], [[30, 5], [50, 5], [50, 25], [30, 25]])  # polygon reordered
+    assert s.ignore.tolist() == [False, False, True] and s.facade_id == "im0"
+    assert ds[0].image.shape == (48, 64, 3)
+
+
+def test_hash_split_of_one_file_and_split_files(tmp_path):
+    write_coco(tmp_path, coco_doc())
+    sets = {s: {r.image_path for r in CocoDataset(tmp_path, s, "ann.json").records} for s in ("train", "val", "test")}
+    assert [len(sets[s]) for s in ("train", "val", "test")] == [7, 1, 2]
+    assert not sets["train"] & sets["test"]
+    doc = coco_doc(4)
+    write_json(tmp_path / "annotations" / "train.json", doc)
+    doc_val = coco_doc(2)
+    doc_val["images"] = doc_val["images"][:1]
+    doc_val["annotations"] = [a for a in doc_val["annotations"] if a["image_id"] == 1]
+    write_json(tmp_path / "annotations" / "val.json", doc_val)
+    assert len(CocoDataset(tmp_path, "train", "annotations/{split}.json")) == 4
+    assert len(CocoDataset(tmp_path, "all", "annotations/{split}.json")) == 5
+    with pytest.raises(FileNotFoundError, match=r"test\.json does not exist"):
+        CocoDataset(tmp_path, "test", "annotations/{split}.json")
+
+
+def test_bad_coco_inputs(tmp_path):
+    write_coco(tmp_path, coco_doc(2))
+    doc = coco_doc(2)
+    doc["categories"] = [{"id": 7, "name": "door"}]
+    write_json(tmp_path / "nocat.json", doc)
+    with pytest.raises(ValueError, match=r"nocat\.json: no category named 'window'"):
+        CocoDataset(tmp_path, "all", "nocat.json")
+    doc = coco_doc(2)
+    doc["annotations"][1]["bbox"] = [1, 2, 3]
+    del doc["annotations"][1]["segmentation"]
+    write_json(tmp_path / "badbox.json", doc)
+    with pytest.raises(ValueError, match=r"badbox\.json: annotation id 2: needs 'bbox': \[x, y, w, h\]"):
+        CocoDataset(tmp_path, "all", "badbox.json")
+    (tmp_path / "broken.json").write_text('{"images": [\n\n}')
+    with pytest.raises(ValueError, match=r"broken\.json: malformed JSON at line 3"):
+        CocoDataset(tmp_path, "all", "broken.json")
+    doc = coco_doc(2)
+    doc["images"][1]["file_name"] = "imgs/missing.png"
+    write_json(tmp_path / "missing.json", doc)
+    with pytest.raises(FileNotFoundError, match=r"missing\.png: image file is missing"):
+        CocoDataset(tmp_path, "all", "missing.json")
+    with pytest.raises(FileNotFoundError, match="nothere.json"):
+        CocoDataset(tmp_path, "all", "nothere.json")

@@ -1,0 +1,135 @@
+"""Configs (every conf/data/*.yaml of the loaders), the stats and show tools."""
+import json
+import os
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+
+from src.config import CONFIG_DIR, PROJECT_ROOT
+from src.datasets.show import contact_sheet, pick_indices, write_png_atomic
+from src.datasets.stats import dataset_stats
+from tests.datasets.test_coco import coco_doc, write_coco
+from tests.datasets.test_iiith import NAMES, write_iiith
+from tests.datasets.writers import write_cmp_root, write_yolo_root, write_zju_root
+
+LOADERS = ["cmp", "spb", "yolo", "zju", "iiith", "coco", "combined", "real"]
+
+
+def cfg_for(tool, overrides):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        return compose(config_name=tool, overrides=overrides)
+
+
+@pytest.fixture(scope="module")
+def fixture_roots(tmp_path_factory):
+    t = tmp_path_factory.mktemp("roots")
+    write_cmp_root(t / "cmp_facade", n=10)
+    write_yolo_root(t / "spb_facades", n=10)
+    write_yolo_root(t / "yolo", n=10)
+    write_zju_root(t / "zju")
+    write_iiith(t / "iiith", NAMES)
+    write_coco(t / "coco", coco_doc(), "annotations.json")
+    return t
+
+
+ROOTS = {"cmp": "cmp_facade", "spb": "spb_facades", "yolo": "yolo", "zju": "zju", "iiith": "iiith", "coco": "coco",
+         "combined": ".", "real": "."}
+# split=all on the fixture roots: (images, windows)
+EXPECTED = {"cmp": (10, 20), "spb": (10, 13), "yolo": (10, 13), "zju": (13, 17), "iiith": (10, 20), "coco": (10, 20),
+            "combined": (23, 37), "real": (20, 33)}
+
+
+@pytest.mark.parametrize("name", LOADERS)
+def test_every_config_composes_and_loads(name, fixture_roots):
+    cfg = cfg_for("stats", [f"data={name}", f"data.root={fixture_roots / ROOTS[name]}", "data.split=all"])
+    assert {"_target_", "root", "split"} <= set(cfg.data)
+    ds = instantiate(cfg.data)
+    st = dataset_stats(ds, name)
+    assert (st["images"], st["windows"]) == EXPECTED[name]
+    assert st["dataset"] == name and st["split"] == "all"
+    if name == "coco":
+        assert st["ignored"] == 10
+    if name == "iiith":
+        assert st["facades"] == 5
+    if name == "real":
+        assert st["sources"] == {"cmp": {"images": 10, "windows": 20}, "spb": {"images": 10, "windows": 13}}
+    for sp in ("train", "val", "test"):
+        cfg_s = cfg_for("stats", [f"data={name}", f"data.root={fixture_roots / ROOTS[name]}", f"data.split={sp}"])
+        assert instantiate(cfg_s.data).split == sp
+
+
+def test_default_roots_point_into_data_dir():
+    cfg = cfg_for("stats", ["data=real"])
+    assert cfg.data.root == cfg.paths.data_dir
+    assert cfg.data.parts.cmp.root == "cmp_facade" and cfg.data.parts.spb.root == "spb_facades"
+    assert cfg_for("stats", ["data=spb"]).data.root == os.path.join(cfg.paths.data_dir, "spb_facades")
+
+
+def run_module(args, cwd):
+    env = dict(os.environ, NO_ALBUMENTATIONS_UPDATE="1", PYTHONPATH=str(PROJECT_ROOT))
+    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_stats_cli_prints_one_json_line(fixture_roots, tmp_path):
+    # No data.split: stats default to the whole root (split=all).
+    r = run_module(["src.datasets.stats", "data=coco", f"data.root={fixture_roots / 'coco'}",
+                    "data.ann_file=annotations.json"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 1
+    st = json.loads(lines[0])
+    assert (st["dataset"], st["split"], st["images"], st["windows"], st["ignored"]) == ("coco", "all", 10, 20, 10)
+    assert st["window_width_px_median"] == pytest.approx(15.0) and st["windows_per_image_median"] == 2
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_stats_cli_bad_root_fails_naming_it(tmp_path):
+    r = run_module(["src.datasets.stats", "data=cmp", f"data.root={tmp_path / 'absent'}"], tmp_path)
+    assert r.returncode != 0 and "absent" in r.stderr
+
+
+def test_show_cli_writes_png(fixture_roots, tmp_path):
+    out = tmp_path / "sheet" / "cmp.png"
+    r = run_module(["src.datasets.show", "data=cmp", f"data.root={fixture_roots / 'cmp_facade'}", "n=3", "cols=2",
+                    "cell=120", f"out={out}"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    img = cv2.imread(str(out))
+    assert img is not None and img.shape[1] == 540  # 2 x 120 px, widened for the legend
+    assert sorted(p.name for p in out.parent.iterdir()) == ["cmp.png"]  # no temp file left
+
+
+def test_contact_sheet_draws_corner_colours(fixture_roots):
+    from src.datasets.cmp import CmpFacade
+    from src.datasets.show import CORNER_COLOURS, HEADER
+
+    ds = CmpFacade(fixture_roots / "cmp_facade", split="all")
+    s = ds[0]
+    sheet = contact_sheet([s], cols=1, cell=100)
+    x, y = s.quads[0, 0] * (100 / max(s.image.shape[:2]))  # top-left corner, scaled
+    assert tuple(sheet[int(round(y)) + HEADER, int(round(x))]) == CORNER_COLOURS[0]
+    x, y = s.quads[0, 2] * (100 / max(s.image.shape[:2]))
+    assert tuple(sheet[int(round(y)) + HEADER, int(round(x))]) == CORNER_COLOURS[2]
+    assert pick_indices(10, 4) == [0, 3, 6, 9] and pick_indices(3, 8) == [0, 1, 2]
+    assert len(pick_indices(100, 5, shuffle=True, seed=1)) == 5
+
+
+def test_write_png_atomic_replaces(tmp_path):
+    p = tmp_path / "a.png"
+    write_png_atomic(p, np.zeros((4, 5, 3), np.uint8))
+    write_png_atomic(p, np.full((6, 7, 3), 255, np.uint8))
+    assert cv2.imread(str(p)).shape == (6, 7, 3) and [q.name for q in tmp_path.iterdir()] == ["a.png"]
+
+
+def test_shared_stats_numbers(shared_data):
+    cmp = dataset_stats(instantiate(cfg_for("stats", ["data=cmp", "data.split=all"]).data), "cmp")
+    assert (cmp["images"], cmp["windows"], cmp["facades"]) == (378, 12222, 378)
+    spb = dataset_stats(instantiate(cfg_for("stats", ["data=spb", "data.split=all"]).data), "spb")
+    assert (spb["images"], spb["windows"]) == (561, 4557)
+    parts = [instantiate(cfg_for("stats", ["data=spb", f"data.split={s}"]).data) for s in ("train", "val", "test")]
+    assert sum(len(p) for p in parts) == 561
+    assert not {r.image_path for r in parts[0].records} & {r.image_path for r in parts[2].records}
