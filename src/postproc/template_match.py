@@ -98,7 +98,7 @@ def make_templates(
             templates.append(np.ascontiguousarray(gray[y0:ye, x0:xe]))
             continue
         c = (m + (tw - 1) / 2.0, m + (th - 1) / 2.0)
-        rot = _rotation(c, 0.0)
+        rot = _rotation(c, float(a))
         rot[:, 2] -= m  # shift so that the output's origin is the crop's top-left
         templates.append(cv2.warpAffine(big, rot, (tw, th), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
     return templates, rect
