@@ -1,0 +1,47 @@
+# python evaluate.py ckpt=PATH data=NAME [data.root=PATH] [data.split=test] [output_dir=DIR]
+#   two side by side (Table I "pre-trained" vs "after training"):
+#   python evaluate.py ckpt=[A,B] data=cmp      or   ckpts.pretrained=A ckpts.trained=B
+# See docs/evaluation.md for every key and the metric definitions.
+defaults:
+  - paths: default
+  - hydra: default
+  - data: cmp
+  - optional postproc: default     # postproc=off: post-processing returns the model output
+  - _self_
+
+task_name: evaluate
+
+ckpt: null            # a path, or a list [A, B]; named by file stem
+ckpts: {}             # named checkpoints, in order: ckpts.pretrained=A ckpts.trained=B
+default_ckpt: auto    # when neither ckpt nor ckpts is given: auto = the shipped model in ${paths.checkpoint_dir}
+                      # (first *.safetensors|*.ckpt|*.pt|*.pth, sorted, as count.py), a path, or null
+
+data:
+  split: test         # evaluation split by default; data.split=val|train|all to change
+
+# Builds a detector from a checkpoint path: factory(path) -> object with
+# predict(image, **predict) -> Detections.
+detector:
+  _target_: src.models.detector.WindowDetector.from_checkpoint
+  _partial_: true
+predict:
+  long_side: null     # null: the checkpoint's own input size
+  flip_tta: false
+
+iou_threshold: 0.5    # a detection matches a window at IoU >= this
+score_threshold: 0.5  # operating point for precision / recall
+iou_type: quad        # quad: exact polygon IoU of the quads; box: IoU of their axis-aligned boxes
+group_by: facade_id   # rows of the tables: facade_id | source | path | none
+coco_per_building: true   # pycocotools AP50 for every row (false: only for All)
+limit: null           # evaluate only the first N images
+n_worst: 8            # overlay images of the worst images (most misses + false positives)
+progress: true
+threads: null         # torch threads (null: leave as is)
+output_dir: ${hydra:runtime.output_dir}
+
+# Counting metrics over flights carrying truth.json (issue 7 wires count.py's pipeline in):
+# python evaluate.py sequences=[DIR1,DIR2] counting.count_fn._target_=...
+sequences: []
+counting:
+  truth_name: truth.json
+  count_fn: null      # a _partial_ callable DIR -> {"windows", "storeys", "window_to_facade_ratio"}

@@ -1,0 +1,141 @@
+"""evaluate.py end to end with a fake detector (no checkpoint, no network) on a tiny dataset."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf, open_dict
+
+from src.config import CONFIG_DIR, PROJECT_ROOT
+from src.eval.runner import evaluate_from_config
+from tests.eval.fakes import write_fake_checkpoint
+
+FAKE = {
+    "detector._target_=tests.eval.fakes.FakeDetector.from_checkpoint",
+}
+
+
+def compose_eval(overrides):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(config_name="evaluate", overrides=overrides)
+    with open_dict(cfg):
+        cfg.data = OmegaConf.create({"_target_": "tests.eval.fakes.TinyFacades", "root": "tiny", "split": "test", "n": 9})
+        cfg.postproc = OmegaConf.create({"_target_": "tests.eval.fakes.FakePostprocessor"})
+    return cfg
+
+
+def test_config_defaults():
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(config_name="evaluate", overrides=["ckpt=x.ckpt", "output_dir=out"])
+    assert cfg.data.split == "test"
+    assert cfg.iou_threshold == 0.5 and cfg.score_threshold == 0.5 and cfg.iou_type == "quad"
+    assert cfg.detector._target_ == "src.models.detector.WindowDetector.from_checkpoint"
+    assert list(cfg.sequences) == []
+
+
+def test_single_checkpoint(tmp_path, capsys):
+    ck = write_fake_checkpoint(tmp_path / "model.json", drop=0.25)
+    out = tmp_path / "out"
+    cfg = compose_eval([f"ckpt={ck}", f"output_dir={out}", *FAKE, "predict.flip_tta=true", "n_worst=2"])
+    doc = evaluate_from_config(cfg)
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert set(on_disk) == {"all", "per_building", "config"}
+    assert set(on_disk["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
+    assert on_disk["all"]["accuracy_postproc"] == 1.0
+    assert 0 < on_disk["all"]["accuracy_model"] < 1
+    assert on_disk["config"]["n_images"] == 9 and on_disk["config"]["checkpoints"] == {"model": str(ck)}
+    assert on_disk["config"]["predict"]["flip_tta"] is True
+    assert doc["all"]["ap"] == on_disk["all"]["ap"]
+    printed = capsys.readouterr().out
+    assert "**Table I.**" in printed and "**Table II.**" in printed and "building_2" in printed
+    assert len(list((out / "worst").glob("*.png"))) == 2
+
+
+def test_named_checkpoints_side_by_side(tmp_path):
+    a = write_fake_checkpoint(tmp_path / "a.json", drop=0.7)
+    b = write_fake_checkpoint(tmp_path / "b.json", drop=0.0)
+    out = tmp_path / "out"
+    cfg = compose_eval([f"+ckpts.pretrained={a}", f"+ckpts.trained={b}", f"output_dir={out}", *FAKE, "limit=4"])
+    evaluate_from_config(cfg)
+    doc = json.loads((out / "metrics.json").read_text())
+    assert list(doc["checkpoints"]) == ["pretrained", "trained"]
+    assert doc["config"]["n_images"] == 4
+    assert doc["checkpoints"]["trained"]["all"]["accuracy_model"] > doc["checkpoints"]["pretrained"]["all"]["accuracy_model"]
+    header = (out / "table1.csv").read_text().splitlines()[0]
+    assert header == ("Building,Images,Windows,pretrained AP,pretrained Precision,pretrained Recall,"
+                      "trained AP,trained Precision,trained Recall")
+
+
+def test_counting_sequences(tmp_path):
+    seq = tmp_path / "flight1"
+    seq.mkdir()
+    (seq / "truth.json").write_text(json.dumps({"windows": 10, "storeys": 3}))
+    out = tmp_path / "out"
+    cfg = compose_eval([f"sequences=[{seq}]", f"output_dir={out}"])
+    with open_dict(cfg):
+        cfg.counting.count_fn = OmegaConf.create({"_target_": "tests.test_evaluate.fake_count", "_partial_": True})
+    doc = evaluate_from_config(cfg)
+    assert doc["counting"]["per_flight"]["flight1"]["window_error"] == -1
+    assert json.loads((out / "metrics.json").read_text())["counting"]["all"]["storey_exact_rate"] == 1.0
+
+
+def fake_count(folder):
+    return {"windows": 9, "storeys": 3}
+
+
+def test_nothing_to_evaluate(tmp_path):
+    cfg = compose_eval([f"output_dir={tmp_path}", f"paths.checkpoint_dir={tmp_path / 'none'}"])
+    with pytest.raises(ValueError, match="nothing to evaluate"):
+        evaluate_from_config(cfg)
+
+
+def test_default_checkpoint_from_checkpoint_dir(tmp_path):
+    d = tmp_path / "ckpts"
+    d.mkdir()
+    write_fake_checkpoint(d / "shipped.ckpt", drop=0.0)
+    out = tmp_path / "out"
+    cfg = compose_eval([f"output_dir={out}", f"paths.checkpoint_dir={d}", *FAKE, "limit=2"])
+    doc = evaluate_from_config(cfg)
+    assert doc["config"]["checkpoints"] == {"shipped": str(d / "shipped.ckpt")}
+    assert doc["all"]["accuracy_model"] == 1.0
+
+
+def test_cli(tmp_path):
+    """The real entry point, with the tiny dataset and fake detector given on the command line."""
+    ck = write_fake_checkpoint(tmp_path / "m.json", drop=0.2)
+    out = tmp_path / "cli"
+    env = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1", "PYTHONPATH": str(PROJECT_ROOT)}
+    cmd = [sys.executable, "evaluate.py", f"ckpt={ck}", f"output_dir={out}",
+           "~data", "+data._target_=tests.eval.fakes.TinyFacades", "+data.root=tiny",
+           "postproc=off", *FAKE, f"hydra.run.dir={tmp_path / 'hydra'}", "progress=false"]
+    r = subprocess.run(cmd, cwd=PROJECT_ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "**Table I.**" in r.stdout
+    doc = json.loads((out / "metrics.json").read_text())
+    # postproc=off: the post-processor returns the model output, so both accuracies agree.
+    assert doc["all"]["accuracy_postproc"] == doc["all"]["accuracy_model"]
+
+
+def test_real_detector_checkpoint(tmp_path):
+    """The default detector factory on a random-weight checkpoint: the interface, not the accuracy."""
+    pytest.importorskip("src.models.detector")
+    import torch
+    import yaml
+    from safetensors.torch import save_file
+
+    from src.models.network import WindowNet
+
+    torch.manual_seed(0)
+    cfg = {"name": "rand", "backbone": {"name": "shufflenet_v2", "width": 0.5, "weights": None},
+           "head": {"channels": 32, "num_deconv": 2, "shared": True}, "codec": {"input_long_side": 128}}
+    net = WindowNet(cfg["backbone"], cfg["head"])
+    save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(tmp_path / "rand.safetensors"))
+    (tmp_path / "rand.yaml").write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "out"
+    c = compose_eval([f"ckpt={tmp_path / 'rand.safetensors'}", f"output_dir={out}", "limit=2", "n_worst=1"])
+    doc = evaluate_from_config(c)
+    assert doc["config"]["n_images"] == 2
+    assert set(doc["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
+    assert (out / "table1.md").is_file()
