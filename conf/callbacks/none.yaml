@@ -1,0 +1,1 @@
+# No callbacks (quick checks).

@@ -1,0 +1,8 @@
+# @package _global_
+# The "source" (pre-trained) model on rectified facades: CMP + SPB (data=real), shipped network.
+defaults:
+  - override /data: real
+  - override /model: shipped
+task_name: source
+datamodule:
+  samples_per_epoch: 400

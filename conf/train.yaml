@@ -1,0 +1,52 @@
+# Root config of train.py:  python train.py [data=cmp] [model=shipped] [trainer=default] ...
+# Groups: data/ (datasets), model/ (network + codec + loss + schedule), trainer/, callbacks/,
+# logger/, experiment/ (whole recipes), hparams_search/ (Optuna sweeps).
+defaults:
+  - _self_
+  - paths: default
+  - hydra: default
+  - data: cmp
+  - model: shipped
+  - trainer: default
+  - callbacks: default
+  - logger: tensorboard
+  - experiment: null
+  - hparams_search: null
+
+task_name: train
+seed: 42
+# Resume a run exactly (weights, optimizer, scheduler, epoch/step counters): a Lightning .ckpt,
+# e.g. outputs/train/<date>_<time>/checkpoints/last.ckpt
+ckpt_path: null
+# Run folder (Hydra's); checkpoints and TensorBoard logs go below it.
+output_dir: ${hydra:runtime.output_dir}
+# Metric returned to sweepers (Optuna maximises it).
+optimized_metric: val/ap50
+
+datamodule:
+  batch_size: 8
+  eval_batch_size: 4
+  num_workers: 2
+  train_split: train
+  val_split: val
+  test_split: test
+  weighted_sampling: true     # use the dataset's sample_weights() when it has them
+  samples_per_epoch: null     # null: the train split's size
+  val_long_side: null         # null: model.codec.input_long_side
+  augment:                    # src/datasets/augment.py AugmentConfig
+    output_size: ${model.codec.input_long_side}
+    window_width: [12, 100]   # crops rescaled so the median window is this wide (px); CMP at 384: 11-28 px
+    max_upscale: 4.0
+    rotate: 15                # degrees, +-
+    scale: [0.85, 1.15]
+    shift: 0.1                # fraction of the crop, +-
+    affine_p: 0.7
+    perspective: [0.02, 0.08] # drone pitch / yaw
+    perspective_p: 0.4
+    hflip_p: 0.5              # with the left/right corner swap
+    color_p: 0.8
+    brightness: 0.3
+    contrast: 0.3
+    saturation: 0.3
+    hue: 0.05
+    blur_p: 0.2

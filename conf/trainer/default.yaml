@@ -1,0 +1,19 @@
+_target_: lightning.pytorch.Trainer
+default_root_dir: ${output_dir}
+max_epochs: ${model.epochs}
+accelerator: auto
+devices: 1
+precision: 32-true          # bf16-mixed: faster on CPUs with bf16 support, see docs/detector.md
+check_val_every_n_epoch: 1
+log_every_n_steps: 10
+gradient_clip_val: null
+deterministic: false
+num_sanity_val_steps: 1
+enable_progress_bar: true
+enable_model_summary: true
+benchmark: null
+limit_train_batches: null
+limit_val_batches: null
+val_check_interval: null
+accumulate_grad_batches: 1
+fast_dev_run: false

@@ -1,0 +1,6 @@
+defaults:
+  - default
+accelerator: gpu
+devices: 1
+precision: 16-mixed
+benchmark: true

@@ -1,0 +1,149 @@
+"""Inference API: ``WindowDetector.from_checkpoint(path).predict(image) -> Detections``.
+
+Two checkpoint forms:
+- a Lightning ``.ckpt`` from ``train.py`` (loaded with ``torch.load(weights_only=True)``; its
+  hyper-parameters are plain dicts), and
+- a shippable pair ``NAME.safetensors`` (half-precision state dict of the network) +
+  ``NAME.yaml`` beside it (the model config: backbone, head, codec), made by :func:`export`.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+import yaml
+
+from src.models.codec import CodecConfig, apply_letterbox, decode, flip_merge, make_letterbox, to_rgb3
+from src.models.network import WindowNet
+from src.structures import Detections
+
+_CONFIG_KEYS = ("name", "backbone", "head", "codec", "channels_last")
+
+
+def _net_config(hparams: dict) -> dict:
+    cfg = {k: hparams[k] for k in _CONFIG_KEYS if k in hparams}
+    cfg["backbone"] = {**cfg["backbone"], "weights": None}  # the state dict carries the weights
+    return cfg
+
+
+def _read_ckpt(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt or "hyper_parameters" not in ckpt:
+        raise ValueError(f"{path}: not a Lightning checkpoint of train.py (needs 'state_dict' and 'hyper_parameters')")
+    sd = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
+    return _net_config(dict(ckpt["hyper_parameters"])), sd
+
+
+def _read_safetensors(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
+    from safetensors.torch import load_file
+
+    cfg_path = path.with_suffix(".yaml")
+    if not cfg_path.is_file():
+        raise FileNotFoundError(f"{path}: its model config {cfg_path.name} must lie beside it")
+    with open(cfg_path) as f:
+        cfg = yaml.safe_load(f)
+    if not isinstance(cfg, dict) or "backbone" not in cfg or "head" not in cfg:
+        raise ValueError(f"{cfg_path}: expected a mapping with 'backbone', 'head' and 'codec'")
+    return cfg, {k: v.float() for k, v in load_file(str(path)).items()}
+
+
+def export(checkpoint: str | Path, out: str | Path) -> Path:
+    """Write ``out`` (.safetensors, float16) and its config ``out.yaml`` from any checkpoint form."""
+    from safetensors.torch import save_file
+
+    cfg, sd = (_read_safetensors if Path(checkpoint).suffix == ".safetensors" else _read_ckpt)(Path(checkpoint))
+    out = Path(out).with_suffix(".safetensors")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    half = {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in sd.items()}
+    for target, write in ((out, lambda p: save_file(half, p)), (out.with_suffix(".yaml"), lambda p: Path(p).write_text(yaml.safe_dump(cfg, sort_keys=False)))):
+        fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=target.suffix)
+        os.close(fd)
+        write(tmp)
+        os.replace(tmp, target)
+    return out
+
+
+class WindowDetector:
+    """The trained network + codec, for single images or batches of original-size RGB images."""
+
+    def __init__(self, net: WindowNet, codec: CodecConfig, device: str | torch.device = "cpu", channels_last: bool = True, name: str = "") -> None:
+        self.device = torch.device(device)
+        self.net = net.to(self.device).eval()
+        self.channels_last = channels_last
+        if channels_last:
+            self.net = self.net.to(memory_format=torch.channels_last)
+        self.codec = codec
+        self.name = name
+
+    @classmethod
+    def from_config(cls, config: dict, state_dict: dict[str, torch.Tensor] | None = None, device: str = "cpu") -> "WindowDetector":
+        net = WindowNet(config["backbone"], config["head"])
+        if state_dict is not None:
+            net.load_state_dict(state_dict, strict=True)
+        return cls(net, CodecConfig.from_dict(config.get("codec")), device, bool(config.get("channels_last", True)), str(config.get("name", "")))
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu") -> "WindowDetector":
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"checkpoint {path}: file not found")
+        cfg, sd = (_read_safetensors if path.suffix == ".safetensors" else _read_ckpt)(path)
+        return cls.from_config(cfg, sd, device)
+
+    @property
+    def config(self) -> dict:
+        return {"codec": self.codec.to_dict(), "name": self.name}
+
+    def _long_side(self, h: int, w: int, long_side: int | None, scale: float | None) -> int:
+        if long_side is not None and scale is not None:
+            raise ValueError("give either long_side or scale, not both")
+        if scale is not None:
+            return max(self.codec.pad_multiple, int(round(max(h, w) * scale)))
+        return int(long_side or self.codec.input_long_side)
+
+    @torch.no_grad()
+    def predict_batch(self, images: Sequence[np.ndarray], long_side: int | None = None, flip_tta: bool = False, scale: float | None = None) -> list[Detections]:
+        """Windows in each image's own pixels (``source="model"``). Images may differ in size;
+        grayscale and RGBA are converted to RGB."""
+        if len(images) == 0:
+            return []
+        imgs = [to_rgb3(im) for im in images]
+        lbs = [make_letterbox(im.shape[0], im.shape[1], self._long_side(im.shape[0], im.shape[1], long_side, scale), self.codec.pad_multiple) for im in imgs]
+        ph, pw = max(lb.pad_h for lb in lbs), max(lb.pad_w for lb in lbs)
+        batch = np.zeros((len(imgs), ph, pw, 3), np.uint8)
+        for k, (im, lb) in enumerate(zip(imgs, lbs)):
+            batch[k, : lb.pad_h, : lb.pad_w] = apply_letterbox(im, lb)
+        x = torch.from_numpy(batch).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)
+        if self.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
+        hm, tg = self.net(x)
+        hm, tg = torch.sigmoid(hm.float()), tg.float()
+        if flip_tta:
+            hm_f, tg_f = self.net(x.flip(-1))
+            hm, tg = flip_merge(hm, tg, torch.sigmoid(hm_f.float()), tg_f.float())
+        return decode(hm, tg, lbs, self.codec)
+
+    def predict(self, image: np.ndarray, long_side: int | None = None, flip_tta: bool = False, scale: float | None = None) -> Detections:
+        """Windows in one HxWx3 uint8 RGB image, in its pixels. ``long_side`` (or ``scale``, a
+        factor on the image's own size) sets the network input size; default the model's."""
+        return self.predict_batch([image], long_side, flip_tta, scale)[0]
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m src.models.detector CKPT OUT``: write OUT.safetensors (float16) + OUT.yaml."""
+    import argparse
+
+    p = argparse.ArgumentParser(description="Export a train.py checkpoint as a small float16 safetensors file + its config yaml.")
+    p.add_argument("checkpoint", help="a Lightning .ckpt from train.py (or a .safetensors to re-export)")
+    p.add_argument("out", help="output path; .safetensors and .yaml are written beside each other")
+    a = p.parse_args(argv)
+    out = export(a.checkpoint, a.out)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and {out.with_suffix('.yaml')}")
+
+
+if __name__ == "__main__":
+    main()

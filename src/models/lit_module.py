@@ -1,0 +1,134 @@
+"""LightningModule: trains the window network, validates by decoding and scoring AP50.
+
+All constructor arguments are plain dicts / numbers (the model config with ``_convert_: all``),
+so ``save_hyperparameters`` writes only primitives and a checkpoint loads with
+``torch.load(weights_only=True)``.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import cv2
+import lightning as L
+import numpy as np
+import torch
+
+from src.models.codec import CodecConfig, decode, flip_merge
+from src.models.losses import WindowLoss
+from src.models.network import WindowNet
+from src.structures import Detections, FacadeSample
+
+from src.eval.detection import evaluate_detections
+
+
+class WindowDetectorModule(L.LightningModule):
+    def __init__(
+        self,
+        backbone: dict,
+        head: dict,
+        codec: dict | None = None,
+        loss: dict | None = None,
+        optim: dict | None = None,
+        epochs: int = 120,
+        channels_last: bool = True,
+        val_flip_tta: bool = False,
+        val_score_threshold: float = 0.5,
+        log_images: int = 4,
+        name: str = "custom",
+    ) -> None:
+        super().__init__()
+        self.save_hyperparameters()
+        self.codec = CodecConfig.from_dict(codec)
+        self.net = WindowNet(backbone, head)
+        loss = dict(loss or {})
+        loss.setdefault("pos_threshold", self.codec.positive_threshold)
+        self.criterion = WindowLoss(**loss)
+        self.optim_cfg = {"lr": 1e-3, "weight_decay": 0.0, "milestones": [90, 110], "gamma": 0.1, **(optim or {})}
+        self.channels_last = channels_last
+        if channels_last:
+            self.net = self.net.to(memory_format=torch.channels_last)
+        self._val_preds: list[Detections] = []
+        self._val_gts: list[FacadeSample] = []
+        self._val_images: list[tuple[np.ndarray, Detections, FacadeSample, np.ndarray]] = []
+
+    # ------------------------------------------------------------------ forward
+    def _prepare(self, images: torch.Tensor) -> torch.Tensor:
+        x = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
+        return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x
+
+    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.net(self._prepare(images))
+
+    @torch.no_grad()
+    def predict_maps(self, images: torch.Tensor, flip_tta: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Heatmap probabilities and tags (float32), merged with the flipped pass if ``flip_tta``."""
+        x = self._prepare(images)
+        hm, tg = self.net(x)
+        hm, tg = torch.sigmoid(hm.float()), tg.float()
+        if flip_tta:
+            hm_f, tg_f = self.net(x.flip(-1))
+            hm, tg = flip_merge(hm, tg, torch.sigmoid(hm_f.float()), tg_f.float())
+        return hm, tg
+
+    # ------------------------------------------------------------------ training
+    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        hm, tg = self(batch["image"])
+        losses = self.criterion(hm, tg, batch)
+        bs = batch["image"].shape[0]
+        self.log("train/loss", losses["loss"], prog_bar=True, batch_size=bs)
+        for k in ("heatmap", "pull", "push"):
+            self.log(f"train/{k}", losses[k], batch_size=bs)
+        return losses["loss"]
+
+    def configure_optimizers(self) -> dict[str, Any]:
+        c = self.optim_cfg
+        opt = torch.optim.Adam(self.parameters(), lr=c["lr"], weight_decay=c["weight_decay"])
+        sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(c["milestones"]), gamma=c["gamma"])
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
+
+    # ------------------------------------------------------------------ validation
+    def on_validation_epoch_start(self) -> None:
+        self._val_preds, self._val_gts, self._val_images = [], [], []
+
+    def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        hm, tg = self.predict_maps(batch["image"], self.hparams.val_flip_tta)
+        dets = decode(hm, tg, batch["letterbox"], self.codec)
+        self._val_preds += dets
+        self._val_gts += batch["annotation"]
+        if len(self._val_images) < self.hparams.log_images:
+            for img, det, gt, lb in zip(batch["image"], dets, batch["annotation"], batch["letterbox"]):
+                if len(self._val_images) < self.hparams.log_images:
+                    scale = np.array([lb.scale_x, lb.scale_y], np.float32)
+                    self._val_images.append((img.permute(1, 2, 0).cpu().numpy(), det, gt, scale))
+
+    def on_validation_epoch_end(self) -> None:
+        if not self._val_gts:
+            return
+        m = score_detections(self._val_preds, self._val_gts, self.hparams.val_score_threshold)
+        for key in ("ap50", "precision", "recall"):
+            value = m[key] if np.isfinite(m[key]) else 0.0
+            self.log(f"val/{key}", float(value), prog_bar=key == "ap50", sync_dist=True)
+        self._log_images()
+
+    def _log_images(self) -> None:
+        tb = getattr(self.logger, "experiment", None)
+        if tb is None or not hasattr(tb, "add_image") or self.trainer.sanity_checking:
+            return
+        for k, (img, det, gt, scale) in enumerate(self._val_images):
+            tb.add_image(f"val/prediction_{k}", draw_windows(img, det, gt, scale), self.global_step, dataformats="HWC")
+
+
+def score_detections(preds: list[Detections], gts: list[FacadeSample], score_threshold: float = 0.5) -> dict[str, float]:
+    """AP50, precision and recall through ``src.eval.detection.evaluate_detections``."""
+    m = evaluate_detections(preds, gts, iou_threshold=0.5, score_threshold=score_threshold)
+    return {"ap50": float(m["ap"]), "precision": float(m["precision"]), "recall": float(m["recall"])}
+
+
+def draw_windows(image: np.ndarray, det: Detections, gt: FacadeSample, scale: np.ndarray) -> np.ndarray:
+    """Letterboxed input image with ground truth (blue) and detections (green), for TensorBoard."""
+    out = np.ascontiguousarray(image.copy())
+    for quads, colour in ((gt.quads, (0, 0, 255)), (det.quads, (0, 255, 0))):
+        if len(quads):
+            pts = np.round(quads * scale).astype(np.int32)
+            cv2.polylines(out, list(pts), True, colour, 1)
+    return out

@@ -1,0 +1,101 @@
+"""Heatmap and associative-embedding (identity tag) losses, vectorised over windows and pairs."""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+HEATMAP_LOSSES = ("l1", "mse", "focal")
+PUSH_LOSSES = ("hinge", "exp")
+
+
+def heatmap_loss(logits: torch.Tensor, target: torch.Tensor, kind: str = "l1", pos_threshold: float = 0.93, alpha: float = 2.0, beta: float = 4.0) -> torch.Tensor:
+    """Loss between heatmap logits (B, C, H, W) and Gaussian targets in [0, 1].
+
+    ``l1`` (Li et al.) and ``mse`` compare sigmoid probabilities, averaged over all cells.
+    ``focal`` is CornerNet's penalty-reduced focal loss: cells with target >= ``pos_threshold``
+    are positives; normalised by the number of positives.
+    """
+    logits, target = logits.float(), target.float()
+    if kind == "l1":
+        return (torch.sigmoid(logits) - target).abs().mean()
+    if kind == "mse":
+        return ((torch.sigmoid(logits) - target) ** 2).mean()
+    if kind == "focal":
+        p = torch.sigmoid(logits)
+        pos = target >= pos_threshold
+        log_p, log_1mp = F.logsigmoid(logits), F.logsigmoid(-logits)
+        pos_term = (1 - p) ** alpha * log_p
+        neg_term = (1 - target) ** beta * p**alpha * log_1mp
+        loss = -torch.where(pos, pos_term, neg_term).sum()
+        return loss / pos.sum().clamp_min(1)
+    raise ValueError(f"heatmap loss {kind!r}: expected one of {HEATMAP_LOSSES}")
+
+
+def ae_loss(
+    tags: torch.Tensor, index: torch.Tensor, mask: torch.Tensor, push: str = "hinge", margin: float = 12.0, sigma: float = 1.0
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Associative-embedding pull and push losses.
+
+    tags (B, 4, H, W): one 1-D tag map per corner type. index (B, M, 4) flat map index of each
+    window's corners, mask (B, M, 4) which of them are supervised. Pull: squared distance of each
+    corner's tag to its window's mean tag, averaged per window then over windows. Push over
+    pairs of windows of one image: ``hinge`` max(0, margin - |m_i - m_j|) (Li et al., margin 12)
+    or ``exp`` exp(-(m_i - m_j)^2 / (2 sigma^2)) (Newell et al.), averaged over pairs.
+    """
+    b, c, h, w = tags.shape
+    m = mask.float()
+    vals = tags.float().reshape(b, c, h * w).gather(2, index.permute(0, 2, 1)).permute(0, 2, 1)  # (B, M, 4)
+    n = m.sum(-1)  # corners per window
+    valid = n > 0
+    mean = (vals * m).sum(-1) / n.clamp_min(1)
+    dev = ((vals - mean[..., None]) ** 2 * m).sum(-1) / n.clamp_min(1)
+    pull = dev.sum() / valid.sum().clamp_min(1)
+    diff = mean[:, :, None] - mean[:, None, :]  # (B, M, M)
+    eye = torch.eye(mean.shape[1], dtype=torch.bool, device=tags.device)
+    pairs = valid[:, :, None] & valid[:, None, :] & ~eye
+    if push == "hinge":
+        term = F.relu(margin - diff.abs())
+    elif push == "exp":
+        term = torch.exp(-(diff**2) / (2 * sigma**2))
+    else:
+        raise ValueError(f"push loss {push!r}: expected one of {PUSH_LOSSES}")
+    push_loss = (term * pairs).sum() / pairs.sum().clamp_min(1)
+    return pull, push_loss
+
+
+class WindowLoss(nn.Module):
+    """Weighted sum of the heatmap loss and the tag pull/push losses (the ``model.loss`` config)."""
+
+    def __init__(
+        self,
+        heatmap: str = "l1",
+        heatmap_weight: float = 1.0,
+        pull_weight: float = 1.0,
+        push_weight: float = 1.0,
+        push: str = "hinge",
+        push_margin: float = 12.0,
+        push_sigma: float = 1.0,
+        focal_alpha: float = 2.0,
+        focal_beta: float = 4.0,
+        pos_threshold: float = 0.93,
+    ) -> None:
+        super().__init__()
+        if heatmap not in HEATMAP_LOSSES:
+            raise ValueError(f"heatmap loss {heatmap!r}: expected one of {HEATMAP_LOSSES}")
+        if push not in PUSH_LOSSES:
+            raise ValueError(f"push loss {push!r}: expected one of {PUSH_LOSSES}")
+        self.kind, self.push = heatmap, push
+        self.w_heat, self.w_pull, self.w_push = heatmap_weight, pull_weight, push_weight
+        self.margin, self.sigma = push_margin, push_sigma
+        self.alpha, self.beta, self.pos_threshold = focal_alpha, focal_beta, pos_threshold
+
+    def forward(self, heat_logits: torch.Tensor, tags: torch.Tensor, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        # Windows are packed first in the targets: drop the all-empty tail before the M x M push.
+        mask = batch["tag_mask"]
+        m = int(mask.any(-1).sum(-1).max().item()) if mask.numel() else 0
+        index, mask = batch["tag_index"][:, : max(m, 1)], mask[:, : max(m, 1)]
+        heat = heatmap_loss(heat_logits, batch["heatmaps"], self.kind, self.pos_threshold, self.alpha, self.beta)
+        pull, push = ae_loss(tags, index, mask, self.push, self.margin, self.sigma)
+        total = self.w_heat * heat + self.w_pull * pull + self.w_push * push
+        return {"loss": total, "heatmap": heat, "pull": pull, "push": push}

@@ -1,0 +1,46 @@
+"""The body of ``train.py``: build datamodule, model, callbacks, loggers, trainer from a config and fit."""
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import hydra
+import lightning as L
+from omegaconf import DictConfig, OmegaConf
+
+from src.config import register_resolvers
+from src.datasets.datamodule import FacadeDataModule
+
+log = logging.getLogger(__name__)
+
+
+def _instantiate_group(node: DictConfig | None) -> list[Any]:
+    if not node:
+        return []
+    return [hydra.utils.instantiate(c) for c in node.values() if isinstance(c, DictConfig) and "_target_" in c]
+
+
+def build(cfg: DictConfig) -> tuple[FacadeDataModule, L.LightningModule, L.Trainer]:
+    register_resolvers()
+    if cfg.get("seed") is not None:
+        L.seed_everything(int(cfg.seed), workers=True)
+    codec = OmegaConf.to_container(cfg.model.codec, resolve=True)
+    dm_kwargs = OmegaConf.to_container(cfg.datamodule, resolve=True)
+    datamodule = FacadeDataModule(data=cfg.data, codec=codec, **dm_kwargs)
+    model = hydra.utils.instantiate(cfg.model)
+    callbacks = _instantiate_group(cfg.get("callbacks"))
+    loggers = _instantiate_group(cfg.get("logger"))
+    trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
+    return datamodule, model, trainer
+
+
+def train(cfg: DictConfig) -> dict[str, float]:
+    """Fit (resuming from ``cfg.ckpt_path`` when set); returns the final callback metrics."""
+    datamodule, model, trainer = build(cfg)
+    log.info("model %s: %.2f M parameters", cfg.model.get("name"), sum(p.numel() for p in model.parameters()) / 1e6)
+    trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    ckpt = getattr(trainer, "checkpoint_callback", None)
+    if ckpt is not None and ckpt.best_model_path:
+        log.info("best checkpoint: %s (%s=%s)", ckpt.best_model_path, ckpt.monitor, ckpt.best_model_score)
+    return metrics

@@ -1,0 +1,8 @@
+# Test-only dataset (tests/models/toy_data.py); used with hydra.searchpath=[file://tests/models/conf].
+_target_: tests.models.toy_data.ToyFacadeDataset
+root: ""
+split: train
+n: 6
+height: 256
+width: 256
+window_width: 30.0

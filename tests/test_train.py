@@ -1,0 +1,173 @@
+"""train.py: config composition, fast_dev_run, resume from last.ckpt, a learning test, CPU DDP."""
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+import src  # noqa: F401
+from src.config import CONFIG_DIR, PROJECT_ROOT
+from src.models.detector import WindowDetector, export
+from src.models.training import build, train
+from tests.models.toy_data import TEST_CONF, ToyFacadeDataset, compose_train
+
+MODELS = sorted(p.stem for p in (CONFIG_DIR / "model").glob("*.yaml"))
+DATA = sorted(p.stem for p in (CONFIG_DIR / "data").glob("*.yaml"))
+
+
+def _loader_exists(data_name: str) -> bool:
+    cfg = OmegaConf.load(CONFIG_DIR / "data" / f"{data_name}.yaml")
+    target = cfg.get("_target_")
+    if not target:
+        return False
+    module = target.rsplit(".", 1)[0]
+    return importlib.util.find_spec(module) is not None
+
+
+@pytest.mark.parametrize("data", DATA)
+@pytest.mark.parametrize("model", MODELS)
+def test_every_data_and_model_config_composes(data: str, model: str, tmp_path: Path) -> None:
+    if not _loader_exists(data):
+        pytest.skip(f"loader of data={data} not written yet")
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=[f"data={data}", f"model={model}", f"output_dir={tmp_path}"])
+    OmegaConf.resolve(cfg)
+    assert cfg.trainer.max_epochs == cfg.model.epochs
+    assert cfg.model.codec.stride == 4 and cfg.datamodule.augment.output_size == cfg.model.codec.input_long_side
+    assert cfg.data.split == "train"
+    assert "backbone" in cfg.model and "weights" in cfg.model.backbone  # model.backbone.weights=PATH
+
+
+def test_experiment_trainer_and_search_configs_compose(tmp_path: Path) -> None:
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        for exp in sorted(p.stem for p in (CONFIG_DIR / "experiment").glob("*.yaml")):
+            cfg = compose("train", overrides=[f"experiment={exp}", f"output_dir={tmp_path}"])
+            assert cfg.task_name
+        for tr in sorted(p.stem for p in (CONFIG_DIR / "trainer").glob("*.yaml")):
+            cfg = compose("train", overrides=[f"trainer={tr}", f"output_dir={tmp_path}"])
+            assert cfg.trainer._target_ == "lightning.pytorch.Trainer"
+        cfg = compose("train", overrides=["hparams_search=optuna", f"output_dir={tmp_path}"], return_hydra_config=True)
+        assert cfg.hydra.sweeper.direction == "maximize" and cfg.optimized_metric == "val/ap50"
+        cfg = compose("train", overrides=["model=paper"])
+        assert cfg.model.optim.milestones == [90, 110] and cfg.model.epochs == 120 and cfg.model.optim.lr == 1e-3
+
+
+@pytest.mark.parametrize("precision", ["32-true", "bf16-mixed"])
+def test_fast_dev_run(tmp_path: Path, one_thread, precision: str) -> None:
+    cfg = compose_train(tmp_path, ["trainer.fast_dev_run=true", "logger=none", "callbacks=none", f"trainer.precision={precision}"])
+    metrics = train(cfg)
+    assert np.isfinite(metrics["train/loss"])
+    assert {"val/ap50", "val/precision", "val/recall"} <= set(metrics)
+
+
+def test_resume_from_last_ckpt_continues_the_step_count(tmp_path: Path, one_thread) -> None:
+    common = ["trainer.limit_train_batches=2", "trainer.limit_val_batches=1", "data.n=4", "datamodule.samples_per_epoch=4"]
+    cfg = compose_train(tmp_path, common + ["trainer.max_epochs=1"])
+    _, _, trainer = _fit(cfg)
+    last = tmp_path / "checkpoints" / "last.ckpt"
+    assert last.is_file() and trainer.global_step == 2
+    assert (tmp_path / "tensorboard").is_dir()
+    ck = torch.load(last, map_location="cpu", weights_only=True)  # plain hparams: safe loading works
+    assert ck["global_step"] == 2 and ck["epoch"] == 0
+    cfg2 = compose_train(tmp_path, common + ["trainer.max_epochs=2", f"ckpt_path={last}"])
+    _, _, trainer2 = _fit(cfg2)
+    assert trainer2.global_step == 4 and trainer2.current_epoch == 2
+
+    # The same checkpoint drives the inference API, in both its forms.
+    det = WindowDetector.from_checkpoint(last)
+    img = ToyFacadeDataset(n=1)[0].image
+    d1 = det.predict(img)
+    assert set(d1.sources) <= {"model"}
+    assert isinstance(det.predict(img, flip_tta=True, long_side=128).scores, np.ndarray)
+    with pytest.raises(ValueError, match="either long_side or scale"):
+        det.predict(img, long_side=128, scale=0.5)
+    shipped = export(last, tmp_path / "ship" / "model")
+    assert shipped.with_suffix(".yaml").is_file() and shipped.stat().st_size < last.stat().st_size
+    det2 = WindowDetector.from_checkpoint(shipped)
+    x = torch.rand(1, 3, 64, 64)
+    with torch.no_grad():
+        a, b = det.net(x)[0], det2.net(x)[0]
+    torch.testing.assert_close(a, b, atol=0.05, rtol=0.05)  # float16 storage
+    assert len(det2.predict_batch([img, img[..., 0], np.dstack([img, img[..., :1]])])) == 3
+
+
+def _fit(cfg):
+    dm, model, trainer = build(cfg)
+    trainer.fit(model, datamodule=dm, ckpt_path=cfg.get("ckpt_path"))
+    return dm, model, trainer
+
+
+@pytest.fixture
+def one_thread():
+    """On this shared 2-core VM other processes keep the cores busy, and 2 OpenMP threads then
+    spin-wait each other (measured: a forward pass 50x slower than with 1 thread)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.mark.slow
+def test_learns_to_find_windows_on_a_handful_of_images(tmp_path: Path, one_thread) -> None:
+    """Overfit 6 drawn facades (validated on the same images): AP50 >= 0.9."""
+    cfg = compose_train(
+        tmp_path,
+        [
+            "datamodule.val_split=train", "datamodule.batch_size=6", "datamodule.samples_per_epoch=12",
+            "datamodule.augment.rotate=3", "datamodule.augment.perspective_p=0", "datamodule.augment.affine_p=0.5",
+            "datamodule.augment.scale=[0.9,1.1]", "datamodule.augment.blur_p=0", "datamodule.augment.color_p=0.3",
+            "model.optim.lr=3e-3", "model.codec.center_threshold=0.3", "model.codec.score_threshold=0.1",
+            "model.val_score_threshold=0.3", "trainer.max_epochs=80", "trainer.check_val_every_n_epoch=80",
+            "logger=none", "callbacks=none",
+        ],
+    )
+    metrics = train(cfg)
+    assert metrics["val/ap50"] >= 0.9, metrics
+
+
+def test_ddp_on_cpu_with_two_processes(tmp_path: Path) -> None:
+    """trainer=ddp: Lightning relaunches train.py as 2 gloo processes; both finish one epoch."""
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable, str(PROJECT_ROOT / "train.py"), "trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2", "trainer.sync_batchnorm=false",
+        "data=toy", f"hydra.searchpath=[file://{TEST_CONF}]", "data.n=4", "model=shipped", "model.head.channels=16",
+        "model.codec.input_long_side=128", "datamodule.num_workers=0", "datamodule.batch_size=1", "datamodule.eval_batch_size=1",
+        "trainer.max_epochs=1", "trainer.limit_train_batches=2", "trainer.limit_val_batches=1", "trainer.num_sanity_val_steps=0",
+        "callbacks.progress_bar=null", "trainer.enable_progress_bar=false", "trainer.enable_model_summary=false", "logger=csv", f"hydra.run.dir={out}",
+    ]
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT), "NO_ALBUMENTATIONS_UPDATE": "1", "OMP_NUM_THREADS": "1"}
+    res = subprocess.run(cmd, cwd=PROJECT_ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    ck = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    assert ck["global_step"] == 2  # each of the 2 processes ran 2 steps on its shard
+    assert "world_size: 2" in res.stderr + res.stdout or "distributed_backend=gloo" in res.stderr + res.stdout
+
+
+def _run_train_py(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT), "NO_ALBUMENTATIONS_UPDATE": "1", "OMP_NUM_THREADS": "1"}
+    base = [sys.executable, str(PROJECT_ROOT / "train.py"), "data=toy", f"hydra.searchpath=[file://{TEST_CONF}]", "data.n=2",
+            "model=shipped", "model.head.channels=8", "model.codec.input_long_side=128", "datamodule.num_workers=0",
+            "datamodule.batch_size=1", "datamodule.eval_batch_size=1", "trainer.accelerator=cpu", "trainer.fast_dev_run=true",
+            "trainer.enable_model_summary=false", "logger=none", "callbacks=none", f"hydra.sweep.dir={cwd}/multirun"]
+    flags = [a for a in args if a.startswith("-")]  # hydra wants its flags before the overrides
+    base = base[:2] + flags + base[2:]
+    return subprocess.run(base + [a for a in args if not a.startswith("-")], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_basic_and_optuna_sweeps_run(tmp_path: Path) -> None:
+    res = _run_train_py(["-m", "model.backbone.width=0.5,1.0"], tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert sorted(p.name for p in (tmp_path / "multirun").iterdir() if p.is_dir()) == ["0", "1"]
+    res = _run_train_py(["hparams_search=optuna", "hydra.sweeper.n_trials=2", "hydra.sweeper.sampler.n_startup_trials=2",
+                         f"hydra.sweep.dir={tmp_path}/optuna"], tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    best = OmegaConf.load(tmp_path / "optuna" / "optimization_results.yaml")
+    assert "best_params" in best and "best_value" in best
