@@ -18,6 +18,9 @@ seed: 42
 # Resume a run exactly (weights, optimizer, scheduler, epoch/step counters): a Lightning .ckpt,
 # e.g. outputs/train/<date>_<time>/checkpoints/last.ckpt
 ckpt_path: null
+# Fine-tune: initialise the network's weights from a checkpoint (.ckpt or shipped .safetensors)
+# with a fresh optimizer and schedule (the paper's "pre-trained" -> "after training").
+init_from: null
 # Run folder (Hydra's); checkpoints and TensorBoard logs go below it.
 output_dir: ${hydra:runtime.output_dir}
 # Metric returned to sweepers (Optuna maximises it).

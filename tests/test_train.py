@@ -24,8 +24,10 @@ DATA = sorted(p.stem for p in (CONFIG_DIR / "data").glob("*.yaml"))
 
 
 def _loader_exists(data_name: str) -> bool:
-    cfg = OmegaConf.load(CONFIG_DIR / "data" / f"{data_name}.yaml")
-    target = cfg.get("_target_")
+    # compose (not a plain yaml load) so configs built on another one's defaults count too
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=[f"data={data_name}"])
+    target = cfg.data.get("_target_")
     if not target:
         return False
     module = target.rsplit(".", 1)[0]
@@ -97,6 +99,19 @@ def test_resume_from_last_ckpt_continues_the_step_count(tmp_path: Path, one_thre
         a, b = det.net(x)[0], det2.net(x)[0]
     torch.testing.assert_close(a, b, atol=0.05, rtol=0.05)  # float16 storage
     assert len(det2.predict_batch([img, img[..., 0], np.dstack([img, img[..., :1]])])) == 3
+
+
+def test_init_from_loads_the_network_weights_with_a_fresh_schedule(tmp_path: Path, one_thread) -> None:
+    common = ["trainer.limit_train_batches=2", "trainer.limit_val_batches=1", "data.n=4", "datamodule.samples_per_epoch=4", "trainer.max_epochs=1"]
+    _, model, _ = _fit(compose_train(tmp_path / "a", common))
+    shipped = export(tmp_path / "a" / "checkpoints" / "last.ckpt", tmp_path / "ship" / "model")
+    for src_path in (tmp_path / "a" / "checkpoints" / "last.ckpt", shipped):
+        _, model2, trainer2 = build(compose_train(tmp_path / "b", common + [f"init_from={src_path}"]))
+        assert trainer2.global_step == 0
+        for k, v in model.net.state_dict().items():
+            torch.testing.assert_close(model2.net.state_dict()[k].float(), v.float(), atol=2e-3, rtol=2e-3)
+    with pytest.raises(FileNotFoundError, match="init_from"):
+        build(compose_train(tmp_path / "c", common + [f"init_from={tmp_path / 'missing.ckpt'}"]))
 
 
 def _fit(cfg):

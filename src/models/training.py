@@ -20,6 +20,24 @@ def _instantiate_group(node: DictConfig | None) -> list[Any]:
     return [hydra.utils.instantiate(c) for c in node.values() if isinstance(c, DictConfig) and "_target_" in c]
 
 
+def load_network_weights(model: L.LightningModule, path: str) -> None:
+    """Initialise ``model.net`` from a checkpoint (.ckpt or .safetensors): fine-tuning from a
+    pre-trained model, as the paper trains on zju first and then on zju + UAV images. Unlike
+    ``ckpt_path`` (exact resume) the optimizer, schedule and counters start afresh."""
+    from pathlib import Path
+
+    from src.models.detector import _read_ckpt, _read_safetensors
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"init_from: {p} does not exist")
+    _, state = (_read_safetensors if p.suffix == ".safetensors" else _read_ckpt)(p)
+    missing, unexpected = model.net.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise ValueError(f"init_from {p}: network mismatch (missing {missing[:5]}, unexpected {unexpected[:5]})")
+    log.info("initialised the network from %s", p)
+
+
 def build(cfg: DictConfig) -> tuple[FacadeDataModule, L.LightningModule, L.Trainer]:
     register_resolvers()
     if cfg.get("seed") is not None:
@@ -28,6 +46,8 @@ def build(cfg: DictConfig) -> tuple[FacadeDataModule, L.LightningModule, L.Train
     dm_kwargs = OmegaConf.to_container(cfg.datamodule, resolve=True)
     datamodule = FacadeDataModule(data=cfg.data, codec=codec, **dm_kwargs)
     model = hydra.utils.instantiate(cfg.model)
+    if cfg.get("init_from"):
+        load_network_weights(model, cfg.init_from)
     callbacks = _instantiate_group(cfg.get("callbacks"))
     loggers = _instantiate_group(cfg.get("logger"))
     trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
