@@ -1,7 +1,7 @@
 # @package _global_
-# The "source" (pre-trained) model on rectified facades: CMP + SPB (data=real), shipped network.
+# The "source" (pre-trained) model on rectified facades: CMP + SPB (data=rectified), shipped network.
 defaults:
-  - override /data: real
+  - override /data: rectified
   - override /model: shipped
 task_name: source
 datamodule:

@@ -31,8 +31,11 @@ def build_part(cfg: Any, root: Path, split: str) -> Any:
     d = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     if "_target_" not in d:
         raise ValueError(f"CombinedDataset: part config has no _target_: {d}")
-    part_root = Path(str(d.get("root", ".")))
-    d["root"] = str(part_root if part_root.is_absolute() else root / part_root)
+    if "root" in d and d["root"] is None:
+        pass  # a generated part (e.g. synthetic flights made on the fly) has no root
+    else:
+        part_root = Path(str(d.get("root", ".")))
+        d["root"] = str(part_root if part_root.is_absolute() else root / part_root)
     d["split"] = split
     # The part builds its own children (a nested CombinedDataset resolves its parts' roots).
     d.setdefault("_recursive_", False)

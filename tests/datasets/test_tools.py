@@ -17,7 +17,7 @@ from tests.datasets.test_coco import coco_doc, write_coco
 from tests.datasets.test_iiith import NAMES, write_iiith
 from tests.datasets.writers import write_cmp_root, write_yolo_root, write_zju_root
 
-LOADERS = ["cmp", "spb", "yolo", "zju", "iiith", "coco", "combined", "real"]
+LOADERS = ["cmp", "spb", "yolo", "zju", "iiith", "coco", "combined", "rectified"]
 
 
 def cfg_for(tool, overrides):
@@ -38,10 +38,10 @@ def fixture_roots(tmp_path_factory):
 
 
 ROOTS = {"cmp": "cmp_facade", "spb": "spb_facades", "yolo": "yolo", "zju": "zju", "iiith": "iiith", "coco": "coco",
-         "combined": ".", "real": "."}
+         "combined": ".", "rectified": "."}
 # split=all on the fixture roots: (images, windows)
 EXPECTED = {"cmp": (10, 20), "spb": (10, 13), "yolo": (10, 13), "zju": (13, 17), "iiith": (10, 20), "coco": (10, 20),
-            "combined": (23, 37), "real": (20, 33)}
+            "combined": (23, 37), "rectified": (20, 33)}
 
 
 @pytest.mark.parametrize("name", LOADERS)
@@ -56,11 +56,22 @@ def test_every_config_composes_and_loads(name, fixture_roots):
         assert st["ignored"] == 10
     if name == "iiith":
         assert st["facades"] == 5
-    if name == "real":
+    if name == "rectified":
         assert st["sources"] == {"cmp": {"images": 10, "windows": 20}, "spb": {"images": 10, "windows": 13}}
     for sp in ("train", "val", "test"):
         cfg_s = cfg_for("stats", [f"data={name}", f"data.root={fixture_roots / ROOTS[name]}", f"data.split={sp}"])
         assert instantiate(cfg_s.data).split == sp
+
+
+def test_real_is_rectified_plus_synthetic_uav_views_without_cmp_test_facades():
+    cfg = cfg_for("stats", ["data=real"])
+    assert set(cfg.data.parts) == {"cmp", "spb", "uav_procedural", "uav_cmp"}
+    assert set(cfg.data.weights) == set(cfg.data.parts)
+    assert cfg.data.parts.uav_procedural.root is None and cfg.data.parts.uav_cmp.root is None
+    assert cfg.data.parts.uav_cmp.generator.source == "cmp"
+    assert cfg.data.parts.uav_cmp.generator.cmp.split == "train"  # no CMP test facade in training flights
+    rect = cfg_for("stats", ["data=rectified"]).data
+    assert set(rect.parts) == {"cmp", "spb"}
 
 
 def test_default_roots_point_into_data_dir():
