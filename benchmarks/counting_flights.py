@@ -1,0 +1,85 @@
+"""count.py over rendered flight folders that carry ``truth.json`` (synthetic), ground-truth
+boxes as detections, one run per pitch source: exact-match rates and per-flight counts.
+
+    .venv/bin/python -m benchmarks.counting_flights DIR [--sources fixed telemetry image auto]
+        [--heights visual telemetry] [--out OUT]
+
+(Make flights with ``python -m src.datasets.synthetic out=DIR sequences=N seed=S``.)
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import argparse
+import json
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+from hydra import compose, initialize_config_dir
+
+from src.config import CONFIG_DIR
+
+
+def gt_detections_csv(flight_dir: Path, out_csv: Path) -> None:
+    """``image,x1,y1,x2,y2`` of every annotated window's box cut at the image extent."""
+    ann = json.loads((flight_dir / "annotations.json").read_text())
+    w, h = ann["image_size"]
+    rows = ["image,x1,y1,x2,y2"]
+    for fr in ann["frames"]:
+        for win in fr["windows"]:
+            q = np.asarray(win["quad"], dtype=np.float64)
+            x1, y1 = np.maximum(q.min(0), -0.5)
+            x2, y2 = np.minimum(q.max(0), [w - 0.5, h - 0.5])
+            if x2 - x1 > 2 and y2 - y1 > 2:
+                rows.append(f"{fr['image']},{x1:.3f},{y1:.3f},{x2:.3f},{y2:.3f}")
+    out_csv.write_text("\n".join(rows) + "\n")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("root")
+    ap.add_argument("--sources", nargs="+", default=["auto"], help="auto also reports every candidate")
+    ap.add_argument("--heights", nargs="+", default=["visual"])
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    import count  # the CLI module (repo root on sys.path)
+
+    flights = sorted(p for p in Path(a.root).iterdir() if (p / "truth.json").is_file())
+    tmp = Path(a.out or tempfile.mkdtemp(prefix="count_flights_"))
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        for hs in a.heights:
+            for src in a.sources:
+                rows = []
+                for fd in flights:
+                    det = tmp / f"{fd.name}_gt.csv"
+                    gt_detections_csv(fd, det)
+                    cfg = compose("count", overrides=[
+                        f"sequence={fd}", f"detections={det}", f"output_dir={tmp / hs / src / fd.name}",
+                        f"pitch_source={src}", f"heights={hs}", "progress=false", "panorama.enabled=false",
+                        "mapping.border_px=0.0", "mapping.auto_candidates=[fixed,telemetry,image]",
+                    ])
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        res = count.run(cfg)
+                    t = json.loads((fd / "truth.json").read_text())
+                    rows.append((fd.name, t["windows"], res["windows"], t["storeys"], res["storeys"], res["pitch_source"], res["depth_m"],
+                                 t["depth_m_true_mean"], res["counts_by_pitch_source"]))
+                w_ok = np.mean([r[1] == r[2] for r in rows])
+                s_ok = np.mean([r[3] == r[4] for r in rows])
+                both = np.mean([r[1] == r[2] and r[3] == r[4] for r in rows])
+                print(f"heights={hs} pitch_source={src}: windows exact {w_ok:.2f}, storeys exact {s_ok:.2f}, both {both:.2f} ({len(rows)} flights)")
+                if src == "auto":  # every candidate ran inside auto: their own exact-match rates
+                    for c in rows[0][8]:
+                        ok = np.mean([r[8][c]["windows"] == r[1] and r[8][c]["storeys"] == r[3] for r in rows])
+                        print(f"   candidate {c}: both exact {ok:.2f}")
+                for r in rows:
+                    print(f"   {r[0]}: W {r[1]}->{r[2]}  S {r[3]}->{r[4]}  chose {r[5]}  D {r[6]:.2f} (true {r[7]:.2f})")
+
+
+if __name__ == "__main__":
+    main()

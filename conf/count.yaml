@@ -1,0 +1,45 @@
+# python count.py sequence=DIR [ckpt=PATH] [detections=FILE] [output_dir=OUT]
+#   mapping=paper (Algorithm 1 as published) | method=paper, pitch_source=telemetry|fixed|image|auto,
+#   depth_m=auto|7.0. See docs/counting.md for every key.
+defaults:
+  - paths: default
+  - hydra: default
+  - mapping: pinhole
+  - postproc: default        # postproc=off: the detector output as is
+  - _self_
+
+task_name: count
+sequence: ???               # flight folder (images/ + telemetry, see docs/counting.md)
+detections: null            # CSV of per-frame boxes: skips the detector
+ckpt: null                  # detector checkpoint; null: the shipped model in ${paths.checkpoint_dir}
+output_dir: ${hydra:runtime.output_dir}
+
+method: null                # null: mapping.method
+pitch_source: null          # null: mapping.pitch_source
+depth_m: null               # metres; null: sequence.yaml, else auto; auto: estimated from the flight
+telemetry: null             # telemetry file (overrides sequence.yaml / auto-detection)
+frame_times: null           # CSV image,time_s for raw Tello state logs with timestamps
+camera: {width: null, height: null, fx: null, fy: null, cx: null, cy: null}   # null: sequence.yaml, else Tello 960x720 f=920
+pitch_offset_deg: null      # camera pitch vs airframe; null: sequence.yaml, else -11.5
+facade: {width_m: null, height_m: null}   # facade size for the window-to-facade ratio (null: swept extent)
+heights: null               # null: mapping.heights (visual | telemetry)
+lateral: null               # null: mapping.lateral (visual | none)
+missing_telemetry: interpolate   # interpolate | skip frames without a telemetry line
+
+depth:                      # depth_m=auto
+  min_dh_m: 0.4
+  max_dh_m: 2.5
+  max_gap: 4
+  fallback_m: 7.0           # used (with a warning) when the flight gives no estimate
+
+detector:
+  _target_: src.models.detector.WindowDetector.from_checkpoint
+  _partial_: true
+predict: {}
+score_threshold: 0.5
+
+panorama:
+  enabled: true
+  px_per_m: 40.0
+  max_side: 6000
+progress: true

@@ -1,0 +1,16 @@
+# Vertical plane mapping, exact: ray-plane intersection with the camera's full rotation,
+# principal point and mount pitch; metric X and Y. Keys: src/mapping/counting.py CountParams.
+method: pinhole
+pitch_source: auto          # telemetry | fixed | image | auto (the candidates below, the one whose frames agree best)
+auto_candidates: [fixed, telemetry, image]   # image: ~0.1 s per frame (line segments)
+heights: visual             # visual: logged heights corrected by the climb seen between frames (the Tello's
+                            #   barometric height drifts above its ToF range); telemetry: as logged
+lateral: visual             # visual: sideways drift from the same image matches (with heights=visual); none: vertical ascent
+merge_iou: 0.15             # a box joins a window when IoU > this on the plane
+contain_threshold: 0.6      # ... a border-cut box also when this much of it lies inside the window
+min_frames: 1               # windows seen in fewer frames are dropped
+count_truncated_only: false # count windows only ever seen cut by the image border
+border_px: 1.5              # a box this close to the image edge is "cut"
+register: false             # shift frames onto each other by their windows (experimental; off: it hurt on synthetic flights)
+register_max_shift: 0.5     # bound, fraction of the median window size
+storey_overlap: 0.3         # windows whose vertical extents overlap this much (of the smaller) share a storey

@@ -1,0 +1,37 @@
+import cv2
+import numpy as np
+
+from src.mapping.camera import CameraIntrinsics, CameraPose, facade_to_image_homography
+from src.mapping.panorama import build_panorama, draw_windows, mosaic_transform, to_mosaic_px
+
+
+def _render(tex: np.ndarray, a: np.ndarray, intr: CameraIntrinsics, pose: CameraPose) -> np.ndarray:
+    h = facade_to_image_homography(intr, pose) @ a  # texture px -> image px
+    return cv2.warpPerspective(tex, h, (intr.width, intr.height))
+
+
+def test_panorama_puts_frames_back_on_the_facade():
+    rng = np.random.default_rng(0)
+    ppm = 20.0
+    extent = np.array([-3.0, 2.0, 3.0, 8.0])
+    a, (w, hgt) = mosaic_transform(extent, ppm)
+    assert (w, hgt) == (120, 120)
+    tex = cv2.resize(rng.integers(0, 255, (12, 12, 3), dtype=np.uint8), (w, hgt), interpolation=cv2.INTER_NEAREST)
+    intr = CameraIntrinsics(320, 240, 300.0, 300.0)
+    poses = [CameraPose(0.0, h, 6.0, -10.0, 1.0, 3.0) for h in (3.5, 5.0, 6.5)]
+    frames = [_render(tex, a, intr, p) for p in poses]
+    centres = np.array([[p.x, p.height, p.depth] for p in poses])
+    att = np.array([[p.pitch_deg, p.roll_deg, p.yaw_deg] for p in poses])
+    pano = build_panorama(frames + [None], intr, np.r_[centres, [[0, 0, 6]]], np.r_[att, [[0, 0, 0]]], extent, ppm)
+    seen = pano.sum(-1) > 0
+    assert seen.mean() > 0.5
+    err = np.abs(pano.astype(int) - tex.astype(int))[seen]
+    assert np.median(err) < 3  # interpolation at block edges only
+
+
+def test_draw_windows_and_mosaic_coordinates():
+    extent = np.array([0.0, 0.0, 10.0, 5.0])
+    px = to_mosaic_px(np.array([[0.0, 5.0], [10.0, 0.0]]), extent, 10.0)
+    np.testing.assert_allclose(px, [[0, 0], [100, 50]])
+    img = draw_windows(np.zeros((50, 100, 3), np.uint8), np.array([[2.0, 1.0, 4.0, 3.0]]), np.array([0]), extent, 10.0, "W = 1  S = 1")
+    assert img[20:40, 20].any() and not img[45, 60].any()

@@ -1,0 +1,152 @@
+"""count.py end to end: a small synthetic flight with its ground-truth boxes, a real Bakul flight
+with the earlier system's CSV, and the errors a user can hit."""
+import csv
+import json
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+import count
+from src.config import CONFIG_DIR
+
+KEYS = {"windows", "storeys", "windows_per_storey", "window_to_facade_ratio", "top_window_height_m", "frames", "unique_windows"}
+
+
+def _cfg(**over):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        return compose("count", overrides=[f"{k}={v}" for k, v in over.items()] + ["progress=false"])
+
+
+@pytest.fixture(scope="module")
+def small_flight(tmp_path_factory):
+    from src.datasets.synthetic import build_facade, make_flight, small_config, write_flight
+
+    gen = small_config()
+    root = tmp_path_factory.mktemp("flight")
+    facade, rng = build_facade(gen, (5, 0), "flight_0000")
+    fl, _ = make_flight(facade, gen.flight, rng, gen.render, flight_id="flight_0000")
+    write_flight(fl, root / "flight_0000")
+    return root / "flight_0000"
+
+
+def _gt_csv(flight_dir: Path, out: Path) -> Path:
+    ann = json.loads((flight_dir / "annotations.json").read_text())
+    w, h = ann["image_size"]
+    with out.open("w", newline="") as f:
+        wr = csv.writer(f)
+        wr.writerow(["image", "x1", "y1", "x2", "y2"])
+        for fr in ann["frames"]:
+            for win in fr["windows"]:
+                q = np.asarray(win["quad"])
+                x1, y1 = np.maximum(q.min(0), -0.5)
+                x2, y2 = np.minimum(q.max(0), [w - 0.5, h - 0.5])
+                if x2 - x1 > 2 and y2 - y1 > 2:
+                    wr.writerow([fr["image"], x1, y1, x2, y2])
+    return out
+
+
+def test_count_synthetic_flight_with_true_boxes(small_flight, tmp_path):
+    det = _gt_csv(small_flight, tmp_path / "gt.csv")
+    out = tmp_path / "out"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        count.run(_cfg(sequence=small_flight, detections=det, output_dir=out, **{"mapping.border_px": 0.0}))
+    res = json.loads((out / "count.json").read_text())
+    truth = json.loads((small_flight / "truth.json").read_text())
+    assert KEYS <= set(res)
+    assert (res["windows"], res["storeys"]) == (truth["windows"], truth["storeys"])
+    assert res["windows_per_storey"] == truth["windows_per_storey"]
+    assert res["frames"] == len(truth["poses"]) and len(res["unique_windows"]) == res["windows"]
+    assert res["depth_source"] == "sequence.yaml" and res["depth_m"] == 7.5
+    assert abs(res["top_window_height_m"] - truth["top_window_height_m"]) < 0.5
+    pano = cv2.imread(str(out / "panorama.png"))
+    assert pano is not None and pano.shape[0] > 50
+    rows = list(csv.DictReader((out / "unique_windows.csv").open()))
+    assert len(rows) == res["windows"] and {"storey", "x_left_m", "y_top_m", "frames"} <= set(rows[0])
+    assert not list(out.glob("*.tmp"))  # atomic writes leave no temp files
+
+
+def test_depth_auto_and_paper_method(small_flight, tmp_path):
+    det = _gt_csv(small_flight, tmp_path / "gt.csv")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = count.run(_cfg(sequence=small_flight, detections=det, output_dir=tmp_path / "a", depth_m="auto",
+                             mapping="paper", **{"panorama.enabled": False}))
+    truth = json.loads((small_flight / "truth.json").read_text())
+    assert res["method"] == "paper" and res["pitch_source"] == "telemetry"
+    assert res["depth_source"] == "auto" and abs(res["depth_m"] - truth["depth_m_true_mean"]) < 1.0
+    assert res["storeys"] == truth["storeys"]
+
+
+def test_no_model_and_no_detections_is_a_clear_error(small_flight, tmp_path):
+    with pytest.raises(SystemExit, match="no detector model|detector could not be loaded"):
+        count.run(_cfg(sequence=small_flight, output_dir=tmp_path, **{"paths.checkpoint_dir": str(tmp_path / "none")}))
+
+
+def test_unreadable_frame_is_skipped_and_named(small_flight, tmp_path):
+    import shutil
+
+    fl = tmp_path / "fl"
+    shutil.copytree(small_flight, fl)
+    bad = sorted((fl / "images").glob("*.png"))[3]
+    bad.write_bytes(b"broken")
+    det = _gt_csv(fl, tmp_path / "gt.csv")
+    with pytest.warns(UserWarning, match=bad.name):
+        res = count.run(_cfg(sequence=fl, detections=det, output_dir=tmp_path / "o", **{"panorama.enabled": False}))
+    assert res["frames_skipped"] == [bad.name] and res["frames"] == len(list((fl / "images").glob("*.png"))) - 1
+
+
+def test_a_checkpoint_without_a_usable_detector_is_a_clear_error(small_flight, tmp_path):
+    ck = tmp_path / "model.ckpt"
+    ck.write_bytes(b"x")
+    with pytest.raises(SystemExit, match="detector could not be loaded|no detector"):
+        count.run(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o"))
+
+
+class FakeDetector:
+    """Stands in for WindowDetector: two fixed windows per frame."""
+
+    calls = 0
+
+    def __init__(self, path):
+        self.path = path
+
+    def predict(self, image):
+        from src.structures import Detections
+
+        FakeDetector.calls += 1
+        h, w = image.shape[:2]
+        return Detections.from_boxes(np.array([[w * 0.2, h * 0.3, w * 0.35, h * 0.5], [w * 0.6, h * 0.3, w * 0.75, h * 0.5]]),
+                                     np.array([0.9, 0.3]), source="model")
+
+
+def test_detector_path_with_postprocessing(small_flight, tmp_path):
+    ck = tmp_path / "model.safetensors"
+    ck.write_bytes(b"x")
+    FakeDetector.calls = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = count.run(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o",
+                             **{"detector._target_": "tests.test_count.FakeDetector", "panorama.enabled": False}))
+    assert FakeDetector.calls == res["frames"] > 0
+    assert res["detections"] == "model" and res["windows"] >= 1  # the 0.3-score box is below score_threshold
+
+
+def test_missing_flight_is_a_clear_error(tmp_path):
+    with pytest.raises(SystemExit, match="does not exist"):
+        count.run(_cfg(sequence=tmp_path / "nope", detections="x.csv", output_dir=tmp_path))
+
+
+def test_real_flight_with_the_earlier_csv(shared_data, tmp_path):
+    seq = shared_data / "iiith_bakul_uav" / "sample_seq_data"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = count.run(_cfg(sequence=seq / "002_new", detections=seq / "coordinatesFromPostProcessing-2_new-shufflenet.csv",
+                             output_dir=tmp_path, heights="telemetry", **{"panorama.enabled": False, "mapping.pitch_source": "fixed"}))
+    assert KEYS <= set(res) and res["frames"] == 26
+    assert res["windows"] >= 3 and res["storeys"] >= 3
+    assert all(2.3 < h < 4.0 for h in res["storey_heights_m"])
