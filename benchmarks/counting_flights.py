@@ -23,21 +23,7 @@ import numpy as np
 from hydra import compose, initialize_config_dir
 
 from src.config import CONFIG_DIR
-
-
-def gt_detections_csv(flight_dir: Path, out_csv: Path) -> None:
-    """``image,x1,y1,x2,y2`` of every annotated window's box cut at the image extent."""
-    ann = json.loads((flight_dir / "annotations.json").read_text())
-    w, h = ann["image_size"]
-    rows = ["image,x1,y1,x2,y2"]
-    for fr in ann["frames"]:
-        for win in fr["windows"]:
-            q = np.asarray(win["quad"], dtype=np.float64)
-            x1, y1 = np.maximum(q.min(0), -0.5)
-            x2, y2 = np.minimum(q.max(0), [w - 0.5, h - 0.5])
-            if x2 - x1 > 2 and y2 - y1 > 2:
-                rows.append(f"{fr['image']},{x1:.3f},{y1:.3f},{x2:.3f},{y2:.3f}")
-    out_csv.write_text("\n".join(rows) + "\n")
+from src.eval.flight_counting import gt_detections_csv
 
 
 def main() -> None:

@@ -39,9 +39,15 @@ progress: true
 threads: null         # torch threads (null: leave as is)
 output_dir: ${hydra:runtime.output_dir}
 
-# Counting metrics over flights carrying truth.json (issue 7 wires count.py's pipeline in):
-# python evaluate.py sequences=[DIR1,DIR2] counting.count_fn._target_=...
+# Counting metrics over flights carrying truth.json, each counted by count.py's pipeline:
+# python evaluate.py sequences=[DIR1,DIR2] ['counting.count_fn.overrides=[mapping=paper]']
 sequences: []
 counting:
   truth_name: truth.json
-  count_fn: null      # a _partial_ callable DIR -> {"windows", "storeys", "window_to_facade_ratio"}
+  count_fn:           # a _partial_ callable DIR -> {"windows", "storeys", "window_to_facade_ratio"}
+    _target_: src.eval.flight_counting.count_sequence
+    _partial_: true
+    output_root: ${output_dir}/counting   # count.json + panorama.png of every flight
+    ckpt: null        # null: count.py's default (the shipped model in checkpoints/)
+    detections: null  # null: run the detector; ground_truth: the flight's annotated boxes (synthetic)
+    overrides: []     # count.py keys for every flight, e.g. [postproc=off, pitch_source=fixed]

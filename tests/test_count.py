@@ -34,19 +34,9 @@ def small_flight(tmp_path_factory):
 
 
 def _gt_csv(flight_dir: Path, out: Path) -> Path:
-    ann = json.loads((flight_dir / "annotations.json").read_text())
-    w, h = ann["image_size"]
-    with out.open("w", newline="") as f:
-        wr = csv.writer(f)
-        wr.writerow(["image", "x1", "y1", "x2", "y2"])
-        for fr in ann["frames"]:
-            for win in fr["windows"]:
-                q = np.asarray(win["quad"])
-                x1, y1 = np.maximum(q.min(0), -0.5)
-                x2, y2 = np.minimum(q.max(0), [w - 0.5, h - 0.5])
-                if x2 - x1 > 2 and y2 - y1 > 2:
-                    wr.writerow([fr["image"], x1, y1, x2, y2])
-    return out
+    from src.eval.flight_counting import gt_detections_csv
+
+    return gt_detections_csv(flight_dir, out)
 
 
 def test_count_synthetic_flight_with_true_boxes(small_flight, tmp_path):
@@ -150,3 +140,24 @@ def test_real_flight_with_the_earlier_csv(shared_data, tmp_path):
     assert KEYS <= set(res) and res["frames"] == 26
     assert res["windows"] >= 3 and res["storeys"] >= 3
     assert all(2.3 < h < 4.0 for h in res["storey_heights_m"])
+
+
+def test_evaluate_counting_metrics_through_the_count_pipeline(small_flight, tmp_path):
+    """evaluate.py sequences=[DIR] runs count.py's pipeline per flight and scores it against truth.json."""
+    from src.eval.runner import evaluate_from_config
+
+    out = tmp_path / "eval"
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("evaluate", overrides=[f"sequences=[{small_flight}]", f"output_dir={out}",
+                                             "counting.count_fn.detections=ground_truth",
+                                             "counting.count_fn.overrides=['mapping.border_px=0.0','panorama.enabled=false']"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        doc = evaluate_from_config(cfg)
+    truth = json.loads((small_flight / "truth.json").read_text())
+    flight = doc["counting"]["per_flight"][small_flight.name]
+    assert flight["window_error"] == 0 and flight["storey_error"] == 0, flight
+    assert doc["counting"]["all"]["both_exact_rate"] == 1.0 and doc["counting"]["all"]["ratio_mae"] < 0.05
+    assert (out / "counting" / small_flight.name / "count.json").is_file()
+    assert json.loads((out / "metrics.json").read_text())["counting"]["all"]["storey_exact_rate"] == 1.0
+    assert truth["windows"] > 0

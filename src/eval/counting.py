@@ -24,7 +24,10 @@ import numpy as np
 TRUTH_KEYS: dict[str, tuple[str, ...]] = {
     "windows": ("windows", "window_count", "n_windows", "num_windows"),
     "storeys": ("storeys", "storey_count", "n_storeys", "num_storeys", "floors", "stories"),
-    "window_to_facade_ratio": ("window_to_facade_ratio", "window_facade_ratio", "window_to_wall_ratio", "wwr"),
+    # the synthetic truth's strip ratio (windows seen whole over the swept extent) is what
+    # count.py measures; the whole-facade ratio is the fallback
+    "window_to_facade_ratio": ("window_to_facade_ratio_strip", "window_to_facade_ratio", "window_facade_ratio",
+                               "window_to_wall_ratio", "wwr"),
 }
 
 
