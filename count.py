@@ -294,6 +294,16 @@ def run(cfg: DictConfig) -> dict:
     atomic_write(out_dir / "count.json", json.dumps(summary, indent=1).encode("utf-8"))
     atomic_write(out_dir / "unique_windows.csv", _unique_csv(res))
 
+    if cfg.get("detections_sheet", {}).get("enabled", False):
+        import cv2
+
+        from src.eval.report import detections_sheet
+
+        sheet = detections_sheet([frames[i] for i in idx], [dets[n] for n in used.images], list(used.images),
+                                 cols=int(cfg.detections_sheet.cols), cell=int(cfg.detections_sheet.cell))
+        ok_png, buf = cv2.imencode(".png", sheet)
+        if ok_png:
+            atomic_write(out_dir / "detections.png", buf.tobytes())
     if cfg.panorama.enabled:
         import cv2
 

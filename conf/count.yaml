@@ -38,6 +38,10 @@ detector:
 predict: {}
 score_threshold: 0.5
 
+detections_sheet:           # OUT/detections.png: every frame with its windows, coloured by source
+  enabled: true
+  cols: 5
+  cell: 384
 panorama:
   enabled: true
   px_per_m: 40.0

@@ -161,3 +161,17 @@ def test_evaluate_counting_metrics_through_the_count_pipeline(small_flight, tmp_
     assert (out / "counting" / small_flight.name / "count.json").is_file()
     assert json.loads((out / "metrics.json").read_text())["counting"]["all"]["storey_exact_rate"] == 1.0
     assert truth["windows"] > 0
+
+
+def test_detections_sheet_shows_every_frame(small_flight, tmp_path):
+    det = _gt_csv(small_flight, tmp_path / "gt.csv")
+    out = tmp_path / "out"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = count.run(_cfg(sequence=small_flight, detections=det, output_dir=out, **{"detections_sheet.cols": 4,
+                                                                                     "detections_sheet.cell": 100}))
+    sheet = cv2.imread(str(out / "detections.png"))
+    rows = -(-res["frames"] // 4)
+    assert sheet.shape[1] == 400 and sheet.shape[0] >= rows * 75
+    # windows are drawn in the "given" colour: the sheet is not just the frames
+    assert (np.abs(sheet.astype(int) - sheet.mean(axis=2, keepdims=True)).max(axis=2) > 60).any()

@@ -208,7 +208,8 @@ def draw_overlay(image_rgb: np.ndarray, gt: FacadeSample, dets: Detections, titl
     for q, src in zip(dets.quads, dets.sources):
         col = SOURCE_COLOURS.get(str(src), (255, 255, 0))
         cv2.polylines(img, [np.round(q * k).astype(np.int32)], True, col, t, cv2.LINE_AA)
-    items = ([(title, (0, 0, 0))] if title else []) + [("ground truth", GT_COLOUR), ("ignored", IGNORE_COLOUR)] + \
+    gt_items = [("ground truth", GT_COLOUR), ("ignored", IGNORE_COLOUR)] if len(gt) else []
+    items = ([(title, (0, 0, 0))] if title else []) + gt_items + \
         [(s, SOURCE_COLOURS.get(s, (255, 255, 0))) for s in sorted(set(dets.sources.tolist()))]
     font, fs, w = cv2.FONT_HERSHEY_SIMPLEX, 0.5, img.shape[1]
     lines, x = [[]], 5
@@ -224,6 +225,31 @@ def draw_overlay(image_rgb: np.ndarray, gt: FacadeSample, dets: Detections, titl
         for text, col, x in line:
             cv2.putText(bar, text, (x, 19 + 24 * row), font, fs, col, 1, cv2.LINE_AA)
     return np.concatenate([bar, img], axis=0)
+
+
+def detections_sheet(images: Sequence[np.ndarray | None], detections: Sequence[Detections], names: Sequence[str],
+                     cols: int = 5, cell: int = 384) -> np.ndarray:
+    """Contact sheet (BGR) of frames with their detections coloured by source (no ground truth):
+    how a user checks per-frame detections of a flight. Unreadable frames (None) are grey tiles."""
+    cols = max(1, min(cols, len(images)))
+    tiles = []
+    for img, det, name in zip(images, detections, names):
+        if img is None:
+            tile = np.full((cell * 3 // 4, cell, 3), 128, np.uint8)
+        else:
+            empty = FacadeSample(np.zeros((0, 0, 0), np.uint8), np.zeros((0, 4, 2)), name, "", "")
+            n_t = int(np.sum(det.sources == "template"))
+            tile = draw_overlay(img, empty, det, title=f"{name}: {len(det)} ({n_t} template)", min_side=0)
+            tile = cv2.resize(tile, (cell, max(1, round(tile.shape[0] * cell / tile.shape[1]))), interpolation=cv2.INTER_AREA)
+        tiles.append(tile)
+    row_h = [max(t.shape[0] for t in tiles[r: r + cols]) for r in range(0, len(tiles), cols)]
+    sheet = np.full((sum(row_h), cols * cell, 3), 30, np.uint8)
+    y = 0
+    for r, h in enumerate(row_h):
+        for c, tile in enumerate(tiles[r * cols: (r + 1) * cols]):
+            sheet[y: y + tile.shape[0], c * cell: c * cell + tile.shape[1]] = tile
+        y += h
+    return sheet
 
 
 def _png(img: np.ndarray) -> bytes:
