@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 export NO_ALBUMENTATIONS_UPDATE := 1
 export PYTHONHASHSEED := 0
 
-.PHONY: install demo test bench clean
+.PHONY: install demo test clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -20,9 +20,6 @@ test: install
 
 demo: install
 	$(PY) -m src.demo
-
-bench: install
-	$(PY) -m benchmarks.run_all
 
 clean:
 	rm -rf outputs multirun demo_out

@@ -178,7 +178,10 @@ def run(cfg: DictConfig) -> dict:
     cam = _fit_camera(flight, frames)
 
     if cfg.detections:
-        dets = read_detections(cfg.detections, flight)
+        try:
+            dets = read_detections(cfg.detections, flight)
+        except (FlightError, FileNotFoundError) as e:
+            raise SystemExit(f"count: {e}") from None
         skipped = [n for i, n in enumerate(flight.images) if frames[i] is None]  # unreadable: skipped, named
     else:
         dets, skipped = _detect(cfg, flight, frames)

@@ -12,7 +12,9 @@ defaults:
 task_name: evaluate
 
 ckpt: null            # a path, or a list [A, B]; named by file stem
-ckpts: {}             # named checkpoints, in order: ckpts.pretrained=A ckpts.trained=B
+ckpts:                # named checkpoints, in order: ckpts.pretrained=A ckpts.trained=B (+ckpts.other=C)
+  pretrained: null
+  trained: null
 default_ckpt: auto    # when neither ckpt nor ckpts is given: auto = the shipped model in ${paths.checkpoint_dir}
                       # (first *.safetensors|*.ckpt|*.pt|*.pth, sorted, as count.py), a path, or null
 
@@ -27,6 +29,7 @@ detector:
 predict:
   long_side: null     # null: the checkpoint's own input size
   flip_tta: false
+  score_threshold: 0.05   # decode down to here so AP sees the low-score tail (P/R use score_threshold below)
 
 iou_threshold: 0.5    # a detection matches a window at IoU >= this
 score_threshold: 0.5  # operating point for precision / recall
@@ -40,7 +43,7 @@ threads: null         # torch threads (null: leave as is)
 output_dir: ${hydra:runtime.output_dir}
 
 # Counting metrics over flights carrying truth.json, each counted by count.py's pipeline:
-# python evaluate.py sequences=[DIR1,DIR2] ['counting.count_fn.overrides=[mapping=paper]']
+# python evaluate.py sequences=[DIR1,DIR2] 'counting.count_fn.overrides=["mapping=paper"]'
 sequences: []
 counting:
   truth_name: truth.json

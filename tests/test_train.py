@@ -37,8 +37,7 @@ def _loader_exists(data_name: str) -> bool:
 @pytest.mark.parametrize("data", DATA)
 @pytest.mark.parametrize("model", MODELS)
 def test_every_data_and_model_config_composes(data: str, model: str, tmp_path: Path) -> None:
-    if not _loader_exists(data):
-        pytest.skip(f"loader of data={data} not written yet")
+    assert _loader_exists(data), f"data={data}: its _target_ module does not exist"
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("train", overrides=[f"data={data}", f"model={model}", f"output_dir={tmp_path}"])
     OmegaConf.resolve(cfg)

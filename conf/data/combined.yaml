@@ -13,6 +13,7 @@ source: combined
 parts:
   zju:
     root: zju
+    val_fraction: 0     # train on all of TRAIN (3,143) as the paper did; val comes from iiith's val split
   iiith:
     root: iiith
 # Share of draws per source for a weighted sampler, so the small UAV set is not drowned

@@ -7,7 +7,7 @@ defaults:
   - override /data: real
   - override /model: efficientnet_lite0
 task_name: combined
-init_from: ???
+require_init_from: true   # init_from=PATH is required (an error without it)
 model:
   epochs: 8
   optim:

@@ -135,8 +135,10 @@ def _metric_row(model_sum: dict, post_sum: dict | None, ap_coco: float) -> dict:
         "ap50_coco": ap_coco,
         "precision": model_sum["precision"],
         "recall": model_sum["recall"],
-        "accuracy_model": model_sum["accuracy"],
-        "accuracy_postproc": post_sum["accuracy"] if post_sum is not None else float("nan"),
+        # Table II: share of ground-truth windows the system finds at its operating point
+        # (recall at score_threshold), from the model alone and after post-processing
+        "accuracy_model": model_sum["recall"],
+        "accuracy_postproc": post_sum["recall"] if post_sum is not None else float("nan"),
     }
 
 
@@ -207,15 +209,18 @@ def metrics_document(metrics: Mapping[str, RunMetrics], config: Mapping) -> dict
     """The ``metrics.json`` object.
 
     One checkpoint: ``{"all": {...}, "per_building": {...}, "config": {...}}`` (the issue's form).
-    Several: ``{"checkpoints": {name: {"all": ..., "per_building": ...}, ...}, "config": {...}}``,
-    names in the order given (``pretrained``, ``trained`` for ``ckpts.*``).
+    Several: the same top-level ``all``/``per_building`` for the last checkpoint (``trained``), plus
+    ``{"checkpoints": {name: {"all": ..., "per_building": ...}, ...}}``, names in the order given
+    (``pretrained``, ``trained`` for ``ckpts.*``).
     NaN values are written as ``null``.
     """
     if len(metrics) == 1:
         (m,) = metrics.values()
         doc = {"all": m.all, "per_building": m.per_building, "config": dict(config)}
     else:
-        doc = {"checkpoints": {k: {"all": m.all, "per_building": m.per_building} for k, m in metrics.items()},
+        last = list(metrics.values())[-1]  # top-level keys keep the issue's form: the last ("trained") one
+        doc = {"all": last.all, "per_building": last.per_building,
+               "checkpoints": {k: {"all": m.all, "per_building": m.per_building} for k, m in metrics.items()},
                "config": dict(config)}
     return json_safe(doc)
 

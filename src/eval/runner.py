@@ -118,6 +118,11 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
         det = factory(path)
         predictors[name] = (lambda d: (lambda image: d.predict(image, **predict_kwargs)))(det)
     postproc_fn = instantiate(cfg.postproc) if cfg.get("postproc") is not None else None
+    if postproc_fn is not None:
+        # the post-processor works on the system's output at its operating point (as count.py
+        # runs it); the low-score tail below it only feeds the AP of the model alone
+        post, thr = postproc_fn, float(cfg.score_threshold)
+        postproc_fn = lambda image, d: post(image, d.select(d.scores >= thr))  # noqa: E731
     result = run_evaluation(predictors, postproc_fn, dataset, limit=cfg.get("limit"), progress=bool(cfg.progress))
     config_doc["n_images"] = len(result.samples)
     metrics = compute_metrics(result, float(cfg.iou_threshold), float(cfg.score_threshold), str(cfg.iou_type),

@@ -8,6 +8,8 @@ Two checkpoint forms:
 """
 from __future__ import annotations
 
+import dataclasses
+
 import os
 import tempfile
 from pathlib import Path
@@ -106,7 +108,8 @@ class WindowDetector:
         return int(long_side or self.codec.input_long_side)
 
     @torch.no_grad()
-    def predict_batch(self, images: Sequence[np.ndarray], long_side: int | None = None, flip_tta: bool = False, scale: float | None = None) -> list[Detections]:
+    def predict_batch(self, images: Sequence[np.ndarray], long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
+                      score_threshold: float | None = None) -> list[Detections]:
         """Windows in each image's own pixels (``source="model"``). Images may differ in size;
         grayscale and RGBA are converted to RGB."""
         if len(images) == 0:
@@ -125,12 +128,17 @@ class WindowDetector:
         if flip_tta:
             hm_f, tg_f = self.net(x.flip(-1))
             hm, tg = flip_merge(hm, tg, torch.sigmoid(hm_f.float()), tg_f.float())
-        return decode(hm, tg, lbs, self.codec)
+        # a lower score threshold than the model's operating one keeps the low-score tail that
+        # AP integrates over (evaluate.py); precision/recall are taken at their own threshold
+        codec = self.codec if score_threshold is None else dataclasses.replace(self.codec, score_threshold=float(score_threshold))
+        return decode(hm, tg, lbs, codec)
 
-    def predict(self, image: np.ndarray, long_side: int | None = None, flip_tta: bool = False, scale: float | None = None) -> Detections:
+    def predict(self, image: np.ndarray, long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
+                score_threshold: float | None = None) -> Detections:
         """Windows in one HxWx3 uint8 RGB image, in its pixels. ``long_side`` (or ``scale``, a
-        factor on the image's own size) sets the network input size; default the model's."""
-        return self.predict_batch([image], long_side, flip_tta, scale)[0]
+        factor on the image's own size) sets the network input size; default the model's.
+        ``score_threshold`` overrides the model's decoding threshold."""
+        return self.predict_batch([image], long_side, flip_tta, scale, score_threshold)[0]
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -46,6 +46,8 @@ def build(cfg: DictConfig) -> tuple[FacadeDataModule, L.LightningModule, L.Train
     dm_kwargs = OmegaConf.to_container(cfg.datamodule, resolve=True)
     datamodule = FacadeDataModule(data=cfg.data, codec=codec, **dm_kwargs)
     model = hydra.utils.instantiate(cfg.model)
+    if cfg.get("require_init_from") and not cfg.get("init_from"):
+        raise ValueError("this experiment fine-tunes a trained model: give init_from=PATH (.ckpt or .safetensors)")
     if cfg.get("init_from"):
         load_network_weights(model, cfg.init_from)
     callbacks = _instantiate_group(cfg.get("callbacks"))

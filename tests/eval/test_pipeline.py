@@ -64,8 +64,9 @@ def test_report_files(tmp_path):
     metrics = compute_metrics(res)
     tables = write_report(tmp_path, res, metrics, {"note": "test"}, load_image=lambda i: ds[i].image, n_worst=3)
     doc = json.loads((tmp_path / "metrics.json").read_text())
-    assert set(doc) == {"checkpoints", "config"}
+    assert set(doc) == {"all", "per_building", "checkpoints", "config"}
     assert list(doc["checkpoints"]) == ["pretrained", "trained"]
+    assert doc["all"] == doc["checkpoints"]["trained"]["all"]  # the top-level form: the last one
     for v in doc["checkpoints"].values():
         assert set(v["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
         assert set(v["per_building"]) == {"building_0", "building_1", "building_2"}
