@@ -185,3 +185,10 @@ def test_basic_and_optuna_sweeps_run(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr[-3000:]
     best = OmegaConf.load(tmp_path / "optuna" / "optimization_results.yaml")
     assert "best_params" in best and "best_value" in best
+
+
+def test_combined_experiment_requires_the_source_weights(tmp_path: Path) -> None:
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=["experiment=combined", f"output_dir={tmp_path}", "logger=none", "callbacks=none"])
+    with pytest.raises(ValueError, match="init_from"):
+        build(cfg)
