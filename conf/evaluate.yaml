@@ -34,7 +34,7 @@ predict:
 iou_threshold: 0.5    # a detection matches a window at IoU >= this
 score_threshold: 0.5  # operating point for precision / recall
 iou_type: quad        # quad: exact polygon IoU of the quads; box: IoU of their axis-aligned boxes
-group_by: facade_id   # rows of the tables: facade_id | source | path | none
+group_by: auto        # rows of the tables: auto (facade_id when facades repeat, else source) | facade_id | source | path | none
 coco_per_building: true   # pycocotools AP50 for every row (false: only for All)
 limit: null           # evaluate only the first N images
 n_worst: 8            # overlay images of the worst images (most misses + false positives)

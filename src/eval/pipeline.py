@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 
 PredictFn = Callable[[np.ndarray], Detections]
 PostprocFn = Callable[[np.ndarray, Detections], Detections]
-GROUP_KEYS = ("facade_id", "source", "path", "none")
+GROUP_KEYS = ("facade_id", "source", "path", "none", "auto")
 METRIC_KEYS = ("ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc")
 
 
@@ -106,9 +106,16 @@ def run_evaluation(
 
 
 def group_ids(samples: Sequence[FacadeSample], group_by: str = "facade_id") -> list[str]:
-    """Group name per sample: its ``facade_id`` (default), ``source``, ``path`` or one group ``all``."""
+    """Group name per sample: its ``facade_id`` (default), ``source``, ``path`` or one group ``all``.
+
+    ``auto``: by facade when some facade has several images (buildings, flights), else by
+    source (datasets such as cmp/spb where every image is its own facade would give one row
+    per image)."""
     if group_by not in GROUP_KEYS:
         raise ValueError(f"group_by must be one of {GROUP_KEYS}, got {group_by!r}")
+    if group_by == "auto":
+        ids = [str(s.facade_id) for s in samples]
+        return ids if len(set(ids)) < len(ids) else [str(s.source) for s in samples]
     if group_by == "none":
         return ["all"] * len(samples)
     return [str(getattr(s, group_by)) for s in samples]

@@ -128,3 +128,14 @@ def test_resolve_checkpoints(tmp_path):
         resolve_checkpoints(str(tmp_path / "nope.ckpt"), None)
     with pytest.raises(ValueError, match="not both"):
         resolve_checkpoints(str(a), {"t": str(a)})
+
+
+def test_group_by_auto_falls_back_to_source_when_every_image_is_its_own_facade():
+    from src.eval.pipeline import group_ids
+    from src.structures import FacadeSample
+
+    def s(fid, src):
+        return FacadeSample(np.zeros((1, 1, 3), np.uint8), np.zeros((0, 4, 2)), f"{fid}.png", src, fid)
+
+    assert group_ids([s("a", "cmp"), s("b", "cmp"), s("c", "spb")], "auto") == ["cmp", "cmp", "spb"]
+    assert group_ids([s("B", "iiith"), s("B", "iiith"), s("V", "iiith")], "auto") == ["B", "B", "V"]
