@@ -9,12 +9,12 @@ defaults:
 task_name: combined
 require_init_from: true   # init_from=PATH is required (an error without it)
 model:
-  epochs: 8
+  epochs: 6
   optim:
     lr: 3.0e-4
-    milestones: [6]
+    milestones: [5]
 datamodule:
   samples_per_epoch: 320
   num_workers: 1
 trainer:
-  check_val_every_n_epoch: 2
+  check_val_every_n_epoch: 3
