@@ -1,0 +1,54 @@
+"""The shipped checkpoint (checkpoints/): loads safely, matches its config, finds windows on real CMP facades."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from src.config import PROJECT_ROOT
+from src.eval.detection import evaluate_detections
+from src.models.detector import WindowDetector
+
+SHIPPED = PROJECT_ROOT / "checkpoints" / "window_detector.safetensors"
+# Fixed CMP images of the cmp *test* split (the model never trained on them), at the inference
+# size chosen on the val split (checkpoints/README.md). Measured on these 5 images: recall 0.61,
+# precision 0.95 (box IoU 0.5, score 0.5). The bounds below sit under that; issue 8's target
+# (80% of the windows) is not reached by this model yet.
+CMP_IMAGES = 5
+MIN_LONG_SIDE = 640
+MIN_RECALL = 0.5
+MIN_PRECISION = 0.8
+
+
+@pytest.fixture(scope="module")
+def detector() -> WindowDetector:
+    assert SHIPPED.is_file(), f"shipped model missing: {SHIPPED}"
+    torch.set_num_threads(1)
+    return WindowDetector.from_checkpoint(SHIPPED)
+
+
+def test_shipped_files_are_small_and_the_config_matches(detector):
+    assert SHIPPED.stat().st_size <= 10 * 2**20
+    cfg = yaml.safe_load(SHIPPED.with_suffix(".yaml").read_text())
+    assert {"backbone", "head", "codec"} <= set(cfg)
+    assert detector.config["name"] == cfg["name"]
+    assert detector.config["codec"]["input_long_side"] == cfg["codec"]["input_long_side"]
+    from safetensors.torch import load_file
+
+    state = load_file(str(SHIPPED))
+    net_keys = set(detector.net.state_dict())
+    assert set(state) == net_keys  # every tensor of the network, nothing else
+    assert all(v.dtype == torch.float16 for v in state.values() if v.is_floating_point())
+
+
+def test_shipped_model_finds_windows_on_real_cmp_test_images(detector, shared_data):
+    from src.datasets.cmp import CmpFacade
+
+    ds = CmpFacade(str(shared_data / "cmp_facade"), split="test")
+    samples = [ds[i] for i in range(CMP_IMAGES)]
+    preds = [detector.predict(s.image, long_side=MIN_LONG_SIDE) for s in samples]
+    m = evaluate_detections(preds, samples, iou_threshold=0.5, score_threshold=0.5, iou_type="box")
+    assert m["recall"] >= MIN_RECALL and m["precision"] >= MIN_PRECISION, m
