@@ -28,7 +28,6 @@ from src.mapping.plane import PITCH_SOURCES, camera_attitude
 from src.structures import Detections
 
 log = logging.getLogger("count")
-CKPT_PATTERNS = ("*.safetensors", "*.ckpt", "*.pt", "*.pth")
 
 
 def atomic_write(path: Path, data: bytes) -> None:
@@ -53,12 +52,14 @@ def _find_checkpoint(cfg: DictConfig) -> Path:
         if not p.exists():
             raise SystemExit(f"count: checkpoint {p} not found")
         return p
+    from src.models.detector import find_shipped_checkpoint
+
     d = Path(str(cfg.paths.checkpoint_dir))
-    found = next((sorted(d.glob(pat)) for pat in CKPT_PATTERNS if d.is_dir() and any(d.glob(pat))), [])
-    if not found:  # (the shipped model is NAME.safetensors + NAME.yaml; it wins over training checkpoints)
+    found = find_shipped_checkpoint(d)
+    if found is None:  # (the shipped model is NAME.safetensors + NAME.yaml; it wins over training checkpoints)
         raise SystemExit(f"count: no detector model in {d} and no detections given; pass ckpt=PATH "
                          "or detections=FILE (a CSV of per-frame boxes, see docs/counting.md)")
-    return found[0]
+    return found
 
 
 class FrameCache:

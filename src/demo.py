@@ -22,16 +22,7 @@ os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 from src.config import PROJECT_ROOT  # noqa: E402
 from src.datasets.synthetic import generator_config, generate_flights  # noqa: E402
 from src.eval.flight_counting import count_sequence  # noqa: E402
-
-CKPT_PATTERNS = ("*.safetensors", "*.ckpt")
-
-
-def shipped_checkpoint(directory: Path) -> Path | None:
-    for pattern in CKPT_PATTERNS:
-        found = sorted(directory.glob(pattern))
-        if found:
-            return found[0]
-    return None
+from src.models.detector import find_shipped_checkpoint  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -49,7 +40,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"S = {truth['storeys']}, windows per storey {truth['windows_per_storey']}")
 
     results: dict[str, dict] = {}
-    ckpt = shipped_checkpoint(PROJECT_ROOT / "checkpoints")
+    ckpt = find_shipped_checkpoint(PROJECT_ROOT / "checkpoints")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         if ckpt is None:

@@ -48,7 +48,6 @@ def resolve_checkpoints(ckpt, ckpts, default_ckpt=None) -> dict[str, str]:
     return named
 
 
-CKPT_PATTERNS = ("*.safetensors", "*.ckpt", "*.pt", "*.pth")
 
 
 def find_default_checkpoint(default_ckpt, checkpoint_dir) -> str | None:
@@ -57,9 +56,10 @@ def find_default_checkpoint(default_ckpt, checkpoint_dir) -> str | None:
         return None
     if str(default_ckpt) != "auto":
         return str(default_ckpt)
-    d = Path(str(checkpoint_dir)) if checkpoint_dir is not None else None
-    found = sorted(f for pat in CKPT_PATTERNS for f in d.glob(pat)) if d is not None and d.is_dir() else []
-    return str(found[0]) if found else None
+    from src.models.detector import find_shipped_checkpoint
+
+    found = find_shipped_checkpoint(checkpoint_dir) if checkpoint_dir is not None else None
+    return str(found) if found is not None else None
 
 
 def evaluate_from_config(cfg: DictConfig) -> dict:

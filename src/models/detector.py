@@ -69,6 +69,22 @@ def export(checkpoint: str | Path, out: str | Path) -> Path:
     return out
 
 
+SHIPPED_PATTERNS = ("*.safetensors", "*.ckpt", "*.pt", "*.pth")
+
+
+def find_shipped_checkpoint(directory: str | Path) -> Path | None:
+    """The default model of count.py, evaluate.py and the demo: the first file (sorted) of the
+    first pattern that matches, so a shipped ``NAME.safetensors`` wins over training checkpoints."""
+    d = Path(directory)
+    if not d.is_dir():
+        return None
+    for pattern in SHIPPED_PATTERNS:
+        found = sorted(d.glob(pattern))
+        if found:
+            return found[0]
+    return None
+
+
 class WindowDetector:
     """The trained network + codec, for single images or batches of original-size RGB images."""
 
