@@ -1,0 +1,105 @@
+"""Per-frame latency of the whole count.py pipeline on 960x720 frames, on this machine.
+
+    python -m benchmarks.bench_pipeline [--ckpt checkpoints/window_detector.safetensors]
+        [--frames 30] [--threads 2] [--long-side 384]
+
+Stages timed per frame: detector (letterbox resize + network + decoding), template-matching
+post-processing, and the mapping + merging + storey sweep of the whole flight (divided by the
+number of frames). Frames come from a synthetic flight generated on the spot (960x720, the
+Tello camera). Prints one JSON line with the medians and frames per second.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from src.config import PROJECT_ROOT  # noqa: E402
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ckpt", default=str(PROJECT_ROOT / "checkpoints" / "window_detector.safetensors"))
+    ap.add_argument("--frames", type=int, default=30)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--long-side", type=int, default=None, help="network input size (default: the model's)")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    from src.config import CONFIG_DIR
+    from src.datasets.flight import read_flight
+    from src.datasets.synthetic import generate_flights, generator_config
+    from src.mapping.counting import CountParams, count_flight, flatten
+    from src.models.detector import WindowDetector
+
+    det = WindowDetector.from_checkpoint(a.ckpt)
+    post = instantiate(OmegaConf.load(CONFIG_DIR / "postproc" / "default.yaml"))
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = generator_config({"facade": {"storeys": [4, 6]}, "flight": {"max_frames": a.frames}})
+        (flight_dir,) = generate_flights(gen, tmp, sequences=1, seed=0)
+        images = sorted((flight_dir / "images").glob("*.png"))
+        import cv2
+
+        frames = [cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB) for p in images]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            flight = read_flight(flight_dir)
+    det.predict(frames[0], long_side=a.long_side)  # warm-up
+    t_det, t_post, dets = [], [], []
+    for img in frames:
+        t0 = time.perf_counter()
+        d = det.predict(img, long_side=a.long_side)
+        d = d.select(d.scores >= 0.5)
+        t1 = time.perf_counter()
+        d = post(img, d)
+        t2 = time.perf_counter()
+        t_det.append(t1 - t0)
+        t_post.append(t2 - t1)
+        dets.append(d)
+    boxes, frame, scores = flatten([d.boxes for d in dets], [d.scores for d in dets])
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        att = np.column_stack([np.full(len(frames), flight.pitch_offset_deg), np.zeros(len(frames)), np.zeros(len(frames))])
+        count_flight(boxes, frame, scores, np.asarray(flight.height_m, float)[: len(frames)], att, flight.camera,
+                     7.5, CountParams())
+    t_map = (time.perf_counter() - t0) / len(frames)
+    per_frame = float(np.median(t_det) + np.median(t_post) + t_map)
+    out = {
+        "machine": f"{os.cpu_count()} cores, {_cpu_name()}", "torch_threads": a.threads,
+        "frame_size": list(frames[0].shape[1::-1]), "frames": len(frames), "model": Path(a.ckpt).name,
+        "long_side": a.long_side or det.codec.input_long_side,
+        "detector_ms": round(1e3 * float(np.median(t_det)), 1), "postproc_ms": round(1e3 * float(np.median(t_post)), 1),
+        "mapping_ms_per_frame": round(1e3 * t_map, 2), "pipeline_ms_per_frame": round(1e3 * per_frame, 1),
+        "frames_per_s": round(1.0 / per_frame, 1),
+        "windows_per_frame": round(float(np.mean([len(d) for d in dets])), 1),
+    }
+    print(json.dumps(out))
+    return out
+
+
+if __name__ == "__main__":
+    main()
