@@ -552,6 +552,7 @@ def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
                 scores[name].extend([1.0] * len(v))
     else:
         unknown: set[str] = set()
+        non_finite: list[int] = []
         for i, row in enumerate(csv.reader(lines), start=1):
             if not row or (i == 1 and row[0].strip().lower() == "image"):
                 continue
@@ -563,12 +564,15 @@ def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
             except ValueError:
                 raise FlightError(f"{path}:{i}: non-numeric box {row[1:]}; expected image,x1,y1,x2,y2[,score]") from None
             if not np.isfinite(vals[:4]).all():
+                non_finite.append(i)
                 continue
             if name not in boxes:
                 unknown.add(name)
                 continue
             boxes[name].append(vals[:4])
             scores[name].append(vals[4] if len(vals) == 5 else 1.0)
+        if non_finite:
+            _warn(flight.warnings, f"{path}: {len(non_finite)} rows with non-finite boxes ignored (lines {non_finite[:10]})")
         if unknown:
             _warn(flight.warnings, f"{path}: boxes for frames not in the flight ignored: {sorted(unknown)[:10]}")
     out = {}

@@ -21,6 +21,7 @@ import logging
 import math
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
@@ -84,10 +85,17 @@ def run_evaluation(
     runs = {name: CheckpointRun(name, postproc=[] if postproc_fn is not None else None) for name in predictors}
     samples, shapes = [], []
     t_start, last_print = time.perf_counter(), 0.0
+    skipped = []
     for i in range(n):
         s = dataset[i]
         if not isinstance(s, FacadeSample):
             raise TypeError(f"dataset item {i} is {type(s).__name__}, expected FacadeSample")
+        # loaders replace an unreadable image by the next readable one during training; here that
+        # would score one image twice: skip it (and say so) instead
+        expected = dataset.annotations(i).path if hasattr(dataset, "annotations") else s.path
+        if s.path != expected:
+            skipped.append(expected)
+            continue
         for name, fn in predictors.items():
             t0 = time.perf_counter()
             d = _check_detections(fn(s.image), f"predictor {name!r} on {s.path}")
@@ -102,6 +110,8 @@ def run_evaluation(
             last_print = now
             print(f"\revaluate: {i + 1}/{n} images ({now - t_start:.0f} s)", end="\n" if i == n - 1 else "",
                   file=sys.stderr, flush=True)
+    if skipped:
+        warnings.warn(f"evaluate: {len(skipped)} unreadable images skipped: {skipped[:5]}", stacklevel=2)
     return EvalResult(samples, runs, shapes)
 
 

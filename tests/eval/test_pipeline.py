@@ -139,3 +139,23 @@ def test_group_by_auto_falls_back_to_source_when_every_image_is_its_own_facade()
 
     assert group_ids([s("a", "cmp"), s("b", "cmp"), s("c", "spb")], "auto") == ["cmp", "cmp", "spb"]
     assert group_ids([s("B", "iiith"), s("B", "iiith"), s("V", "iiith")], "auto") == ["B", "B", "V"]
+
+
+def test_an_unreadable_image_is_skipped_not_scored_twice():
+    ds = TinyFacades(n=4)
+
+    class WithUnreadable:
+        """Like the loaders during training: item 1 cannot be read and is replaced by item 2."""
+
+        def __len__(self):
+            return len(ds)
+
+        def __getitem__(self, i):
+            return ds[2] if i == 1 else ds[i]
+
+        def annotations(self, i):
+            return ds[i]
+
+    with pytest.warns(UserWarning, match="1 unreadable"):
+        res = run_evaluation({"m": FakeDetector(0.0, 1.0, 0).predict}, None, WithUnreadable(), progress=False)
+    assert [s.path for s in res.samples] == [ds[0].path, ds[2].path, ds[3].path]
