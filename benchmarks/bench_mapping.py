@@ -25,16 +25,7 @@ from src.mapping.counting import CountParams, count_flight, flatten  # noqa: E40
 from src.mapping.merge import merge_windows  # noqa: E402
 from src.mapping.plane import map_boxes_pinhole, truncated_boxes  # noqa: E402
 from src.mapping.storeys import count_storeys  # noqa: E402
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from benchmarks.machine import cpu_model  # noqa: E402
 
 
 def make_flight(frames: int, per_frame: int, seed: int = 0):

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import tempfile
 import time
 import warnings
@@ -24,17 +23,8 @@ os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from benchmarks.machine import cpu_model  # noqa: E402
 from src.config import PROJECT_ROOT  # noqa: E402
-
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -89,7 +79,7 @@ def main(argv: list[str] | None = None) -> dict:
     t_map = (time.perf_counter() - t0) / len(frames)
     per_frame = float(np.median(t_det) + np.median(t_post) + t_map)
     out = {
-        "machine": f"{os.cpu_count()} cores, {_cpu_name()}", "torch_threads": a.threads,
+        "machine": f"{os.cpu_count()} cores, {cpu_model()}", "torch_threads": a.threads,
         "frame_size": list(frames[0].shape[1::-1]), "frames": len(frames), "model": Path(a.ckpt).name,
         "long_side": a.long_side or det.codec.input_long_side,
         "detector_ms": round(1e3 * float(np.median(t_det)), 1), "postproc_ms": round(1e3 * float(np.median(t_post)), 1),

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import statistics
 import sys
 import time
@@ -30,16 +29,7 @@ from src.postproc.nms import merge  # noqa: E402
 from src.postproc.pipeline import PostProcessor  # noqa: E402
 from src.postproc.synthetic import synthetic_facade  # noqa: E402
 from src.structures import Detections, quads_to_boxes  # noqa: E402
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from benchmarks.machine import cpu_model  # noqa: E402
 
 
 def time_ms(fn, repeats: int) -> tuple[float, float]:
