@@ -14,8 +14,8 @@ from src.models.detector import WindowDetector
 
 SHIPPED = PROJECT_ROOT / "checkpoints" / "window_detector.safetensors"
 # Fixed CMP images of the cmp *test* split (the model never trained on them), at the inference
-# size chosen on the val split (checkpoints/README.md). Measured on these 5 images: recall 0.61,
-# precision 0.95 (box IoU 0.5, score 0.5). The bounds below sit under that; issue 8's target
+# size chosen on the val split (checkpoints/README.md). Measured on these 5 images: recall 0.69,
+# precision 0.98 (box IoU 0.5, score 0.5). The bounds below sit under that; issue 8's target
 # (80% of the windows) is not reached by this model yet.
 CMP_IMAGES = 5
 MIN_LONG_SIDE = 640
