@@ -11,8 +11,6 @@ import csv
 import io
 import json
 import logging
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -21,6 +19,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 import src  # noqa: F401  (config resolvers)
+from src.atomic_io import atomic_write_bytes as atomic_write
 from src.datasets.flight import Flight, FlightError, load_frame, read_detections, read_flight
 from src.mapping.camera import CameraIntrinsics
 from src.mapping.counting import CountParams, FlightCount, count_flight, flatten
@@ -28,18 +27,6 @@ from src.mapping.plane import PITCH_SOURCES, camera_attitude
 from src.structures import Detections
 
 log = logging.getLogger("count")
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)  # a failed write leaves the old file and no temp file
-        raise
 
 
 def _progress(it, total: int, desc: str, enabled: bool):

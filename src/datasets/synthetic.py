@@ -22,8 +22,6 @@ import csv
 import dataclasses
 import io
 import json
-import os
-import tempfile
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +34,7 @@ from src.datasets.synthetic_facade import OCCLUDER_KINDS, Facade, FacadeConfig, 
 from src.datasets.synthetic_flight import CameraConfig, FlightConfig, FlightPlan, TelemetryNoise, plan_flight, telemetry_row
 from src.datasets.synthetic_render import FrameRenderer, RenderConfig, frame_annotations
 from src.datasets.tello_log import format_log_line
+from src.atomic_io import atomic_write_bytes
 from src.mapping.camera import CameraIntrinsics, image_to_facade
 
 __all__ = [
@@ -241,18 +240,6 @@ def render_flight(facade: Facade, flight_cfg: FlightConfig, rng: np.random.Gener
 # -- writing -----------------------------------------------------------------------------------
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 TELEMETRY_COLUMNS = ("image", "time_s", "height_m", "pitch_deg", "roll_deg", "yaw_deg", "tof_cm")
 
 
@@ -274,15 +261,15 @@ def write_flight(flight: Flight, out_dir: str | Path, png_compression: int = 1) 
         ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)])
         if not ok:
             raise OSError(f"{img_dir / name}: PNG encoding failed")
-        _atomic_write(img_dir / name, buf.tobytes())
+        atomic_write_bytes(img_dir / name, buf.tobytes())
     log = "".join(format_log_line(nm, st) + "\n" for nm, st in zip(flight.image_names, flight.plan.states))
-    _atomic_write(img_dir / "myfile.txt", log.encode("utf-8"))
+    atomic_write_bytes(img_dir / "myfile.txt", log.encode("utf-8"))
     s = io.StringIO()
     wr = csv.DictWriter(s, fieldnames=TELEMETRY_COLUMNS, lineterminator="\n")
     wr.writeheader()
     wr.writerows(flight.telemetry)
-    _atomic_write(out / "telemetry.csv", s.getvalue().encode("utf-8"))
-    _atomic_write(out / "sequence.yaml", yaml.safe_dump(flight.sequence, sort_keys=False).encode("utf-8"))
+    atomic_write_bytes(out / "telemetry.csv", s.getvalue().encode("utf-8"))
+    atomic_write_bytes(out / "sequence.yaml", yaml.safe_dump(flight.sequence, sort_keys=False).encode("utf-8"))
     anns = {
         "flight_id": flight.flight_id,
         "facade_id": flight.facade.facade_id,
@@ -290,8 +277,8 @@ def write_flight(flight: Flight, out_dir: str | Path, png_compression: int = 1) 
         "corner_order": ["top_left", "top_right", "bottom_right", "bottom_left"],
         "frames": [{"image": nm, "windows": a} for nm, a in zip(flight.image_names, flight.annotations)],
     }
-    _atomic_write(out / "annotations.json", json.dumps(anns, indent=1).encode("utf-8"))
-    _atomic_write(out / "truth.json", json.dumps(flight.truth, indent=1).encode("utf-8"))
+    atomic_write_bytes(out / "annotations.json", json.dumps(anns, indent=1).encode("utf-8"))
+    atomic_write_bytes(out / "truth.json", json.dumps(flight.truth, indent=1).encode("utf-8"))
     return out
 
 

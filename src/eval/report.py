@@ -11,7 +11,6 @@ import json
 import math
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
@@ -20,6 +19,7 @@ import numpy as np
 
 from src.eval.detection import pr_curve
 from src.eval.pipeline import EvalResult, RunMetrics, json_safe, metrics_document, worst_images
+from src.atomic_io import atomic_write_bytes, atomic_write_text  # noqa: F401  (re-exported)
 from src.structures import Detections, FacadeSample
 
 # BGR colours for OpenCV.
@@ -27,24 +27,6 @@ GT_COLOUR = (0, 200, 0)
 IGNORE_COLOUR = (160, 160, 160)
 SOURCE_COLOURS = {"model": (0, 0, 255), "template": (0, 165, 255), "given": (255, 0, 255)}
 RUN_COLOURS = [(200, 80, 0), (0, 0, 220), (0, 150, 0), (160, 0, 160), (0, 140, 200), (90, 90, 90)]
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_text(path: str | Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def _fmt(x, kind: str) -> str:
