@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.geometry import box_area, box_iou
+from src.geometry import box_area, box_intersection, box_iou
 
 __all__ = [
     "convex_hull_quads",
@@ -157,8 +157,5 @@ def box_overlaps(a: np.ndarray, b: np.ndarray, kind: str = "iou") -> np.ndarray:
         return box_iou(a, b)
     a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
     b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
-    lt = np.maximum(a[:, None, :2], b[None, :, :2])
-    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
-    wh = np.clip(rb - lt, 0, None)
-    inter = wh[..., 0] * wh[..., 1]
+    inter = box_intersection(a, b)
     return _overlap_from_inter(inter, box_area(a)[:, None], box_area(b)[None, :], kind)
