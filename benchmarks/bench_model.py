@@ -69,15 +69,13 @@ def bench_training(cfg: dict, batch: int, size: int, steps: int, bf16: bool) -> 
     t = encode(windows(30, size, size), size // 4, size // 4, codec)
     b = {
         "image": torch.randint(0, 256, (batch, 3, size, size), dtype=torch.uint8),
-        "heatmaps": torch.from_numpy(t["heatmaps"])[None].repeat(batch, 1, 1, 1),
-        "tag_index": torch.from_numpy(t["tag_index"])[None].repeat(batch, 1, 1),
-        "tag_mask": torch.from_numpy(t["tag_mask"])[None].repeat(batch, 1, 1),
+        **{k: torch.from_numpy(v)[None].repeat(batch, *([1] * v.ndim)) for k, v in t.items()},
     }
 
     def step() -> None:
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            hm, tg = module(b["image"])
-            loss = module.criterion(hm, tg, b)["loss"]
+            out = module(b["image"])
+            loss = module.criterion(out.heatmaps, out.tags, b, out.offsets)["loss"]
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

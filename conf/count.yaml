@@ -35,6 +35,7 @@ depth:                      # depth_m=auto
 detector:
   _target_: src.models.detector.WindowDetector.from_checkpoint
   _partial_: true
+  # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict: {}
 score_threshold: 0.5
 

@@ -26,6 +26,7 @@ data:
 detector:
   _target_: src.models.detector.WindowDetector.from_checkpoint
   _partial_: true
+  # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict:
   long_side: null     # null: the checkpoint's own input size
   flip_tta: false

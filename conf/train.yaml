@@ -21,6 +21,7 @@ ckpt_path: null
 # Fine-tune: initialise the network's weights from a checkpoint (.ckpt or shipped .safetensors)
 # with a fresh optimizer and schedule (the paper's "pre-trained" -> "after training").
 init_from: null
+init_strict: true   # false: load only the tensors whose names and shapes match (a new neck/head over a trained backbone)
 # Run folder (Hydra's); checkpoints and TensorBoard logs go below it.
 output_dir: ${hydra:runtime.output_dir}
 # Metric returned to sweepers (Optuna maximises it).

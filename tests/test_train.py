@@ -90,12 +90,18 @@ def test_resume_from_last_ckpt_continues_the_step_count(tmp_path: Path, one_thre
     assert isinstance(det.predict(img, flip_tta=True, long_side=128).scores, np.ndarray)
     with pytest.raises(ValueError, match="either long_side or scale"):
         det.predict(img, long_side=128, scale=0.5)
+    # decoding keys can be overridden at load time; the model's others stay
+    det_c = WindowDetector.from_checkpoint(last, codec={"score_threshold": 0.9, "nms_iou": None})
+    assert det_c.codec.score_threshold == 0.9 and det_c.codec.nms_iou is None
+    assert det_c.codec.input_long_side == det.codec.input_long_side
+    with pytest.raises(ValueError, match="offset head"):  # this model has no offsets
+        WindowDetector.from_checkpoint(last, codec={"decoder": "center"})
     shipped = export(last, tmp_path / "ship" / "model")
     assert shipped.with_suffix(".yaml").is_file() and shipped.stat().st_size < last.stat().st_size
     det2 = WindowDetector.from_checkpoint(shipped)
     x = torch.rand(1, 3, 64, 64)
     with torch.no_grad():
-        a, b = det.net(x)[0], det2.net(x)[0]
+        a, b = det.net(x).heatmaps, det2.net(x).heatmaps
     torch.testing.assert_close(a, b, atol=0.05, rtol=0.05)  # float16 storage
     assert len(det2.predict_batch([img, img[..., 0], np.dstack([img, img[..., :1]])])) == 3
 
@@ -111,6 +117,26 @@ def test_init_from_loads_the_network_weights_with_a_fresh_schedule(tmp_path: Pat
             torch.testing.assert_close(model2.net.state_dict()[k].float(), v.float(), atol=2e-3, rtol=2e-3)
     with pytest.raises(FileNotFoundError, match="init_from"):
         build(compose_train(tmp_path / "c", common + [f"init_from={tmp_path / 'missing.ckpt'}"]))
+
+
+def test_init_from_partial_loads_the_backbone_under_a_new_neck(tmp_path: Path, one_thread) -> None:
+    """init_strict=false: a trained backbone under an FPN neck + offset head (new layers keep
+    their fresh init); strict loading of the same checkpoint is an error naming the option."""
+    common = ["trainer.limit_train_batches=1", "trainer.limit_val_batches=1", "data.n=4", "datamodule.samples_per_epoch=4", "trainer.max_epochs=1"]
+    _, model, _ = _fit(compose_train(tmp_path / "a", common))
+    ckpt = tmp_path / "a" / "checkpoints" / "last.ckpt"
+    fpn = common + ["model.head.neck=fpn", "model.head.offsets=true", f"init_from={ckpt}"]
+    _, model2, _ = build(compose_train(tmp_path / "b", fpn + ["init_strict=false"]))
+    src_sd, new_sd = model.net.state_dict(), model2.net.state_dict()
+    for k, v in src_sd.items():
+        if k.startswith("backbone."):
+            torch.testing.assert_close(new_sd[k], v)
+    assert any(k.startswith("fpn.") for k in new_sd) and any(k.startswith("offset_head.") for k in new_sd)
+    with pytest.raises(ValueError, match="init_strict=false"):
+        build(compose_train(tmp_path / "c", fpn))
+    other = ["model.backbone.width=1.0", f"init_from={ckpt}", "init_strict=false"]  # a different backbone
+    with pytest.raises(ValueError, match="backbone does not match"):
+        build(compose_train(tmp_path / "d", common + other))
 
 
 def _fit(cfg):

@@ -12,6 +12,8 @@ head:
   channels: 256
   num_deconv: 3
   shared: false
+  neck: none                 # none (the paper) | fpn: fuse stride 4/8/16 backbone maps (model=lite0_fpn)
+  offsets: false             # true: + 8-channel corner-offset map read at center peaks
 codec:
   input_long_side: 384
   pad_multiple: 32
@@ -29,6 +31,8 @@ codec:
   center_threshold: 0.5      # heatmap fusion (Li et al.)
   score_threshold: 0.3
   nms_iou: 0.5
+  decoder: corners           # corners (the paper's tag grouping) | center | fusion (need head.offsets)
+  snap_radius: 0.25          # center decoder: snap corners to corner peaks within 0.25 x window size
 loss:
   heatmap: l1                # l1 (Li et al.) | mse | focal
   heatmap_weight: 1.0
@@ -37,6 +41,7 @@ loss:
   push: hinge                # hinge (Li et al., expected distance push_margin) | exp (Newell et al.)
   push_margin: 12.0
   push_sigma: 1.0
+  offset_weight: 0.1         # corner-offset L1 (only with head.offsets)
 optim:
   lr: 1.0e-3
   weight_decay: 0.0

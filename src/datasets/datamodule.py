@@ -21,7 +21,7 @@ from src.structures import FacadeSample
 
 
 class TrainingSet(Dataset):
-    """Augmented crops + encoded targets: image (3, S, S) uint8, heatmaps, tag_index, tag_mask."""
+    """Augmented crops + encoded targets: image (3, S, S) uint8 and the arrays of ``codec.encode``."""
 
     def __init__(self, base: Dataset, augment: TrainAugment, codec: CodecConfig) -> None:
         self.base, self.augment, self.codec = base, augment, codec
@@ -38,12 +38,7 @@ class TrainingSet(Dataset):
         img, quads, vis = self.augment(to_rgb3(sample.image), sample.quads[keep], rng)
         s = img.shape[0] // self.codec.stride
         t = encode(quads, s, s, self.codec, vis)
-        return {
-            "image": torch.from_numpy(img).permute(2, 0, 1).contiguous(),
-            "heatmaps": torch.from_numpy(t["heatmaps"]),
-            "tag_index": torch.from_numpy(t["tag_index"]),
-            "tag_mask": torch.from_numpy(t["tag_mask"]),
-        }
+        return {"image": torch.from_numpy(img).permute(2, 0, 1).contiguous(), **{k: torch.from_numpy(v) for k, v in t.items()}}
 
 
 class EvalSet(Dataset):

@@ -71,6 +71,20 @@ def average_precision(scores: np.ndarray, labels: np.ndarray, n_gt: int) -> floa
     return float(np.sum(p[rises]) / n_gt)
 
 
+def best_f1(scores: np.ndarray, labels: np.ndarray, n_gt: int) -> tuple[float, float]:
+    """The highest F1 over score thresholds and the threshold reaching it (a detection counts
+    when its score >= threshold): the operating point to choose on a validation split.
+    Among tied scores only the last of the tie is a threshold one can set. (NaN, NaN) without
+    ground truth or detections."""
+    precision, recall, thr = pr_curve(scores, labels, n_gt)
+    if n_gt == 0 or len(precision) == 0:
+        return float("nan"), float("nan")
+    settable = np.r_[thr[1:] != thr[:-1], True]
+    f1 = np.where(settable, 2 * precision * recall / np.maximum(precision + recall, 1e-12), -1.0)
+    k = int(np.argmax(f1))
+    return float(f1[k]), float(thr[k])
+
+
 def average_precision_101(scores: np.ndarray, labels: np.ndarray, n_gt: int) -> float:
     """COCO's 101-point interpolated AP (recall 0, 0.01, ..., 1), for comparison with pycocotools.
 
@@ -106,8 +120,11 @@ def summarize(match: MatchResult, iou_threshold: float = 0.5, score_threshold: f
     else:
         recall = accuracy = float("nan")
         precision = 0.0 if tp + fp > 0 else float("nan")
+    f1, f1_thr = best_f1(m.det_score, lab, n_gt)
     return {
         "ap": average_precision(m.det_score, lab, n_gt),
+        "best_f1": f1,
+        "best_f1_threshold": f1_thr,
         "precision": float(precision),
         "recall": float(recall),
         "accuracy": float(accuracy),

@@ -8,7 +8,14 @@ coordinate ``x`` sits at map coordinate ``u = x / stride - 0.5`` and back ``x = 
 
 Channels. Heatmaps: the 4 corners in ``CORNER_ORDER`` then the window center (5 channels). Tags:
 one channel per corner (4), optionally with a trailing embedding dimension ``D`` (flip TTA
-concatenates the unflipped and the flipped-back tags, D = 2).
+concatenates the unflipped and the flipped-back tags, D = 2). Offsets (optional, 8 channels):
+at a window's center cell, each corner's map coordinates minus that cell's, (x, y) per corner in
+CORNER_ORDER.
+
+Decoders (``decoder``). ``corners``: the paper's -- corner peaks grouped by their tags, kept where
+the center heatmap confirms them (Li et al.'s fusion). ``center``: each center peak gives a quad
+from its regressed offsets, each corner snapped to a corner peak of its type when one lies near
+(``snap_radius`` x the window's size); no grouping can fail. ``fusion``: both, merged by NMS.
 """
 from __future__ import annotations
 
@@ -26,7 +33,9 @@ from src.structures import HFLIP_CORNER_PERM, Detections, quads_to_boxes
 
 NUM_CORNERS = 4
 NUM_HEATMAPS = NUM_CORNERS + 1  # + window center
+NUM_OFFSETS = 2 * NUM_CORNERS
 CENTER = NUM_CORNERS
+DECODERS = ("corners", "center", "fusion")
 # Position of each corner relative to the window, (sx, sy) in {-1, +1}: TL, TR, BR, BL.
 CORNER_SIGNS = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float32)
 _BIG = 1e6
@@ -53,6 +62,8 @@ class CodecConfig:
     center_threshold: float = 0.5  # Li et al.'s heatmap fusion; <= 0 disables
     score_threshold: float = 0.3
     nms_iou: float | None = 0.5  # duplicate groups of one window; None disables
+    decoder: str = "corners"  # corners (the paper's) | center | fusion: see the module doc
+    snap_radius: float = 0.25  # center decoder: snap a corner within this fraction of the window size
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "CodecConfig":
@@ -62,6 +73,8 @@ class CodecConfig:
         if unknown:
             raise ValueError(f"codec config: unknown keys {sorted(unknown)}; expected some of {sorted(known)}")
         cfg = cls(**d)
+        if cfg.decoder not in DECODERS:
+            raise ValueError(f"codec config: decoder must be one of {DECODERS}, got {cfg.decoder!r}")
         if cfg.missing_corner not in ("drop", "complete"):
             raise ValueError(f"codec config: missing_corner must be 'drop' or 'complete', got {cfg.missing_corner!r}")
         if cfg.pad_multiple % cfg.stride:
@@ -70,6 +83,12 @@ class CodecConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def check_network(self, has_offsets: bool) -> None:
+        """The ``center`` and ``fusion`` decoders read the offset head: fail at build time, not
+        at the first image, when the network has none."""
+        if self.decoder != "corners" and not has_offsets:
+            raise ValueError(f"codec decoder {self.decoder!r} needs the offset head (model.head.offsets: true); this model has none: use decoder=corners")
 
     @property
     def positive_threshold(self) -> float:
@@ -168,7 +187,9 @@ def encode(
     default, and corners outside the map are masked regardless). The center is the mean of the
     four corners (also of corners outside the crop). Returns ``heatmaps`` (5, out_h, out_w),
     ``tag_index`` (max_objects, 4) int64 flat map indices, ``tag_mask`` (max_objects, 4) bool;
-    windows with at least one visible corner are packed first.
+    ``offset_index`` (max_objects,) flat index of each window's center cell, ``offset_target``
+    (max_objects, 8) its corners minus that cell in map cells, ``offset_mask`` (max_objects,)
+    bool (center inside the map); windows with at least one visible corner are packed first.
     """
     q = np.asarray(quads, np.float32).reshape(-1, 4, 2)
     vis = np.ones(q.shape[:2], bool) if visible is None else np.asarray(visible, bool).reshape(-1, 4).copy()
@@ -191,7 +212,14 @@ def encode(
     tag_mask = np.zeros((cfg.max_objects, NUM_CORNERS), bool)
     tag_index[:n] = np.where(vis, cell[..., 1] * out_w + cell[..., 0], 0)
     tag_mask[:n] = vis
-    return {"heatmaps": heat, "tag_index": tag_index, "tag_mask": tag_mask}
+    offset_index = np.zeros(cfg.max_objects, np.int64)
+    offset_target = np.zeros((cfg.max_objects, NUM_OFFSETS), np.float32)
+    offset_mask = np.zeros(cfg.max_objects, bool)
+    offset_index[:n] = np.where(cvis, ccell[:, 1] * out_w + ccell[:, 0], 0)
+    offset_target[:n] = (uv - ccell[:, None, :]).reshape(n, NUM_OFFSETS)
+    offset_mask[:n] = cvis
+    return {"heatmaps": heat, "tag_index": tag_index, "tag_mask": tag_mask,
+            "offset_index": offset_index, "offset_target": offset_target, "offset_mask": offset_mask}
 
 
 # ----------------------------------------------------------------------------- decode
@@ -213,6 +241,67 @@ def flip_merge(heatmaps: torch.Tensor, tags: torch.Tensor, heatmaps_f: torch.Ten
     return 0.5 * (heatmaps + hm_back), torch.cat([tags, tg_back], dim=2)
 
 
+def flip_merge_offsets(offsets: torch.Tensor, offsets_f: torch.Tensor) -> torch.Tensor:
+    """Average offsets (B, 8, H, W) with those of the flipped image, flipped back: x offsets change
+    sign and the corner slots swap (the flipped image's top-left is the original's top-right).
+    A center's flipped-back cell is its own only up to the map's mirror, exact at cell centers."""
+    b, _, h, w = offsets_f.shape
+    back = offsets_f.flip(-1).reshape(b, NUM_CORNERS, 2, h, w)[:, list(HFLIP_CORNER_PERM)]
+    back = back * torch.tensor([-1.0, 1.0], dtype=back.dtype, device=back.device).view(1, 1, 2, 1, 1)
+    return 0.5 * (offsets + back.reshape(b, NUM_OFFSETS, h, w))
+
+
+def _local_maxima(hm: torch.Tensor, kernel: int) -> torch.Tensor:
+    """(B, C, H, W) -> the same with every cell that is not a local maximum set to 0."""
+    h, w = hm.shape[-2:]
+    pooled = F.max_pool2d(hm, kernel, stride=1, padding=kernel // 2)
+    keep = hm == pooled
+    # A peak exactly between cells is a plateau of equal maxima: keep only its last cell (the
+    # one ``floor(u + 0.5)`` of the encoder), so a window does not yield duplicate peaks.
+    pad = F.pad(hm, (1, 1, 0, 1), value=-1.0)
+    for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        keep &= pad[:, :, dy : dy + h, 1 + dx : 1 + dx + w] != hm
+    return torch.where(keep, hm, torch.zeros_like(hm))
+
+
+def find_center_peaks(heatmaps: torch.Tensor, offsets: torch.Tensor, cfg: CodecConfig) -> dict[str, np.ndarray]:
+    """Top-k center peaks and the quads their offsets regress, in map coordinates.
+
+    Returns ``score`` (B, K) and ``quads`` (B, K, 4, 2) (cell + offset per corner)."""
+    b, _, h, w = heatmaps.shape
+    peaks = _local_maxima(heatmaps[:, CENTER : CENTER + 1].float(), cfg.nms_kernel).reshape(b, -1)
+    k = min(cfg.top_k, h * w)
+    score, idx = peaks.topk(k, dim=-1)  # (B, K)
+    off = offsets.float().reshape(b, NUM_OFFSETS, -1).gather(2, idx[:, None, :].expand(-1, NUM_OFFSETS, -1))  # (B, 8, K)
+    off = off.permute(0, 2, 1).reshape(b, k, NUM_CORNERS, 2)
+    cell = torch.stack([idx % w, idx // w], -1).float()  # (B, K, 2)
+    return {"score": score.cpu().numpy(), "quads": (cell[:, :, None, :] + off).cpu().numpy()}
+
+
+def snap_corners(quads: np.ndarray, corner_score: np.ndarray, corner_xy: np.ndarray, cfg: CodecConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Move each regressed corner to the nearest corner peak of its type within ``snap_radius``
+    x the window's smaller side (at least one cell): peaks localise better than a regression
+    read at a distant center. quads (N, 4, 2); corner peaks score (4, K), xy (4, K, 2).
+    Returns the snapped quads and (N, 4) bool, which corners snapped."""
+    q = quads.copy()
+    snapped = np.zeros(q.shape[:2], bool)
+    if len(q) == 0:
+        return q, snapped
+    side = np.minimum(np.linalg.norm(q[:, 1] - q[:, 0], axis=-1), np.linalg.norm(q[:, 3] - q[:, 0], axis=-1))
+    radius = np.maximum(cfg.snap_radius * side, 1.0)  # (N,)
+    for c in range(NUM_CORNERS):
+        ok = corner_score[c] > cfg.peak_threshold
+        if not ok.any():
+            continue
+        cand = corner_xy[c][ok]  # (K, 2)
+        dist = np.linalg.norm(q[:, None, c] - cand[None], axis=-1)  # (N, K)
+        j = dist.argmin(axis=1)
+        hit = dist[np.arange(len(q)), j] <= radius
+        q[hit, c] = cand[j[hit]]
+        snapped[hit, c] = True
+    return q, snapped
+
+
 def find_peaks(heatmaps: torch.Tensor, tags: torch.Tensor, cfg: CodecConfig) -> dict[str, np.ndarray]:
     """Top-k corner peaks per channel at map resolution, with sub-pixel offsets and their tags.
 
@@ -225,14 +314,7 @@ def find_peaks(heatmaps: torch.Tensor, tags: torch.Tensor, cfg: CodecConfig) -> 
         tags = tags[:, :, None]
     d = tags.shape[2]
     hm = heatmaps[:, :NUM_CORNERS].float()
-    pooled = F.max_pool2d(hm, cfg.nms_kernel, stride=1, padding=cfg.nms_kernel // 2)
-    keep = hm == pooled
-    # A peak exactly between cells is a plateau of equal maxima: keep only its last cell (the
-    # one ``floor(u + 0.5)`` of the encoder), so a window does not yield duplicate corners.
-    pad = F.pad(hm, (1, 1, 0, 1), value=-1.0)
-    for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
-        keep &= pad[:, :, dy : dy + h, 1 + dx : 1 + dx + w] != hm
-    peaks = torch.where(keep, hm, torch.zeros_like(hm))
+    peaks = _local_maxima(hm, cfg.nms_kernel)
     k = min(cfg.top_k, h * w)
     score, idx = peaks.reshape(b, NUM_CORNERS, -1).topk(k, dim=-1)  # (B, 4, K)
     iy, ix = idx // w, idx % w
@@ -358,28 +440,60 @@ def _bilinear(channel: np.ndarray, uv: np.ndarray) -> np.ndarray:
     )
 
 
+def _decode_corner_groups(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, center: np.ndarray, cfg: CodecConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's decoder for one image: grouped corner peaks, completed, confirmed by the center
+    heatmap. Returns quads (N, 4, 2) in map coordinates and scores (N,)."""
+    quads, cscore, found = group_corners(score, xy, tag, cfg)
+    nfound = found.sum(1)
+    keep = nfound == 4 if cfg.missing_corner == "drop" else nfound >= 3
+    quads, cscore, found = quads[keep], cscore[keep], found[keep]
+    quads = _complete_quads(quads, found)
+    scores = np.nanmean(cscore, axis=1) if len(cscore) else np.zeros(0, np.float32)
+    if cfg.center_threshold > 0 and len(quads):
+        keep = _bilinear(center, quads.mean(axis=1)) >= cfg.center_threshold
+        quads, scores = quads[keep], scores[keep]
+    return quads, scores
+
+
+def _decode_centers(score: np.ndarray, quads: np.ndarray, corner_score: np.ndarray, corner_xy: np.ndarray, cfg: CodecConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The center decoder for one image: center peaks above ``peak_threshold``, their regressed
+    quads snapped to corner peaks. Score: the center peak's value."""
+    ok = score > cfg.peak_threshold
+    quads, scores = quads[ok], score[ok]
+    if cfg.snap_radius > 0:
+        quads, _ = snap_corners(quads, corner_score, corner_xy, cfg)
+    return quads.astype(np.float32), scores.astype(np.float32)
+
+
 def decode(
-    heatmaps: torch.Tensor, tags: torch.Tensor, letterboxes: list[Letterbox], cfg: CodecConfig
+    heatmaps: torch.Tensor, tags: torch.Tensor, letterboxes: list[Letterbox], cfg: CodecConfig, offsets: torch.Tensor | None = None
 ) -> list[Detections]:
     """Network outputs -> windows in original image pixels, one :class:`Detections` per image.
 
-    heatmaps (B, 5, H, W) probabilities (after the sigmoid); tags (B, 4, H, W) or (B, 4, D, H, W).
+    heatmaps (B, 5, H, W) probabilities (after the sigmoid); tags (B, 4, H, W) or (B, 4, D, H, W);
+    offsets (B, 8, H, W), needed by the ``center`` and ``fusion`` decoders.
     """
     if len(letterboxes) != heatmaps.shape[0]:
         raise ValueError(f"decode: {heatmaps.shape[0]} outputs but {len(letterboxes)} letterboxes")
+    use_corners = cfg.decoder in ("corners", "fusion")
+    use_centers = cfg.decoder in ("center", "fusion")
+    if use_centers and offsets is None:
+        raise ValueError(f"codec decoder {cfg.decoder!r} needs the offset head (model.head.offsets: true); this model has none: use decoder=corners")
     peaks = find_peaks(heatmaps, tags, cfg)
+    centers = find_center_peaks(heatmaps, offsets, cfg) if use_centers else None
     center = heatmaps[:, CENTER].float().cpu().numpy()
     out = []
     for i, lb in enumerate(letterboxes):
-        quads, cscore, found = group_corners(peaks["score"][i], peaks["xy"][i], peaks["tag"][i], cfg)
-        nfound = found.sum(1)
-        keep = nfound == 4 if cfg.missing_corner == "drop" else nfound >= 3
-        quads, cscore, found = quads[keep], cscore[keep], found[keep]
-        quads = _complete_quads(quads, found)
-        scores = np.nanmean(cscore, axis=1) if len(cscore) else np.zeros(0, np.float32)
-        if cfg.center_threshold > 0 and len(quads):
-            keep = _bilinear(center[i], quads.mean(axis=1)) >= cfg.center_threshold
-            quads, scores = quads[keep], scores[keep]
+        parts_q, parts_s = [np.zeros((0, 4, 2), np.float32)], [np.zeros(0, np.float32)]
+        if use_centers:
+            q, sc = _decode_centers(centers["score"][i], centers["quads"][i], peaks["score"][i], peaks["xy"][i], cfg)
+            parts_q.append(q)
+            parts_s.append(sc)
+        if use_corners:
+            q, sc = _decode_corner_groups(peaks["score"][i], peaks["xy"][i], peaks["tag"][i], center[i], cfg)
+            parts_q.append(q.astype(np.float32))
+            parts_s.append(sc.astype(np.float32))
+        quads, scores = np.concatenate(parts_q), np.concatenate(parts_s)
         keep = scores >= cfg.score_threshold
         quads, scores = quads[keep], scores[keep]
         quads = lb.to_original((quads + 0.5) * cfg.stride)

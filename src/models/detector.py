@@ -19,8 +19,8 @@ import numpy as np
 import torch
 import yaml
 
-from src.models.codec import CodecConfig, apply_letterbox, decode, flip_merge, make_letterbox, to_rgb3
-from src.models.network import WindowNet
+from src.models.codec import CodecConfig, apply_letterbox, decode, make_letterbox, to_rgb3
+from src.models.network import WindowNet, predict_maps
 from src.structures import Detections
 
 _CONFIG_KEYS = ("name", "backbone", "head", "codec", "channels_last")
@@ -94,23 +94,28 @@ class WindowDetector:
         self.channels_last = channels_last
         if channels_last:
             self.net = self.net.to(memory_format=torch.channels_last)
+        codec.check_network(net.has_offsets)
         self.codec = codec
         self.name = name
 
     @classmethod
-    def from_config(cls, config: dict, state_dict: dict[str, torch.Tensor] | None = None, device: str = "cpu") -> "WindowDetector":
+    def from_config(cls, config: dict, state_dict: dict[str, torch.Tensor] | None = None, device: str = "cpu",
+                    codec: dict | None = None) -> "WindowDetector":
+        """``codec``: decoding keys that override the model's own (e.g. ``{"decoder": "corners"}``)."""
         net = WindowNet(config["backbone"], config["head"])
         if state_dict is not None:
             net.load_state_dict(state_dict, strict=True)
-        return cls(net, CodecConfig.from_dict(config.get("codec")), device, bool(config.get("channels_last", True)), str(config.get("name", "")))
+        codec_cfg = CodecConfig.from_dict({**(config.get("codec") or {}), **dict(codec or {})})
+        return cls(net, codec_cfg, device, bool(config.get("channels_last", True)), str(config.get("name", "")))
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str = "cpu") -> "WindowDetector":
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu", codec: dict | None = None) -> "WindowDetector":
+        """Load a ``.ckpt`` or ``.safetensors`` (+ its yaml); ``codec`` overrides decoding keys."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"checkpoint {path}: file not found")
         cfg, sd = (_read_safetensors if path.suffix == ".safetensors" else _read_ckpt)(path)
-        return cls.from_config(cfg, sd, device)
+        return cls.from_config(cfg, sd, device, codec)
 
     @property
     def config(self) -> dict:
@@ -139,15 +144,11 @@ class WindowDetector:
         x = torch.from_numpy(batch).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
-        hm, tg = self.net(x)
-        hm, tg = torch.sigmoid(hm.float()), tg.float()
-        if flip_tta:
-            hm_f, tg_f = self.net(x.flip(-1))
-            hm, tg = flip_merge(hm, tg, torch.sigmoid(hm_f.float()), tg_f.float())
+        hm, tg, off = predict_maps(self.net, x, flip_tta)
         # a lower score threshold than the model's operating one keeps the low-score tail that
         # AP integrates over (evaluate.py); precision/recall are taken at their own threshold
         codec = self.codec if score_threshold is None else dataclasses.replace(self.codec, score_threshold=float(score_threshold))
-        return decode(hm, tg, lbs, codec)
+        return decode(hm, tg, lbs, codec, off)
 
     def predict(self, image: np.ndarray, long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
                 score_threshold: float | None = None) -> Detections:

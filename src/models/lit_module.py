@@ -13,9 +13,9 @@ import lightning as L
 import numpy as np
 import torch
 
-from src.models.codec import CodecConfig, decode, flip_merge
+from src.models.codec import CodecConfig, decode
 from src.models.losses import WindowLoss
-from src.models.network import WindowNet
+from src.models.network import NetOutput, WindowNet, predict_maps
 from src.structures import Detections, FacadeSample
 
 from src.eval.detection import evaluate_detections
@@ -40,6 +40,7 @@ class WindowDetectorModule(L.LightningModule):
         self.save_hyperparameters()
         self.codec = CodecConfig.from_dict(codec)
         self.net = WindowNet(backbone, head)
+        self.codec.check_network(self.net.has_offsets)
         loss = dict(loss or {})
         loss.setdefault("pos_threshold", self.codec.positive_threshold)
         self.criterion = WindowLoss(**loss)
@@ -56,28 +57,23 @@ class WindowDetectorModule(L.LightningModule):
         x = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
         return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x
 
-    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, images: torch.Tensor) -> NetOutput:
         return self.net(self._prepare(images))
 
     @torch.no_grad()
-    def predict_maps(self, images: torch.Tensor, flip_tta: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """Heatmap probabilities and tags (float32), merged with the flipped pass if ``flip_tta``."""
-        x = self._prepare(images)
-        hm, tg = self.net(x)
-        hm, tg = torch.sigmoid(hm.float()), tg.float()
-        if flip_tta:
-            hm_f, tg_f = self.net(x.flip(-1))
-            hm, tg = flip_merge(hm, tg, torch.sigmoid(hm_f.float()), tg_f.float())
-        return hm, tg
+    def predict_maps(self, images: torch.Tensor, flip_tta: bool = False) -> NetOutput:
+        """Heatmap probabilities, tags and offsets (float32), merged with the flipped pass if ``flip_tta``."""
+        return predict_maps(self.net, self._prepare(images), flip_tta)
 
     # ------------------------------------------------------------------ training
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        hm, tg = self(batch["image"])
-        losses = self.criterion(hm, tg, batch)
+        out = self(batch["image"])
+        losses = self.criterion(out.heatmaps, out.tags, batch, out.offsets)
         bs = batch["image"].shape[0]
         self.log("train/loss", losses["loss"], prog_bar=True, batch_size=bs)
-        for k in ("heatmap", "pull", "push"):
-            self.log(f"train/{k}", losses[k], batch_size=bs)
+        for k in ("heatmap", "pull", "push", "offset"):
+            if k in losses:
+                self.log(f"train/{k}", losses[k], batch_size=bs)
         return losses["loss"]
 
     def configure_optimizers(self) -> dict[str, Any]:
@@ -91,8 +87,8 @@ class WindowDetectorModule(L.LightningModule):
         self._val_preds, self._val_gts, self._val_images = [], [], []
 
     def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        hm, tg = self.predict_maps(batch["image"], self.hparams.val_flip_tta)
-        dets = decode(hm, tg, batch["letterbox"], self.codec)
+        hm, tg, off = self.predict_maps(batch["image"], self.hparams.val_flip_tta)
+        dets = decode(hm, tg, batch["letterbox"], self.codec, off)
         self._val_preds += dets
         self._val_gts += batch["annotation"]
         if len(self._val_images) < self.hparams.log_images:

@@ -64,8 +64,19 @@ def ae_loss(
     return pull, push_loss
 
 
+def offset_loss(offsets: torch.Tensor, index: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """L1 loss of the corner offsets (B, 8, H, W) read at each window's center cell ``index``
+    (B, M) against ``target`` (B, M, 8), summed over the 8 coordinates and averaged over the
+    windows in ``mask`` (B, M) (CenterNet's size loss, per corner)."""
+    b, c, h, w = offsets.shape
+    pred = offsets.float().reshape(b, c, h * w).gather(2, index[:, None, :].expand(-1, c, -1)).permute(0, 2, 1)  # (B, M, 8)
+    m = mask.float()
+    return ((pred - target.float()).abs().sum(-1) * m).sum() / m.sum().clamp_min(1)
+
+
 class WindowLoss(nn.Module):
-    """Weighted sum of the heatmap loss and the tag pull/push losses (the ``model.loss`` config)."""
+    """Weighted sum of the heatmap loss, the tag pull/push losses and, with an offset head, the
+    corner-offset loss (the ``model.loss`` config)."""
 
     def __init__(
         self,
@@ -79,6 +90,7 @@ class WindowLoss(nn.Module):
         focal_alpha: float = 2.0,
         focal_beta: float = 4.0,
         pos_threshold: float = 0.93,
+        offset_weight: float = 0.1,
     ) -> None:
         super().__init__()
         if heatmap not in HEATMAP_LOSSES:
@@ -89,8 +101,9 @@ class WindowLoss(nn.Module):
         self.w_heat, self.w_pull, self.w_push = heatmap_weight, pull_weight, push_weight
         self.margin, self.sigma = push_margin, push_sigma
         self.alpha, self.beta, self.pos_threshold = focal_alpha, focal_beta, pos_threshold
+        self.w_offset = offset_weight
 
-    def forward(self, heat_logits: torch.Tensor, tags: torch.Tensor, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def forward(self, heat_logits: torch.Tensor, tags: torch.Tensor, batch: dict[str, torch.Tensor], offsets: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         # Windows are packed first in the targets: drop the all-empty tail before the M x M push.
         mask = batch["tag_mask"]
         m = int(mask.any(-1).sum(-1).max().item()) if mask.numel() else 0
@@ -98,4 +111,9 @@ class WindowLoss(nn.Module):
         heat = heatmap_loss(heat_logits, batch["heatmaps"], self.kind, self.pos_threshold, self.alpha, self.beta)
         pull, push = ae_loss(tags, index, mask, self.push, self.margin, self.sigma)
         total = self.w_heat * heat + self.w_pull * pull + self.w_push * push
-        return {"loss": total, "heatmap": heat, "pull": pull, "push": push}
+        out = {"heatmap": heat, "pull": pull, "push": push}
+        if offsets is not None:
+            om = batch["offset_mask"][:, : max(m, 1)]
+            out["offset"] = offset_loss(offsets, batch["offset_index"][:, : max(m, 1)], batch["offset_target"][:, : max(m, 1)], om)
+            total = total + self.w_offset * out["offset"]
+        return {"loss": total, **out}

@@ -20,10 +20,14 @@ def _instantiate_group(node: DictConfig | None) -> list[Any]:
     return [hydra.utils.instantiate(c) for c in node.values() if isinstance(c, DictConfig) and "_target_" in c]
 
 
-def load_network_weights(model: L.LightningModule, path: str) -> None:
+def load_network_weights(model: L.LightningModule, path: str, strict: bool = True) -> None:
     """Initialise ``model.net`` from a checkpoint (.ckpt or .safetensors): fine-tuning from a
     pre-trained model, as the paper trains on zju first and then on zju + UAV images. Unlike
-    ``ckpt_path`` (exact resume) the optimizer, schedule and counters start afresh."""
+    ``ckpt_path`` (exact resume) the optimizer, schedule and counters start afresh.
+
+    ``strict=False`` (``init_strict=false``) loads every tensor whose name and shape match and
+    leaves the rest as built, e.g. a trained backbone under a new neck; the backbone must load
+    completely, or it is an error."""
     from pathlib import Path
 
     from src.models.detector import _read_ckpt, _read_safetensors
@@ -32,9 +36,19 @@ def load_network_weights(model: L.LightningModule, path: str) -> None:
     if not p.is_file():
         raise FileNotFoundError(f"init_from: {p} does not exist")
     _, state = (_read_safetensors if p.suffix == ".safetensors" else _read_ckpt)(p)
+    if not strict:
+        own = model.net.state_dict()
+        matching = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+        left = sorted(k for k in own if k not in matching and k.startswith("backbone."))
+        if left:
+            raise ValueError(f"init_from {p}: the backbone does not match (e.g. {left[:5]}); init_strict=false only skips non-backbone layers")
+        model.net.load_state_dict(matching, strict=False)
+        log.info("initialised %d of %d network tensors from %s (%d skipped there, %d new here)",
+                 len(matching), len(own), p, len(state) - len(matching), len(own) - len(matching))
+        return
     missing, unexpected = model.net.load_state_dict(state, strict=False)
     if missing or unexpected:
-        raise ValueError(f"init_from {p}: network mismatch (missing {missing[:5]}, unexpected {unexpected[:5]})")
+        raise ValueError(f"init_from {p}: network mismatch (missing {missing[:5]}, unexpected {unexpected[:5]}); init_strict=false loads what matches")
     log.info("initialised the network from %s", p)
 
 
@@ -49,7 +63,7 @@ def build(cfg: DictConfig) -> tuple[FacadeDataModule, L.LightningModule, L.Train
     if cfg.get("require_init_from") and not cfg.get("init_from"):
         raise ValueError("this experiment fine-tunes a trained model: give init_from=PATH (.ckpt or .safetensors)")
     if cfg.get("init_from"):
-        load_network_weights(model, cfg.init_from)
+        load_network_weights(model, cfg.init_from, bool(cfg.get("init_strict", True)))
     callbacks = _instantiate_group(cfg.get("callbacks"))
     loggers = _instantiate_group(cfg.get("logger"))
     trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)

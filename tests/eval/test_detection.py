@@ -5,6 +5,7 @@ import pytest
 
 from src.eval.coco import coco_ap
 from src.eval.detection import (
+    best_f1,
     average_precision,
     average_precision_101,
     evaluate_detections,
@@ -261,3 +262,15 @@ def test_batched_quad_matching_equals_plain_loops(seed):
     ref = np.concatenate([reference_labels(p, g, 0.5) for p, g in zip(preds, gts)]).astype(np.int8)
     np.testing.assert_array_equal(m.det_label[0], ref)
     assert (ref == -1).any() and (ref == 1).any() and (ref == 0).any()
+
+
+def test_best_f1_picks_the_threshold_by_hand() -> None:
+    # scores 0.9 TP, 0.8 TP, 0.7 FP, 0.6 TP, 0.5 FP, 4 gt windows
+    # thresholds: 0.9 -> P 1, R .25, F1 .4; 0.8 -> 1, .5, .667; 0.7 -> .667, .5, .571;
+    #             0.6 -> .75, .75, .75; 0.5 -> .6, .75, .667
+    f1, thr = best_f1(np.array([0.9, 0.8, 0.7, 0.6, 0.5]), np.array([1, 1, 0, 1, 0]), 4)
+    assert thr == 0.6 and f1 == pytest.approx(0.75)
+    # a tie: the two 0.8s can only be taken together (threshold 0.8 -> 1 TP + 1 FP)
+    f1, thr = best_f1(np.array([0.9, 0.8, 0.8]), np.array([0, 1, 0]), 1)
+    assert thr == 0.8 and f1 == pytest.approx(2 * (1 / 3) * 1 / (1 / 3 + 1))
+    assert all(math.isnan(v) for v in best_f1(np.zeros(0), np.zeros(0, int), 3))

@@ -1,6 +1,8 @@
 """Codec: ideal targets decode back to the windows they encode, exactly and in original pixels."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -12,6 +14,7 @@ from src.models.codec import (
     encode,
     find_peaks,
     flip_merge,
+    flip_merge_offsets,
     make_letterbox,
 )
 from src.structures import HFLIP_CORNER_PERM, boxes_to_quads
@@ -198,3 +201,70 @@ def test_bad_config_is_rejected() -> None:
         CodecConfig.from_dict({"missing_corner": "guess"})
     with pytest.raises(ValueError, match="unknown keys"):
         CodecConfig.from_dict({"sigmaa": 2})
+
+
+# ----------------------------------------------------------------------------- center decoder
+
+
+def ideal_offsets(quads_orig: np.ndarray, lb: Letterbox, cfg: CodecConfig) -> torch.Tensor:
+    """A perfect offset map: each window's corner offsets written at its center cell."""
+    oh, ow = lb.pad_h // cfg.stride, lb.pad_w // cfg.stride
+    t = encode(lb.to_input(quads_orig), oh, ow, cfg)
+    off = np.zeros((8, oh * ow), np.float32)
+    m = t["offset_mask"]
+    off[:, t["offset_index"][m]] = t["offset_target"][m].T
+    return torch.from_numpy(off.reshape(1, 8, oh, ow))
+
+
+@pytest.mark.parametrize("decoder", ["center", "fusion"])
+@pytest.mark.parametrize("n", [1, 7, 40])
+def test_center_decoder_recovers_the_windows(decoder: str, n: int) -> None:
+    h, w = 700, 1000
+    cfg = CodecConfig(input_long_side=768, decoder=decoder)
+    quads = grid_windows(n, h, w, seed=10 + n)
+    lb = make_letterbox(h, w, cfg.input_long_side)
+    hm, tg = ideal_maps(quads, lb, cfg)
+    det = decode(hm, tg, [lb], cfg, ideal_offsets(quads, lb, cfg))[0]
+    assert len(det) == n  # fusion: the two decoders' copies of a window merge in the NMS
+    assert match_error(det.quads, quads).max() < 1.0
+
+
+def test_center_decoder_needs_no_tags_and_snaps_to_corner_peaks() -> None:
+    """With useless tags (all equal, so corner grouping is ambiguous) the center decoder still
+    finds every window; regressed corners off by 2 px snap back onto the corner peaks."""
+    h, w = 400, 400
+    cfg = CodecConfig(input_long_side=384, decoder="center")
+    quads = grid_windows(9, h, w, seed=4)
+    lb = make_letterbox(h, w, 384)
+    hm, _ = ideal_maps(quads, lb, cfg)
+    off = ideal_offsets(quads, lb, cfg)
+    noisy = off + 0.5 * torch.sign(torch.randn_like(off)) * (off != 0)  # half a cell (2 px) off
+    det = decode(hm, torch.zeros(1, 4, *hm.shape[-2:]), [lb], cfg, noisy)[0]
+    assert len(det) == 9 and match_error(det.quads, quads).max() < 1.0
+    raw = decode(hm, torch.zeros(1, 4, *hm.shape[-2:]), [lb], dataclasses.replace(cfg, snap_radius=0.0), noisy)[0]
+    assert match_error(raw.quads, quads).max() > 1.5  # without snapping the error stays
+
+
+def test_center_decoder_without_offsets_is_an_error() -> None:
+    lb = make_letterbox(384, 384, 384)
+    with pytest.raises(ValueError, match="offset head"):
+        decode(torch.zeros(1, 5, 96, 96), torch.zeros(1, 4, 96, 96), [lb], CodecConfig(decoder="center"))
+    with pytest.raises(ValueError, match="decoder"):
+        CodecConfig.from_dict({"decoder": "magic"})
+
+
+def test_encode_offsets_point_from_the_center_cell_to_the_corners() -> None:
+    cfg = CodecConfig()
+    quads = boxes_to_quads(np.array([[10, 10, 50, 60], [-80, -80, -40, -40]], np.float32))
+    t = encode(quads, 96, 96, cfg)
+    assert t["offset_mask"].tolist()[:2] == [True, False]  # the second window is off the map
+    iy, ix = divmod(int(t["offset_index"][0]), 96)
+    corners = quads[0] / cfg.stride - 0.5
+    np.testing.assert_allclose(t["offset_target"][0].reshape(4, 2) + [ix, iy], corners, atol=1e-5)
+
+
+def test_flip_merge_offsets_of_an_equivariant_net_is_identity() -> None:
+    off = torch.randn(1, 8, 6, 10)
+    b = off.reshape(1, 4, 2, 6, 10)[:, list(HFLIP_CORNER_PERM)] * torch.tensor([-1.0, 1.0]).view(1, 1, 2, 1, 1)
+    off_f = b.reshape(1, 8, 6, 10).flip(-1)  # what the net gives on the flipped image
+    torch.testing.assert_close(flip_merge_offsets(off, off_f), off)

@@ -6,7 +6,7 @@ import itertools
 import pytest
 import torch
 
-from src.models.losses import ae_loss, heatmap_loss
+from src.models.losses import ae_loss, heatmap_loss, offset_loss
 
 
 def reference_ae(tags, index, mask, push, margin=12.0, sigma=1.0):
@@ -64,3 +64,15 @@ def test_heatmap_losses_prefer_the_target() -> None:
         assert heatmap_loss(good, target, kind) < heatmap_loss(bad, target, kind)
     with pytest.raises(ValueError):
         heatmap_loss(good, target, "l2")
+
+
+def test_offset_loss_is_l1_at_the_center_cells_only() -> None:
+    off = torch.zeros(1, 8, 4, 4)
+    off[0, :, 1, 2] = torch.arange(8.0)  # window 0's center cell: flat index 1 * 4 + 2 = 6
+    off[0, :, 3, 3] = 100.0  # a cell no window uses: must not count
+    index = torch.tensor([[6, 0]])
+    target = torch.stack([torch.arange(8.0), torch.ones(8)])[None]
+    assert offset_loss(off, index, target, torch.tensor([[True, False]])) == 0
+    # window 1 (center cell 0, prediction 0, target 1): 8 coordinates x 1 each, averaged over 2 windows
+    assert offset_loss(off, index, target, torch.tensor([[True, True]])) == pytest.approx(4.0)
+    assert offset_loss(off, index, target, torch.tensor([[False, False]])) == 0

@@ -1,6 +1,7 @@
 """Network shapes, the paper model's size, and backbone weight loading."""
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from torchvision.models import shufflenet_v2_x0_5
@@ -17,7 +18,8 @@ def test_paper_network_matches_li_et_al() -> None:
     assert 0.90 < heads / total < 0.92  # "91% of them in the heads"
     deconvs = [m for m in net.heatmap_head.modules() if isinstance(m, torch.nn.ConvTranspose2d)]
     assert len(deconvs) == 3 and all(m.kernel_size == (4, 4) and m.stride == (2, 2) and m.out_channels == 256 for m in deconvs)
-    hm, tg = net(torch.rand(1, 3, 384, 256))
+    hm, tg, off = net(torch.rand(1, 3, 384, 256))
+    assert off is None
     assert hm.shape == (1, 5, 96, 64) and tg.shape == (1, 4, 96, 64)
 
 
@@ -31,7 +33,7 @@ def test_paper_network_matches_li_et_al() -> None:
 )
 def test_light_variants_keep_stride_4(width: float, head: dict) -> None:
     net = WindowNet({"name": "shufflenet_v2", "width": width}, head).eval()
-    hm, tg = net(torch.rand(2, 3, 128, 192))
+    hm, tg, _ = net(torch.rand(2, 3, 128, 192))
     assert hm.shape == (2, 5, 32, 48) and tg.shape == (2, 4, 32, 48)
     assert count_parameters(net) < 13.8e6 / 2
 
@@ -81,3 +83,32 @@ def test_efficientnet_lite0_recognises_a_facade_as_a_building(shared_data) -> No
     with torch.no_grad():
         top = fc(bb((x - mean) / std).mean((2, 3)))[0].topk(3).indices
     assert {cats[i] for i in top} & {"palace", "library", "prison", "castle", "monastery", "church"}
+
+
+@pytest.mark.parametrize("backbone", [{"name": "shufflenet_v2", "width": 0.5}, {"name": "efficientnet_lite0", "weights": None}])
+def test_fpn_neck_and_offset_head_keep_stride_4(backbone: dict) -> None:
+    net = WindowNet(backbone, {"channels": 32, "neck": "fpn", "offsets": True}).eval()
+    feats = net.backbone.features(torch.rand(1, 3, 128, 192))
+    assert [f.shape[-1] for f in feats] == [48, 24, 12, 6]  # strides 4, 8, 16, 32
+    assert tuple(f.shape[1] for f in feats) == tuple(net.backbone.feature_channels)
+    hm, tg, off = net(torch.rand(2, 3, 128, 192))
+    assert hm.shape == (2, 5, 32, 48) and tg.shape == (2, 4, 32, 48) and off.shape == (2, 8, 32, 48)
+    with pytest.raises(ValueError, match="neck"):
+        WindowNet(backbone, {"channels": 32, "neck": "bifpn"})
+
+
+def test_offset_head_trains_with_every_neck() -> None:
+    """The offset loss reaches the offset head (gradients flow), with and without the FPN."""
+    from src.models.codec import CodecConfig, encode
+    from src.models.losses import WindowLoss
+    from src.structures import boxes_to_quads
+
+    t = encode(boxes_to_quads(np.array([[20, 20, 60, 70], [80, 30, 120, 90]], np.float32)), 32, 32, CodecConfig())
+    batch = {k: torch.from_numpy(v)[None] for k, v in t.items()}
+    for head in ({"channels": 16, "neck": "fpn", "offsets": True}, {"channels": 16, "num_deconv": 1, "shared": True, "offsets": True}):
+        net = WindowNet({"name": "shufflenet_v2", "width": 0.5}, head)
+        out = net(torch.rand(1, 3, 128, 128))
+        losses = WindowLoss(heatmap="focal")(out.heatmaps, out.tags, batch, out.offsets)
+        assert losses["offset"] > 0
+        losses["loss"].backward()
+        assert net.offset_head[-1].weight.grad.abs().sum() > 0 if isinstance(net.offset_head, torch.nn.Sequential) else net.offset_head.weight.grad.abs().sum() > 0
