@@ -1,4 +1,4 @@
-name: efficientnet_lite0
+name: lite0_fpn
 backbone:
   name: efficientnet_lite0
   width: 0.5
@@ -7,6 +7,8 @@ head:
   channels: 64
   num_deconv: 1
   shared: true
+  neck: fpn
+  offsets: true
 codec:
   input_long_side: 384
   pad_multiple: 32
@@ -24,4 +26,6 @@ codec:
   center_threshold: 0.5
   score_threshold: 0.3
   nms_iou: 0.5
+  decoder: center
+  snap_radius: 0.25
 channels_last: true

@@ -37,7 +37,7 @@ detector:
   _partial_: true
   # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict: {}
-score_threshold: 0.5
+score_threshold: 0.4          # operating point: the shipped model's best-F1 threshold on the val splits
 
 detections_sheet:           # OUT/detections.png: every frame with its windows, coloured by source
   enabled: true

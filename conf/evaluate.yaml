@@ -33,7 +33,7 @@ predict:
   score_threshold: 0.05   # decode down to here so AP sees the low-score tail (P/R use score_threshold below)
 
 iou_threshold: 0.5    # a detection matches a window at IoU >= this
-score_threshold: 0.5  # operating point for precision / recall
+score_threshold: 0.4  # operating point for precision / recall: the shipped model's best-F1 threshold on the cmp + spb val splits (0.44 / 0.39)
 iou_type: quad        # quad: exact polygon IoU of the quads; box: IoU of their axis-aligned boxes
 group_by: auto        # rows of the tables: auto (facade_id when facades repeat, else source) | facade_id | source | path | none
 coco_per_building: true   # pycocotools AP50 for every row (false: only for All)

@@ -14,12 +14,13 @@ from src.models.detector import WindowDetector
 
 SHIPPED = PROJECT_ROOT / "checkpoints" / "window_detector.safetensors"
 # Fixed CMP images of the cmp *test* split (the model never trained on them), at the inference
-# size chosen on the val split (checkpoints/README.md). Measured on these 5 images: recall 0.69,
-# precision 0.98 (box IoU 0.5, score 0.5). The bounds below sit under that; issue 8's target
-# (80% of the windows) is not reached by this model yet.
+# size and operating threshold chosen on the val split (checkpoints/README.md). Issue 8: it must
+# find at least 80% of the windows. Measured on these 5 images (132 windows): recall 0.93,
+# precision 0.94 (box IoU 0.5, score 0.4).
 CMP_IMAGES = 5
 MIN_LONG_SIDE = 640
-MIN_RECALL = 0.5
+OPERATING_THRESHOLD = 0.4
+MIN_RECALL = 0.8
 MIN_PRECISION = 0.8
 
 
@@ -50,5 +51,5 @@ def test_shipped_model_finds_windows_on_real_cmp_test_images(detector, shared_da
     ds = CmpFacade(str(shared_data / "cmp_facade"), split="test")
     samples = [ds[i] for i in range(CMP_IMAGES)]
     preds = [detector.predict(s.image, long_side=MIN_LONG_SIDE) for s in samples]
-    m = evaluate_detections(preds, samples, iou_threshold=0.5, score_threshold=0.5, iou_type="box")
+    m = evaluate_detections(preds, samples, iou_threshold=0.5, score_threshold=OPERATING_THRESHOLD, iou_type="box")
     assert m["recall"] >= MIN_RECALL and m["precision"] >= MIN_PRECISION, m
