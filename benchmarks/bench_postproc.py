@@ -46,9 +46,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--cmp", type=int, default=0, help="also run the recovery protocol on this many CMP images")
+    ap.add_argument("--min-contrast", type=float, nargs="*", default=None, help="CMP protocol only: these postproc.min_contrast values instead of the default")
+    ap.add_argument("--cmp-only", action="store_true", help="skip the timing cases")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     print(f"machine: nproc={os.cpu_count()}, cpu={cpu_model()!r}, cv2 {cv2.__version__}, threads=1")
+    if args.cmp_only:
+        for mc in args.min_contrast if args.min_contrast is not None else [None]:
+            cmp_recovery(args.cmp, {} if mc is None else {"min_contrast": mc})
+        return
     print(f"{'case':44s} {'median ms':>10s} {'min ms':>8s} {'found':>7s}")
     for win_w, win_h in [(70, 100), (120, 170)]:
         img, quads, storey = synthetic_facade(960, 720, storeys=4, per_storey=5, win_w=win_w, win_h=win_h, seed=0)
@@ -83,7 +89,8 @@ def main() -> None:
     med, best = time_ms(lambda: merge(model, cand, 0.3, 0.5), args.repeats)
     print(f"{'merge 60 model + 600 template windows':44s} {med:10.2f} {best:8.2f}")
     if args.cmp:
-        cmp_recovery(args.cmp)
+        for mc in args.min_contrast if args.min_contrast is not None else [None]:
+            cmp_recovery(args.cmp, {} if mc is None else {"min_contrast": mc})
 
 
 def _storeys(boxes: np.ndarray) -> np.ndarray:
@@ -95,7 +102,7 @@ def _storeys(boxes: np.ndarray) -> np.ndarray:
     return labels
 
 
-def cmp_recovery(n_images: int) -> None:
+def cmp_recovery(n_images: int, overrides: dict | None = None) -> None:
     from src.config import default_data_dir
     from src.datasets.cmp_xml import read_cmp_xml
 
@@ -104,7 +111,7 @@ def cmp_recovery(n_images: int) -> None:
     if not xmls:
         print(f"no CMP data at {base}")
         return
-    pp = PostProcessor()
+    pp = PostProcessor(**(overrides or {}))
     deleted = recovered = made = correct = 0
     elapsed = 0.0
     for xml in xmls:
@@ -128,7 +135,7 @@ def cmp_recovery(n_images: int) -> None:
         if len(new):
             recovered += int((box_iou(gt[~keep], new.boxes).max(axis=1) >= 0.5).sum())
             correct += int((box_iou(new.boxes, gt).max(axis=1) >= 0.5).sum())
-    print(f"CMP {len(xmls)} images: recall {recovered}/{deleted} = {recovered / max(deleted, 1):.3f}, "
+    print(f"CMP {len(xmls)} images {overrides or 'defaults'}: recall {recovered}/{deleted} = {recovered / max(deleted, 1):.3f}, "
           f"precision {correct}/{made} = {correct / max(made, 1):.3f}, {1000 * elapsed / len(xmls):.0f} ms/image")
 
 

@@ -28,7 +28,8 @@ detector:
   _partial_: true
   # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict:
-  long_side: null     # null: the checkpoint's own input size
+  long_side: null     # a fixed input long side (wins over window_px); null: window_px, else the checkpoint's size
+  window_px: 40       # adapt the input size per image so its windows are ~40 px wide (chosen on the val splits); null: off
   flip_tta: false
   score_threshold: 0.05   # decode down to here so AP sees the low-score tail (P/R use score_threshold below)
 

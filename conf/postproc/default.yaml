@@ -15,4 +15,5 @@ match_side: 32                  # >0: large templates matched downscaled to this
 refine_side: 64                 # ... re-located where the template's shorter side is this (px); 0 = at full resolution
 max_candidates_per_template: 200  # strongest peaks kept per template and scale
 templates_per_storey: 0         # >0: only the N best-scoring windows of a storey are templates (speed; costs recall)
+min_contrast: 0.5               # drop matches whose gray std is < this x their source window's (faint wall patterns); 0 = off
 known_iou: 0.5                  # peaks on an input window (IoU above this) dropped early: duplicates; null keeps them

@@ -70,6 +70,9 @@ def export(checkpoint: str | Path, out: str | Path) -> Path:
 
 
 SHIPPED_PATTERNS = ("*.safetensors", "*.ckpt", "*.pt", "*.pth")
+ADAPTIVE_MIN_WINDOWS = 3  # window_px: fewer confident windows than this in the first pass -> keep the model's size
+ADAPTIVE_LONG_SIDE = (256, 1536)  # window_px: bounds of the adapted input long side
+ADAPTIVE_PASSES = 2  # window_px: measuring passes at most
 
 
 def find_shipped_checkpoint(directory: str | Path) -> Path | None:
@@ -130,12 +133,15 @@ class WindowDetector:
 
     @torch.no_grad()
     def predict_batch(self, images: Sequence[np.ndarray], long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
-                      score_threshold: float | None = None) -> list[Detections]:
+                      score_threshold: float | None = None, window_px: float | None = None) -> list[Detections]:
         """Windows in each image's own pixels (``source="model"``). Images may differ in size;
-        grayscale and RGBA are converted to RGB."""
+        grayscale and RGBA are converted to RGB. ``window_px``: adapt the scale to each image (see
+        :meth:`predict`)."""
         if len(images) == 0:
             return []
         imgs = [to_rgb3(im) for im in images]
+        if window_px is not None and long_side is None and scale is None:  # an explicit size wins
+            return [self._predict_adaptive(im, float(window_px), flip_tta, score_threshold) for im in imgs]
         lbs = [make_letterbox(im.shape[0], im.shape[1], self._long_side(im.shape[0], im.shape[1], long_side, scale), self.codec.pad_multiple) for im in imgs]
         ph, pw = max(lb.pad_h for lb in lbs), max(lb.pad_w for lb in lbs)
         batch = np.zeros((len(imgs), ph, pw, 3), np.uint8)
@@ -150,12 +156,42 @@ class WindowDetector:
         codec = self.codec if score_threshold is None else dataclasses.replace(self.codec, score_threshold=float(score_threshold))
         return decode(hm, tg, lbs, codec, off)
 
+    def adaptive_long_side(self, image: np.ndarray, window_px: float, flip_tta: bool = False) -> int:
+        """The input long side at which this image's windows are about ``window_px`` wide. A pass
+        at the model's own size measures the median width of the windows it is confident of
+        (score >= ``codec.score_threshold``) and rescales; while that moves the size by more than
+        a quarter, one more pass measures again at the new size (windows too small to be seen in
+        the first pass bias it up), ``ADAPTIVE_PASSES`` passes at most. With fewer than
+        ``ADAPTIVE_MIN_WINDOWS`` confident windows the size stays. Clamped to ``ADAPTIVE_LONG_SIDE``."""
+        h, w = image.shape[:2]
+        lo, hi = ADAPTIVE_LONG_SIDE
+        side = self.codec.input_long_side
+        for _ in range(ADAPTIVE_PASSES):
+            found = self.predict_batch([image], side, flip_tta)[0]
+            if len(found) < ADAPTIVE_MIN_WINDOWS:
+                break
+            width = float(np.median(found.boxes[:, 2] - found.boxes[:, 0]))  # original pixels
+            new = int(np.clip(round(max(h, w) * window_px / max(width, 1e-6) / self.codec.pad_multiple) * self.codec.pad_multiple, lo, hi))
+            moved = abs(new - side) > 0.25 * side
+            side = new
+            if not moved:
+                break
+        return side
+
+    def _predict_adaptive(self, image: np.ndarray, window_px: float, flip_tta: bool, score_threshold: float | None) -> Detections:
+        side = self.adaptive_long_side(image, window_px, flip_tta)
+        return self.predict_batch([image], side, flip_tta, None, score_threshold)[0]
+
     def predict(self, image: np.ndarray, long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
-                score_threshold: float | None = None) -> Detections:
+                score_threshold: float | None = None, window_px: float | None = None) -> Detections:
         """Windows in one HxWx3 uint8 RGB image, in its pixels. ``long_side`` (or ``scale``, a
         factor on the image's own size) sets the network input size; default the model's.
+        ``window_px`` (when neither is given) adapts the size to the image: a first pass finds the
+        windows' width and the last runs where they are ``window_px`` wide (the model's best
+        window size, chosen on a val split; images whose windows are far from the training sizes
+        gain most).
         ``score_threshold`` overrides the model's decoding threshold."""
-        return self.predict_batch([image], long_side, flip_tta, scale, score_threshold)[0]
+        return self.predict_batch([image], long_side, flip_tta, scale, score_threshold, window_px)[0]
 
 
 def main(argv: list[str] | None = None) -> None:

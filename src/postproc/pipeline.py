@@ -43,11 +43,14 @@ class PostProcessor:
         known_iou: float | None = 0.5,
         refine_side: int = 64,
         templates_per_storey: int = 0,
+        min_contrast: float = 0.0,
     ) -> None:
         if not 0.0 < float(nms_iou) <= 1.0:
             raise ValueError(f"postproc.nms_iou must be in (0, 1], got {nms_iou}")
         if not -1.0 <= float(match_threshold) <= 1.0:
             raise ValueError(f"postproc.match_threshold must be in [-1, 1] (TM_CCOEFF_NORMED), got {match_threshold}")
+        if float(min_contrast) < 0:
+            raise ValueError(f"postproc.min_contrast must be >= 0, got {min_contrast}")
         if padding < 0 or strip_margin < 0:
             raise ValueError(f"postproc.padding and strip_margin must be >= 0, got {padding}, {strip_margin}")
         if any(float(s) <= 0 for s in scales):
@@ -66,6 +69,7 @@ class PostProcessor:
             known_iou=None if known_iou is None else float(known_iou),
             refine_side=int(refine_side),
             templates_per_storey=int(templates_per_storey),
+            min_contrast=float(min_contrast),
         )
         self.nms_iou = float(nms_iou)
         self.max_overlap = float(max_overlap)

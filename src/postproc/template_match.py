@@ -30,6 +30,7 @@ class MatchStats:
     skipped_flat: int = 0  # no texture: TM_CCOEFF_NORMED is undefined on a constant patch
     skipped_invalid: int = 0  # non-finite or fully outside the frame
     candidates: int = 0  # peaks above threshold, before merging
+    low_contrast: int = 0  # peaks dropped by min_contrast
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
@@ -180,6 +181,25 @@ def _match_all_angles(strip: np.ndarray, templates: list[np.ndarray]) -> tuple[n
     return np.take_along_axis(maps, best[None], axis=0)[0], best
 
 
+def box_std(integrals: tuple[np.ndarray, np.ndarray], boxes: np.ndarray) -> np.ndarray:
+    """Standard deviation of the gray values inside each (x1, y1, x2, y2) box, clipped to the
+    image, from ``cv2.integral2`` sums: O(1) per box. Empty boxes give 0."""
+    isum, isq = integrals
+    h, w = isum.shape[0] - 1, isum.shape[1] - 1
+    b = np.round(np.asarray(boxes, np.float64).reshape(-1, 4)).astype(np.int64)
+    x1, x2 = np.clip(b[:, 0], 0, w), np.clip(b[:, 2], 0, w)
+    y1, y2 = np.clip(b[:, 1], 0, h), np.clip(b[:, 3], 0, h)
+    n = (x2 - x1) * (y2 - y1)
+
+    def area(t: np.ndarray) -> np.ndarray:
+        return t[y2, x2] - t[y1, x2] - t[y2, x1] + t[y1, x1]
+
+    nn = np.maximum(n, 1)
+    mean = area(isum) / nn
+    var = np.maximum(area(isq) / nn - mean**2, 0.0)
+    return np.where(n > 0, np.sqrt(var), 0.0)
+
+
 def match_templates(
     image: np.ndarray,
     detections: Detections,
@@ -195,6 +215,7 @@ def match_templates(
     known_iou: float | None = 0.5,
     refine_side: int = 64,
     templates_per_storey: int = 0,
+    min_contrast: float = 0.0,
     stats: MatchStats | None = None,
 ) -> Detections:
     """Candidate windows found by matching every detected window along its own storey.
@@ -213,6 +234,9 @@ def match_templates(
     self-match, the windows already detected) are dropped before they are re-located, as they
     can only be duplicates; None keeps them all. templates_per_storey: if > 0, only that many
     windows of each storey (the best-scoring) are used as templates (speed for crowded frames).
+    min_contrast: a candidate whose box has a gray-level standard deviation below this fraction
+    of its source window's is dropped: normalised correlation ignores contrast, so a faint wall
+    pattern (panel joints, a cornice shadow) can match a window's outline; 0 disables.
 
     Returns the candidates (quads = the source window's quad rotated/scaled/moved to the match,
     scores = match score, source "template"). Candidates that overlap detections less than
@@ -240,6 +264,7 @@ def match_templates(
     chosen[usable] = pick_templates(clipped[usable], detections.scores[usable], templates_per_storey)
     out_quads: list[np.ndarray] = []
     out_scores: list[np.ndarray] = []
+    integrals = cv2.integral2(gray, sdepth=cv2.CV_64F) if min_contrast > 0 else None
     for i in np.flatnonzero(chosen):
         base_templates, rect = make_templates(gray, clipped[i], padding, angles)
         if float(base_templates[0].std()) < 1e-3:
@@ -257,6 +282,11 @@ def match_templates(
                 strip_margin, peak_window, match_side, max_candidates_per_template,
                 boxes[finite], known_iou, refine_side,
             )
+            if len(cs) and integrals is not None:
+                cand_boxes = np.concatenate([cq.min(axis=1), cq.max(axis=1)], axis=1)
+                ok = box_std(integrals, cand_boxes) >= min_contrast * box_std(integrals, clipped[i])[0]
+                stats.low_contrast += int((~ok).sum())
+                cq, cs = cq[ok], cs[ok]
             if len(cs):
                 out_quads.append(cq)
                 out_scores.append(cs)

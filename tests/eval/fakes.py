@@ -65,7 +65,7 @@ class FakeDetector:
         cfg = json.loads(Path(path).read_text())
         return cls(float(cfg["drop"]), float(cfg["jitter"]), int(cfg["seed"]))
 
-    def predict(self, image: np.ndarray, long_side=None, flip_tta: bool = False, score_threshold=None) -> Detections:
+    def predict(self, image: np.ndarray, long_side=None, flip_tta: bool = False, score_threshold=None, window_px=None) -> Detections:
         self.calls.append({"long_side": long_side, "flip_tta": flip_tta})
         b = find_rectangles(image)
         keep = self.rng.random(len(b)) >= self.drop

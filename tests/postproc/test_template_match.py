@@ -219,3 +219,38 @@ def test_template_budget_limits_templates_not_output(one_storey):
     cand = match_templates(img, det, templates_per_storey=1, stats=stats)
     assert stats.templates == 1
     assert box_iou(quads_to_boxes(quads[3:]), cand.boxes).max() >= 0.9  # the missing 4th window
+
+
+def test_box_std_equals_numpy():
+    import cv2
+
+    from src.postproc.template_match import box_std
+
+    rng = np.random.default_rng(1)
+    gray = rng.integers(0, 256, (50, 70), dtype=np.uint8)
+    boxes = np.array([[0, 0, 70, 50], [10.2, 5.7, 30.4, 20.1], [60, 40, 90, 80], [5, 5, 5, 9]])
+    got = box_std(cv2.integral2(gray, sdepth=cv2.CV_64F), boxes)
+    ref = [gray.std(), gray[6:20, 10:30].std(), gray[40:50, 60:70].std(), 0.0]
+    np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6)
+
+
+def test_min_contrast_drops_a_faint_ghost_of_the_window_and_keeps_real_ones():
+    """A faint (10% contrast) copy of the windows in the same storey correlates like a window
+    (normalised correlation ignores contrast); min_contrast rejects it, keeps the real match."""
+    img, quads, _ = synthetic_facade(width=600, height=240, storeys=1, per_storey=4, seed=3)
+    gray = img.astype(np.float32)
+    boxes = quads_to_boxes(quads).round().astype(int)
+    wall = float(np.median(gray))
+    x1, y1, x2, y2 = boxes[3]
+    px, py = int(0.2 * (x2 - x1)), int(0.2 * (y2 - y1))  # with the wall the template keeps around it
+    x1, y1, x2, y2 = x1 - px, y1 - py, x2 + px, y2 + py
+    ghost = wall + 0.1 * (gray[y1:y2, x1:x2] - wall)  # window 3 replaced by a faint ghost of itself
+    gray[y1:y2, x1:x2] = ghost
+    img2 = np.clip(gray, 0, 255).astype(np.uint8)
+    det = Detections(quads[:1], np.array([0.9]), "model")
+    plain = match_templates(img2, det)
+    assert (box_iou(quads_to_boxes(quads[3:4]), plain.boxes) >= 0.5).any()  # the ghost matches without the check
+    stats = MatchStats()
+    checked = match_templates(img2, det, min_contrast=0.5, stats=stats)
+    assert not (box_iou(quads_to_boxes(quads[3:4]), checked.boxes) >= 0.5).any() and stats.low_contrast >= 1
+    assert (box_iou(quads_to_boxes(quads[1:3]), checked.boxes).max(axis=1) >= 0.5).all()  # real windows stay
