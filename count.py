@@ -86,7 +86,22 @@ def _fit_camera(flight: Flight, frames: FrameCache) -> CameraIntrinsics:
     return cam
 
 
-def _detect(cfg: DictConfig, flight: Flight, frames: FrameCache) -> tuple[dict[str, Detections], list[str]]:
+FLIGHT_SCALE_FRAMES = 8  # predict.window_px: frames (evenly spaced) that measure the flight's window size
+
+
+def _flight_long_side(detector, frames: FrameCache, predict: dict) -> int | None:
+    """predict.window_px: one input size for the whole flight, at which its windows come out
+    window_px wide, measured on up to FLIGHT_SCALE_FRAMES frames (a frame alone often shows too
+    few windows to measure). None when an explicit long_side / scale is given or window_px is off."""
+    wpx = predict.pop("window_px", None)
+    if wpx is None or predict.get("long_side") is not None or predict.get("scale") is not None:
+        return None
+    readable = [i for i in range(len(frames.flight)) if frames[i] is not None]
+    pick = readable[:: max(1, -(-len(readable) // FLIGHT_SCALE_FRAMES))]
+    return detector.common_long_side([frames[i] for i in pick], float(wpx), bool(predict.get("flip_tta", False)))
+
+
+def _detect(cfg: DictConfig, flight: Flight, frames: FrameCache) -> tuple[dict[str, Detections], list[str], int | None]:
     ckpt = _find_checkpoint(cfg)
     try:
         factory = hydra.utils.instantiate(cfg.detector)
@@ -97,6 +112,9 @@ def _detect(cfg: DictConfig, flight: Flight, frames: FrameCache) -> tuple[dict[s
     post = hydra.utils.instantiate(cfg.postproc) if "postproc" in cfg and cfg.postproc is not None else None
     out, skipped = {}, []
     predict = OmegaConf.to_container(cfg.predict, resolve=True) or {}
+    side = _flight_long_side(detector, frames, predict)
+    if side is not None:
+        predict["long_side"] = side
     for i in _progress(range(len(flight)), len(flight), "detecting", cfg.progress):
         img = frames[i]
         name = flight.images[i]
@@ -108,7 +126,7 @@ def _detect(cfg: DictConfig, flight: Flight, frames: FrameCache) -> tuple[dict[s
         if post is not None:
             det = post(img, det)
         out[name] = det
-    return out, skipped
+    return out, skipped, predict.get("long_side")
 
 
 def _image_attitude(flight: Flight, frames: FrameCache, cam: CameraIntrinsics, progress: bool) -> np.ndarray:
@@ -175,8 +193,9 @@ def run(cfg: DictConfig) -> dict:
         except (FlightError, FileNotFoundError) as e:
             raise SystemExit(f"count: {e}") from None
         skipped = [n for i, n in enumerate(flight.images) if frames[i] is None]  # unreadable: skipped, named
+        input_long_side = None
     else:
-        dets, skipped = _detect(cfg, flight, frames)
+        dets, skipped, input_long_side = _detect(cfg, flight, frames)
     keep = np.array([n in dets and n not in skipped for n in flight.images])
     if not keep.any():
         raise SystemExit(f"count: no readable frame in {flight.image_dir}")
@@ -279,6 +298,7 @@ def run(cfg: DictConfig) -> dict:
         "facade_extent_m": [round(v, 4) for v in res.facade_extent],
         "unique_window_box_format": "[x_left, y_bottom, x_right, y_top] metres on the facade plane (X right, Y up from take-off)",
         "detections": str(cfg.detections) if cfg.detections else "model",
+        "input_long_side": input_long_side,  # the detector's input size (null: the model's own, or no detector)
         "frames_skipped": skipped,
         "frames_interpolated": [n for n, b in zip(used.images, used.interpolated) if b],
         "per_frame_windows": {n: int((frame == k).sum()) for k, n in enumerate(used.images)},

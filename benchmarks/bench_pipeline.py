@@ -1,10 +1,12 @@
 """Per-frame latency of the whole count.py pipeline on 960x720 frames, on this machine.
 
     python -m benchmarks.bench_pipeline [--ckpt checkpoints/window_detector.safetensors]
-        [--frames 30] [--threads 2] [--long-side 384]
+        [--frames 30] [--threads 2] [--long-side 384] [--window-px 40]
 
 Stages timed per frame: detector (letterbox resize + network + decoding), template-matching
 post-processing, and the mapping + merging + storey sweep of the whole flight (divided by the
+number of frames), at count.py's operating point (conf/count.yaml: score threshold, and with
+predict.window_px the one-off per-flight measurement of the input size, also divided by the
 number of frames). Frames come from a synthetic flight generated on the spot (960x720, the
 Tello camera). Prints one JSON line with the medians and frames per second.
 """
@@ -32,7 +34,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--ckpt", default=str(PROJECT_ROOT / "checkpoints" / "window_detector.safetensors"))
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--long-side", type=int, default=None, help="network input size (default: the model's)")
+    ap.add_argument("--long-side", type=int, default=None, help="network input size (default: count.py's choice)")
+    ap.add_argument("--window-px", type=float, default=None,
+                    help="count.py's predict.window_px: one input size per flight, measured on <= 8 frames (default: conf/count.yaml's)")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
 
@@ -47,6 +51,9 @@ def main(argv: list[str] | None = None) -> dict:
 
     det = WindowDetector.from_checkpoint(a.ckpt)
     post = instantiate(OmegaConf.load(CONFIG_DIR / "postproc" / "default.yaml"))
+    count_cfg = OmegaConf.load(CONFIG_DIR / "count.yaml")  # the operating point count.py runs at
+    threshold = float(count_cfg.score_threshold)
+    window_px = a.window_px if a.window_px is not None else (count_cfg.get("predict") or {}).get("window_px")
     with tempfile.TemporaryDirectory() as tmp:
         gen = generator_config({"facade": {"storeys": [4, 6]}, "flight": {"max_frames": a.frames}})
         (flight_dir,) = generate_flights(gen, tmp, sequences=1, seed=0)
@@ -58,11 +65,16 @@ def main(argv: list[str] | None = None) -> dict:
             warnings.simplefilter("ignore")
             flight = read_flight(flight_dir)
     det.predict(frames[0], long_side=a.long_side)  # warm-up
+    t_scale, side = 0.0, a.long_side
+    if side is None and window_px is not None:  # as count.py: once per flight, on <= 8 evenly spaced frames
+        t0 = time.perf_counter()
+        side = det.common_long_side(frames[:: max(1, -(-len(frames) // 8))], float(window_px))
+        t_scale = time.perf_counter() - t0
     t_det, t_post, dets = [], [], []
     for img in frames:
         t0 = time.perf_counter()
-        d = det.predict(img, long_side=a.long_side)
-        d = d.select(d.scores >= 0.5)
+        d = det.predict(img, long_side=side)
+        d = d.select(d.scores >= threshold)
         t1 = time.perf_counter()
         d = post(img, d)
         t2 = time.perf_counter()
@@ -77,11 +89,12 @@ def main(argv: list[str] | None = None) -> dict:
         count_flight(boxes, frame, scores, np.asarray(flight.height_m, float)[: len(frames)], att, flight.camera,
                      7.5, CountParams())
     t_map = (time.perf_counter() - t0) / len(frames)
-    per_frame = float(np.median(t_det) + np.median(t_post) + t_map)
+    per_frame = float(np.median(t_det) + np.median(t_post) + t_map + t_scale / len(frames))
     out = {
         "machine": f"{os.cpu_count()} cores, {cpu_model()}", "torch_threads": a.threads,
         "frame_size": list(frames[0].shape[1::-1]), "frames": len(frames), "model": Path(a.ckpt).name,
-        "long_side": a.long_side or det.codec.input_long_side,
+        "long_side": side or det.codec.input_long_side, "window_px": None if a.long_side else window_px,
+        "scale_ms_per_flight": round(1e3 * t_scale, 1), "score_threshold": threshold,
         "detector_ms": round(1e3 * float(np.median(t_det)), 1), "postproc_ms": round(1e3 * float(np.median(t_post)), 1),
         "mapping_ms_per_frame": round(1e3 * t_map, 2), "pipeline_ms_per_frame": round(1e3 * per_frame, 1),
         "frames_per_s": round(1.0 / per_frame, 1),

@@ -126,6 +126,40 @@ def test_detector_path_with_postprocessing(small_flight, tmp_path):
     assert res["detections"] == "model" and res["windows"] >= 1  # the 0.3-score box is below score_threshold
 
 
+class ScaleAwareDetector(FakeDetector):
+    """FakeDetector that records the input size it is asked for and measures like WindowDetector."""
+
+    sizes: list = []
+    measured: list = []
+
+    def common_long_side(self, images, window_px, flip_tta=False):
+        ScaleAwareDetector.measured.append(len(images))
+        return 256
+
+    def predict(self, image, long_side=None, flip_tta=False):
+        ScaleAwareDetector.sizes.append(long_side)
+        return super().predict(image)
+
+
+@pytest.mark.parametrize("extra, side", [({"+predict.window_px": 40}, 256),
+                                         ({"+predict.window_px": 40, "+predict.long_side": 512}, 512),
+                                         ({}, None)])
+def test_window_px_picks_one_input_size_for_the_whole_flight(small_flight, tmp_path, extra, side):
+    ck = tmp_path / "model.safetensors"
+    ck.write_bytes(b"x")
+    ScaleAwareDetector.sizes, ScaleAwareDetector.measured = [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = count.run(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o",
+                             **{"detector._target_": "tests.test_count.ScaleAwareDetector", "panorama.enabled": False}, **extra))
+    assert set(ScaleAwareDetector.sizes) == {side} and len(ScaleAwareDetector.sizes) == res["frames"]
+    assert res["input_long_side"] == side
+    # measured once, on at most FLIGHT_SCALE_FRAMES frames, only when window_px decides the size
+    n = res["frames"]
+    assert ScaleAwareDetector.measured == ([len(range(0, n, -(-n // count.FLIGHT_SCALE_FRAMES)))] if side == 256 else [])
+    assert not ScaleAwareDetector.measured or ScaleAwareDetector.measured[0] <= count.FLIGHT_SCALE_FRAMES
+
+
 def test_missing_flight_is_a_clear_error(tmp_path):
     with pytest.raises(SystemExit, match="does not exist"):
         count.run(_cfg(sequence=tmp_path / "nope", detections="x.csv", output_dir=tmp_path))

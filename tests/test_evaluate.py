@@ -30,7 +30,7 @@ def test_config_defaults():
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose(config_name="evaluate", overrides=["ckpt=x.ckpt", "output_dir=out"])
     assert cfg.data.split == "test"
-    assert cfg.iou_threshold == 0.5 and cfg.score_threshold == 0.5 and cfg.iou_type == "quad"
+    assert cfg.iou_threshold == 0.5 and cfg.score_threshold == 0.4 and cfg.iou_type == "quad"
     assert cfg.detector._target_ == "src.models.detector.WindowDetector.from_checkpoint"
     assert list(cfg.sequences) == []
 

@@ -157,26 +157,35 @@ class WindowDetector:
         return decode(hm, tg, lbs, codec, off)
 
     def adaptive_long_side(self, image: np.ndarray, window_px: float, flip_tta: bool = False) -> int:
-        """The input long side at which this image's windows are about ``window_px`` wide. A pass
-        at the model's own size measures the median width of the windows it is confident of
-        (score >= ``codec.score_threshold``) and rescales; while that moves the size by more than
-        a quarter, one more pass measures again at the new size (windows too small to be seen in
-        the first pass bias it up), ``ADAPTIVE_PASSES`` passes at most. With fewer than
-        ``ADAPTIVE_MIN_WINDOWS`` confident windows the size stays. Clamped to ``ADAPTIVE_LONG_SIDE``."""
-        h, w = image.shape[:2]
+        """The input long side at which this image's windows are about ``window_px`` wide (see
+        :meth:`common_long_side`, of which this is the one-image case)."""
+        return self.common_long_side([image], window_px, flip_tta)
+
+    def common_long_side(self, images: Sequence[np.ndarray], window_px: float, flip_tta: bool = False) -> int:
+        """One input long side at which the windows of all ``images`` (e.g. frames of one
+        flight) are about ``window_px`` wide. A pass at the model's own size measures the median
+        width, relative to each image's long side, of the windows it is confident of (score >=
+        ``codec.score_threshold``), pooled over the images, and rescales; while that moves the size
+        by more than a quarter, one more pass measures again at the new size (windows too small to
+        be seen in the first pass bias it up), ``ADAPTIVE_PASSES`` passes at most. With fewer than
+        ``ADAPTIVE_MIN_WINDOWS`` confident windows in all the size stays (pooling frames is what
+        lets a flight whose frames show 1-2 windows each adapt). Clamped to ``ADAPTIVE_LONG_SIDE``."""
+        imgs = [to_rgb3(im) for im in images]
+        if not imgs:
+            return int(self.codec.input_long_side)
         lo, hi = ADAPTIVE_LONG_SIDE
         side = self.codec.input_long_side
         for _ in range(ADAPTIVE_PASSES):
-            found = self.predict_batch([image], side, flip_tta)[0]
-            if len(found) < ADAPTIVE_MIN_WINDOWS:
+            found = self.predict_batch(imgs, side, flip_tta)
+            rel = np.concatenate([(d.boxes[:, 2] - d.boxes[:, 0]) / max(im.shape[:2]) for d, im in zip(found, imgs)])
+            if len(rel) < ADAPTIVE_MIN_WINDOWS:
                 break
-            width = float(np.median(found.boxes[:, 2] - found.boxes[:, 0]))  # original pixels
-            new = int(np.clip(round(max(h, w) * window_px / max(width, 1e-6) / self.codec.pad_multiple) * self.codec.pad_multiple, lo, hi))
+            new = int(np.clip(round(window_px / max(float(np.median(rel)), 1e-9) / self.codec.pad_multiple) * self.codec.pad_multiple, lo, hi))
             moved = abs(new - side) > 0.25 * side
             side = new
             if not moved:
                 break
-        return side
+        return int(side)
 
     def _predict_adaptive(self, image: np.ndarray, window_px: float, flip_tta: bool, score_threshold: float | None) -> Detections:
         side = self.adaptive_long_side(image, window_px, flip_tta)

@@ -53,3 +53,37 @@ def test_shipped_model_finds_windows_on_real_cmp_test_images(detector, shared_da
     preds = [detector.predict(s.image, long_side=MIN_LONG_SIDE) for s in samples]
     m = evaluate_detections(preds, samples, iou_threshold=0.5, score_threshold=OPERATING_THRESHOLD, iou_type="box")
     assert m["recall"] >= MIN_RECALL and m["precision"] >= MIN_PRECISION, m
+
+
+def test_adaptive_scale_brings_the_windows_near_the_target_width(detector, shared_data):
+    """window_px: the input size is chosen so the image's windows come out ~window_px wide; it
+    moves a small-window facade up and a large-window one down, and an explicit size wins."""
+    from src.datasets.cmp import CmpFacade
+
+    ds = CmpFacade(str(shared_data / "cmp_facade"), split="val")
+    for i in range(3):
+        s = ds[i]
+        gt_w = float(np.median(s.quads[:, :, 0].max(1) - s.quads[:, :, 0].min(1)))
+        side = detector.adaptive_long_side(s.image, 40.0)
+        at_side = gt_w * side / max(s.image.shape[:2])
+        assert 40 / 1.6 <= at_side <= 40 * 1.6, (i, gt_w, side)
+    img = ds[0].image
+    a = detector.predict(img, long_side=384, window_px=40)
+    b = detector.predict(img, long_side=384)
+    np.testing.assert_array_equal(a.quads, b.quads)
+
+
+def test_a_flight_pools_its_frames_to_one_input_size(detector, shared_data):
+    """common_long_side (count.py's predict.window_px): windows are measured relative to each
+    image's size and pooled, so a frame and its half-size copy agree with the frame alone."""
+    import cv2
+
+    from src.datasets.cmp import CmpFacade
+
+    img = CmpFacade(str(shared_data / "cmp_facade"), split="val")[0].image
+    half = cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    one = detector.adaptive_long_side(img, 40.0)
+    both = detector.common_long_side([img, half], 40.0)
+    assert one != detector.codec.input_long_side  # it measured (this facade's windows are small at 384)
+    assert abs(both - one) <= 0.25 * one, (one, both)
+    assert detector.common_long_side([], 40.0) == detector.codec.input_long_side
