@@ -7,7 +7,10 @@ Stages timed per frame: detector (letterbox resize + network + decoding), templa
 post-processing, and the mapping + merging + storey sweep of the whole flight (divided by the
 number of frames), at count.py's operating point (conf/count.yaml: score threshold, and with
 predict.window_px the one-off per-flight measurement of the input size, also divided by the
-number of frames). Frames come from a synthetic flight generated on the spot (960x720, the
+number of frames). `count_defaults_*` add what count.py's default mapping also does per frame
+(conf/mapping/pinhole.yaml): line segments for the `image` pitch candidate and feature matches
+with the previous frame for visual heights; `pitch_source=telemetry heights=telemetry
+lateral=none depth_m=7` skips both. Frames come from a synthetic flight generated on the spot (960x720, the
 Tello camera). Prints one JSON line with the medians and frames per second.
 """
 from __future__ import annotations
@@ -90,6 +93,21 @@ def main(argv: list[str] | None = None) -> dict:
                      7.5, CountParams())
     t_map = (time.perf_counter() - t0) / len(frames)
     per_frame = float(np.median(t_det) + np.median(t_post) + t_map + t_scale / len(frames))
+    # count.py's default mapping also reads the images: the pitch_source=image candidate (line
+    # segments) and heights/lateral=visual (feature matches of consecutive frames)
+    from src.mapping.attitude import estimate_attitude, line_segments
+    from src.mapping.depth import match_features
+
+    t_att, t_match = [], []
+    for k, img in enumerate(frames):
+        t0 = time.perf_counter()
+        estimate_attitude(line_segments(img), flight.camera)
+        t_att.append(time.perf_counter() - t0)
+        if k:
+            t0 = time.perf_counter()
+            match_features(frames[k - 1], img)
+            t_match.append(time.perf_counter() - t0)
+    with_images = per_frame + float(np.median(t_att) + np.median(t_match))
     out = {
         "machine": f"{os.cpu_count()} cores, {cpu_model()}", "torch_threads": a.threads,
         "frame_size": list(frames[0].shape[1::-1]), "frames": len(frames), "model": Path(a.ckpt).name,
@@ -99,6 +117,8 @@ def main(argv: list[str] | None = None) -> dict:
         "mapping_ms_per_frame": round(1e3 * t_map, 2), "pipeline_ms_per_frame": round(1e3 * per_frame, 1),
         "frames_per_s": round(1.0 / per_frame, 1),
         "windows_per_frame": round(float(np.mean([len(d) for d in dets])), 1),
+        "image_attitude_ms": round(1e3 * float(np.median(t_att)), 1), "feature_matching_ms": round(1e3 * float(np.median(t_match)), 1),
+        "count_defaults_ms_per_frame": round(1e3 * with_images, 1), "count_defaults_frames_per_s": round(1.0 / with_images, 1),
     }
     print(json.dumps(out))
     return out

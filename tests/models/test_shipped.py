@@ -87,3 +87,14 @@ def test_a_flight_pools_its_frames_to_one_input_size(detector, shared_data):
     assert one != detector.codec.input_long_side  # it measured (this facade's windows are small at 384)
     assert abs(both - one) <= 0.25 * one, (one, both)
     assert detector.common_long_side([], 40.0) == detector.codec.input_long_side
+
+
+def test_the_table_one_pretrained_model_loads_and_is_small():
+    """checkpoints/pretrained/source_fpn: the "pre-trained" column of Table I (model card)."""
+    path = PROJECT_ROOT / "checkpoints" / "pretrained" / "source_fpn.safetensors"
+    assert path.stat().st_size <= 10 * 2**20
+    det = WindowDetector.from_checkpoint(path)
+    assert det.net.has_offsets and det.codec.decoder == "center"
+    from src.models.detector import find_shipped_checkpoint
+
+    assert find_shipped_checkpoint(PROJECT_ROOT / "checkpoints") == SHIPPED  # the default stays the shipped model
