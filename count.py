@@ -86,19 +86,15 @@ def _fit_camera(flight: Flight, frames: FrameCache) -> CameraIntrinsics:
     return cam
 
 
-FLIGHT_SCALE_FRAMES = 8  # predict.window_px: frames (evenly spaced) that measure the flight's window size
-
-
 def _flight_long_side(detector, frames: FrameCache, predict: dict) -> int | None:
     """predict.window_px: one input size for the whole flight, at which its windows come out
-    window_px wide, measured on up to FLIGHT_SCALE_FRAMES frames (a frame alone often shows too
-    few windows to measure). None when an explicit long_side / scale is given or window_px is off."""
+    window_px wide (measured by the detector on a few evenly spaced frames: a frame alone often
+    shows too few windows). None when an explicit long_side / scale is given or window_px is off."""
     wpx = predict.pop("window_px", None)
     if wpx is None or predict.get("long_side") is not None or predict.get("scale") is not None:
         return None
-    readable = [i for i in range(len(frames.flight)) if frames[i] is not None]
-    pick = readable[:: max(1, -(-len(readable) // FLIGHT_SCALE_FRAMES))]
-    return detector.common_long_side([frames[i] for i in pick], float(wpx), bool(predict.get("flip_tta", False)))
+    readable = [frames[i] for i in range(len(frames.flight)) if frames[i] is not None]
+    return detector.common_long_side(readable, float(wpx), bool(predict.get("flip_tta", False)))
 
 
 def _detect(cfg: DictConfig, flight: Flight, frames: FrameCache) -> tuple[dict[str, Detections], list[str], int | None]:

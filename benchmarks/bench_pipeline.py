@@ -69,9 +69,9 @@ def main(argv: list[str] | None = None) -> dict:
             flight = read_flight(flight_dir)
     det.predict(frames[0], long_side=a.long_side)  # warm-up
     t_scale, side = 0.0, a.long_side
-    if side is None and window_px is not None:  # as count.py: once per flight, on <= 8 evenly spaced frames
+    if side is None and window_px is not None:  # as count.py: once per flight (on a few evenly spaced frames)
         t0 = time.perf_counter()
-        side = det.common_long_side(frames[:: max(1, -(-len(frames) // 8))], float(window_px))
+        side = det.common_long_side(frames, float(window_px))
         t_scale = time.perf_counter() - t0
     t_det, t_post, dets = [], [], []
     for img in frames:

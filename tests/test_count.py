@@ -154,10 +154,8 @@ def test_window_px_picks_one_input_size_for_the_whole_flight(small_flight, tmp_p
                              **{"detector._target_": "tests.test_count.ScaleAwareDetector", "panorama.enabled": False}, **extra))
     assert set(ScaleAwareDetector.sizes) == {side} and len(ScaleAwareDetector.sizes) == res["frames"]
     assert res["input_long_side"] == side
-    # measured once, on at most FLIGHT_SCALE_FRAMES frames, only when window_px decides the size
-    n = res["frames"]
-    assert ScaleAwareDetector.measured == ([len(range(0, n, -(-n // count.FLIGHT_SCALE_FRAMES)))] if side == 256 else [])
-    assert not ScaleAwareDetector.measured or ScaleAwareDetector.measured[0] <= count.FLIGHT_SCALE_FRAMES
+    # measured once over the flight's frames, only when window_px decides the size
+    assert ScaleAwareDetector.measured == ([res["frames"]] if side == 256 else [])
 
 
 def test_missing_flight_is_a_clear_error(tmp_path):

@@ -73,6 +73,7 @@ SHIPPED_PATTERNS = ("*.safetensors", "*.ckpt", "*.pt", "*.pth")
 ADAPTIVE_MIN_WINDOWS = 3  # window_px: fewer confident windows than this in the first pass -> keep the model's size
 ADAPTIVE_LONG_SIDE = (256, 1536)  # window_px: bounds of the adapted input long side
 ADAPTIVE_PASSES = 2  # window_px: measuring passes at most
+ADAPTIVE_MAX_IMAGES = 8  # common_long_side: images (evenly spaced) that measure a set such as a flight
 
 
 def find_shipped_checkpoint(directory: str | Path) -> Path | None:
@@ -161,16 +162,18 @@ class WindowDetector:
         :meth:`common_long_side`, of which this is the one-image case)."""
         return self.common_long_side([image], window_px, flip_tta)
 
-    def common_long_side(self, images: Sequence[np.ndarray], window_px: float, flip_tta: bool = False) -> int:
+    def common_long_side(self, images: Sequence[np.ndarray], window_px: float, flip_tta: bool = False,
+                         max_images: int = ADAPTIVE_MAX_IMAGES) -> int:
         """One input long side at which the windows of all ``images`` (e.g. frames of one
-        flight) are about ``window_px`` wide. A pass at the model's own size measures the median
+        flight, measured on at most ``max_images`` of them, evenly spaced) are about
+        ``window_px`` wide. A pass at the model's own size measures the median
         width, relative to each image's long side, of the windows it is confident of (score >=
         ``codec.score_threshold``), pooled over the images, and rescales; while that moves the size
         by more than a quarter, one more pass measures again at the new size (windows too small to
         be seen in the first pass bias it up), ``ADAPTIVE_PASSES`` passes at most. With fewer than
         ``ADAPTIVE_MIN_WINDOWS`` confident windows in all the size stays (pooling frames is what
         lets a flight whose frames show 1-2 windows each adapt). Clamped to ``ADAPTIVE_LONG_SIDE``."""
-        imgs = [to_rgb3(im) for im in images]
+        imgs = [to_rgb3(im) for im in list(images)[:: max(1, -(-len(images) // max(1, int(max_images))))]]
         if not imgs:
             return int(self.codec.input_long_side)
         lo, hi = ADAPTIVE_LONG_SIDE

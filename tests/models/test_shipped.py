@@ -87,6 +87,8 @@ def test_a_flight_pools_its_frames_to_one_input_size(detector, shared_data):
     assert one != detector.codec.input_long_side  # it measured (this facade's windows are small at 384)
     assert abs(both - one) <= 0.25 * one, (one, both)
     assert detector.common_long_side([], 40.0) == detector.codec.input_long_side
+    # a long flight is measured on max_images frames, evenly spaced: here the copies alternate
+    assert detector.common_long_side([img, half] * 6, 40.0, max_images=3) == detector.common_long_side([img, img, img], 40.0)
 
 
 def test_the_table_one_pretrained_model_loads_and_is_small():
