@@ -19,7 +19,7 @@ test: install
 	$(PY) -m pytest -q
 
 demo: install
-	$(PY) -m src.demo
+	$(PY) -m windowcount.pipelines.demo
 
 clean:
 	rm -rf outputs multirun demo_out

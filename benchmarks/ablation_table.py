@@ -15,7 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
-from src.atomic_io import atomic_write_text
+from windowcount.atomic_io import atomic_write_text
 
 COLUMNS = (("ap", "AP50"), ("precision", "P"), ("recall", "R"), ("accuracy_model", "Table II model"), ("accuracy_postproc", "Table II post-proc."))
 

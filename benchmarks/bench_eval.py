@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from src.eval.detection import evaluate_detections
-from src.structures import Detections, FacadeSample
+from windowcount.eval.detection import evaluate_detections
+from windowcount.structures import Detections, FacadeSample
 
 
 def make_case(n_images: int, n_windows: int, seed: int = 0) -> tuple[list[Detections], list[FacadeSample]]:
@@ -78,7 +78,7 @@ def main() -> None:
                          args.repeat)
         print(f"  evaluate_detections iou_type=quad, 10 IoU thresholds 0.5:0.95: {sec:.3f} s")
         if args.coco:
-            from src.eval.coco import coco_ap
+            from windowcount.eval.coco import coco_ap
 
             sec, ap50 = timed(lambda: coco_ap(preds, gts), 1)
             print(f"  pycocotools AP50 (bbox, maxDets 10000): {sec:.3f} s; ap50={ap50:.4f}")

@@ -20,11 +20,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from src.mapping.camera import CameraIntrinsics, CameraPose, project_points  # noqa: E402
-from src.mapping.counting import CountParams, count_flight, flatten  # noqa: E402
-from src.mapping.merge import merge_windows  # noqa: E402
-from src.mapping.plane import map_boxes_pinhole, truncated_boxes  # noqa: E402
-from src.mapping.storeys import count_storeys  # noqa: E402
+from windowcount.camera import CameraIntrinsics, CameraPose, project_points  # noqa: E402
+from windowcount.mapping.counting import CountParams, count_flight, flatten  # noqa: E402
+from windowcount.mapping.merge import merge_windows  # noqa: E402
+from windowcount.mapping.plane import map_boxes_pinhole, truncated_boxes  # noqa: E402
+from windowcount.mapping.storeys import count_storeys  # noqa: E402
 from benchmarks.machine import cpu_model  # noqa: E402
 
 

@@ -25,12 +25,13 @@ import torch  # noqa: E402
 from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-import src  # noqa: E402,F401
-from src.config import CONFIG_DIR  # noqa: E402
-from src.models.codec import CodecConfig, decode, encode, make_letterbox  # noqa: E402
-from src.models.detector import WindowDetector  # noqa: E402
-from src.models.lit_module import WindowDetectorModule  # noqa: E402
-from src.structures import boxes_to_quads  # noqa: E402
+import windowcount  # noqa: E402,F401
+from windowcount.config import CONFIG_DIR  # noqa: E402
+from windowcount.codec.window_codec import CodecConfig, decode, encode  # noqa: E402
+from windowcount.codec.letterbox import make_letterbox  # noqa: E402
+from windowcount.models.detector import WindowDetector  # noqa: E402
+from windowcount.models.lit_module import WindowDetectorModule  # noqa: E402
+from windowcount.structures import boxes_to_quads  # noqa: E402
 
 
 def model_config(name: str) -> dict:

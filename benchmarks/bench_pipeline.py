@@ -29,12 +29,12 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from benchmarks.machine import cpu_model  # noqa: E402
-from src.config import PROJECT_ROOT  # noqa: E402
+from windowcount.config import CHECKPOINT_DIR  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--ckpt", default=str(PROJECT_ROOT / "checkpoints" / "window_detector.safetensors"))
+    ap.add_argument("--ckpt", default=str(CHECKPOINT_DIR / "window_detector.safetensors"))
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--long-side", type=int, default=None, help="network input size (default: count.py's choice)")
@@ -46,11 +46,11 @@ def main(argv: list[str] | None = None) -> dict:
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
 
-    from src.config import CONFIG_DIR
-    from src.datasets.flight import read_flight
-    from src.datasets.synthetic import generate_flights, generator_config
-    from src.mapping.counting import CountParams, count_flight, flatten
-    from src.models.detector import WindowDetector
+    from windowcount.config import CONFIG_DIR
+    from windowcount.flights.flight import read_flight
+    from windowcount.synthetic.generator import generate_flights, generator_config
+    from windowcount.mapping.counting import CountParams, count_flight, flatten
+    from windowcount.models.detector import WindowDetector
 
     det = WindowDetector.from_checkpoint(a.ckpt)
     post = instantiate(OmegaConf.load(CONFIG_DIR / "postproc" / "default.yaml"))
@@ -95,8 +95,8 @@ def main(argv: list[str] | None = None) -> dict:
     per_frame = float(np.median(t_det) + np.median(t_post) + t_map + t_scale / len(frames))
     # count.py's default mapping also reads the images: the pitch_source=image candidate (line
     # segments) and heights/lateral=visual (feature matches of consecutive frames)
-    from src.mapping.attitude import estimate_attitude, line_segments
-    from src.mapping.depth import match_features
+    from windowcount.mapping.attitude import estimate_attitude, line_segments
+    from windowcount.mapping.depth import match_features
 
     t_att, t_match = [], []
     for k, img in enumerate(frames):

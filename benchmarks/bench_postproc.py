@@ -4,7 +4,7 @@ Target (issue 5): template matching <= 30 ms for a 960x720 frame with 4 detected
 
     NO_ALBUMENTATIONS_UPDATE=1 .venv/bin/python benchmarks/bench_postproc.py [--repeats 30] [--cmp 42]
 
-Frames are synthetic facades (src/postproc/synthetic.py): 4 storeys x 5 windows; the detections
+Frames are synthetic facades (src/postproc/toy_facade.py): 4 storeys x 5 windows; the detections
 are one window per storey (4 templates, 3 angles each); the other 16 windows are to be found.
 ``--cmp N`` also runs the recovery protocol on N real CMP images (every 9th file of
 ``<data>/cmp_facade/base``): ground-truth windows, every other window of each storey deleted,
@@ -24,11 +24,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from src.geometry import box_iou  # noqa: E402
-from src.postproc.nms import merge  # noqa: E402
-from src.postproc.pipeline import PostProcessor  # noqa: E402
-from src.postproc.synthetic import synthetic_facade  # noqa: E402
-from src.structures import Detections, quads_to_boxes  # noqa: E402
+from windowcount.geometry import box_iou  # noqa: E402
+from windowcount.postproc.nms import merge  # noqa: E402
+from windowcount.postproc.post_processor import PostProcessor  # noqa: E402
+from windowcount.postproc.toy_facade import synthetic_facade  # noqa: E402
+from windowcount.structures import Detections, quads_to_boxes  # noqa: E402
 from benchmarks.machine import cpu_model  # noqa: E402
 
 
@@ -103,8 +103,8 @@ def _storeys(boxes: np.ndarray) -> np.ndarray:
 
 
 def cmp_recovery(n_images: int, overrides: dict | None = None) -> None:
-    from src.config import default_data_dir
-    from src.datasets.cmp_xml import read_cmp_xml
+    from windowcount.config import default_data_dir
+    from windowcount.datasets.cmp_xml import read_cmp_xml
 
     base = Path(default_data_dir()) / "cmp_facade" / "base"
     xmls = sorted(base.glob("*.xml"))[::9][:n_images]

@@ -18,7 +18,7 @@ import time
 
 import cv2
 
-from src.datasets.synthetic import GeneratorConfig, build_facade, make_flight, write_flight
+from windowcount.synthetic.generator import GeneratorConfig, build_facade, make_flight, write_flight
 
 
 def main() -> None:

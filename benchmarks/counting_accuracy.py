@@ -3,7 +3,7 @@
     .venv/bin/python -m benchmarks.counting_accuracy [--flights 50] [--seed 0] [--mode gimbal|tello]
         [--method pinhole|paper] [--pitch-source fixed|telemetry|all] [--register]
 
-Flights come from ``src.datasets.synthetic`` without rendering (geometry only): per-frame boxes
+Flights come from ``windowcount.synthetic.generator`` without rendering (geometry only): per-frame boxes
 are the annotated window quads' boxes clipped to the image, the telemetry is the noisy Tello
 log, the distance the nominal one in ``sequence.yaml`` (the true one is off by up to
 ``--depth-error``). Prints the exact-match rate of window and storey counts and the failures.
@@ -21,9 +21,9 @@ import time
 
 import numpy as np
 
-from src.datasets.synthetic import build_facade, generator_config, make_flight
-from src.mapping.counting import CountParams, count_flight, flatten
-from src.mapping.plane import camera_attitude
+from windowcount.synthetic.generator import build_facade, generator_config, make_flight
+from windowcount.mapping.counting import CountParams, count_flight, flatten
+from windowcount.mapping.plane import camera_attitude
 
 
 def flight_inputs(flight) -> dict:

@@ -4,7 +4,7 @@ boxes as detections, one run per pitch source: exact-match rates and per-flight 
     .venv/bin/python -m benchmarks.counting_flights DIR [--sources fixed telemetry image auto]
         [--heights visual telemetry] [--out OUT]
 
-(Make flights with ``python -m src.datasets.synthetic out=DIR sequences=N seed=S``.)
+(Make flights with ``windowcount synthesize out=DIR sequences=N seed=S``.)
 """
 from __future__ import annotations
 
@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 from hydra import compose, initialize_config_dir
 
-from src.config import CONFIG_DIR
-from src.eval.flight_counting import gt_detections_csv
+from windowcount.config import CONFIG_DIR
+from windowcount.pipelines.flight_counting import gt_detections_csv
 
 
 def main() -> None:
@@ -33,7 +33,7 @@ def main() -> None:
     ap.add_argument("--heights", nargs="+", default=["visual"])
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
-    import count  # the CLI module (repo root on sys.path)
+    from windowcount.pipelines.counting import run_count
 
     flights = sorted(p for p in Path(a.root).iterdir() if (p / "truth.json").is_file())
     tmp = Path(a.out or tempfile.mkdtemp(prefix="count_flights_"))
@@ -51,7 +51,7 @@ def main() -> None:
                     ])
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore")
-                        res = count.run(cfg)
+                        res = run_count(cfg)
                     t = json.loads((fd / "truth.json").read_text())
                     rows.append((fd.name, t["windows"], res["windows"], t["storeys"], res["storeys"], res["pitch_source"], res["depth_m"],
                                  t["depth_m_true_mean"], res["counts_by_pitch_source"]))

@@ -19,9 +19,10 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
-from src.config import CONFIG_DIR, register_resolvers
-from src.eval.detection import evaluate_detections
-from src.models.detector import WindowDetector, find_shipped_checkpoint
+from windowcount.config import CHECKPOINT_DIR, CONFIG_DIR, register_resolvers
+from windowcount.eval.detection import evaluate_detections
+from windowcount.models.detector import WindowDetector
+from windowcount.models.checkpoint import find_shipped_checkpoint
 
 
 def median_width(quads: np.ndarray) -> float:
@@ -36,7 +37,7 @@ def main(argv: list[str]) -> None:
     torch.set_num_threads(int(opts.get("threads", 2)))
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("evaluate", overrides=overrides)
-    ckpt = opts.get("ckpt") or str(find_shipped_checkpoint(CONFIG_DIR.parent / "checkpoints"))
+    ckpt = opts.get("ckpt") or str(find_shipped_checkpoint(CHECKPOINT_DIR))
     targets = [float(t) for t in opts.get("targets", "[24,32,40,48,64]").strip("[]").split(",")]
     det = WindowDetector.from_checkpoint(ckpt)
     ds = instantiate(cfg.data)

@@ -33,7 +33,7 @@ depth:                      # depth_m=auto
   fallback_m: 7.0           # used (with a warning) when the flight gives no estimate
 
 detector:
-  _target_: src.models.detector.WindowDetector.from_checkpoint
+  _target_: windowcount.models.detector.WindowDetector.from_checkpoint
   _partial_: true
   # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict: {}

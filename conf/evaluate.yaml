@@ -24,7 +24,7 @@ data:
 # Builds a detector from a checkpoint path: factory(path) -> object with
 # predict(image, **predict) -> Detections.
 detector:
-  _target_: src.models.detector.WindowDetector.from_checkpoint
+  _target_: windowcount.models.detector.WindowDetector.from_checkpoint
   _partial_: true
   # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict:
@@ -50,7 +50,7 @@ sequences: []
 counting:
   truth_name: truth.json
   count_fn:           # a _partial_ callable DIR -> {"windows", "storeys", "window_to_facade_ratio"}
-    _target_: src.eval.flight_counting.count_sequence
+    _target_: windowcount.pipelines.flight_counting.count_sequence
     _partial_: true
     output_root: ${output_dir}/counting   # count.json + panorama.png of every flight
     ckpt: null        # null: count.py's default (the shipped model in checkpoints/)

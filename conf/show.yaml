@@ -1,4 +1,4 @@
-# python -m src.datasets.show data=NAME n=8 out=FILE.png
+# windowcount show data=NAME n=8 out=FILE.png
 defaults:
   - paths: default
   - data: cmp

@@ -1,4 +1,4 @@
-# python -m src.datasets.stats data=NAME [data.root=PATH] [data.split=...] [data.ann_file=FILE]
+# windowcount stats data=NAME [data.root=PATH] [data.split=...] [data.ann_file=FILE]
 defaults:
   - paths: default
   - data: cmp

@@ -1,4 +1,4 @@
-# python -m src.datasets.synthetic out=DIR sequences=N seed=S [facade=procedural|cmp] [...]
+# windowcount synthesize out=DIR sequences=N seed=S [facade=procedural|cmp] [...]
 # Writes DIR/flight_0000 .. flight_{N-1} (layout: docs/synthetic.md); same seed -> same bytes.
 # Every key below overrides the generator's defaults (src/datasets/synthetic*.py dataclasses);
 # ranges [lo, hi] are drawn uniformly per facade / flight.

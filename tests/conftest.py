@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from src.config import CONFIG_DIR, default_data_dir
+from windowcount.config import CONFIG_DIR, default_data_dir
 
 os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 torch.set_num_threads(min(2, os.cpu_count() or 1))

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
-import count
-from src.config import CONFIG_DIR
+from windowcount.pipelines.counting import run_count
+from windowcount.config import CONFIG_DIR
 
 KEYS = {"windows", "storeys", "windows_per_storey", "window_to_facade_ratio", "top_window_height_m", "frames", "unique_windows"}
 
@@ -23,7 +23,7 @@ def _cfg(**over):
 
 @pytest.fixture(scope="module")
 def small_flight(tmp_path_factory):
-    from src.datasets.synthetic import build_facade, make_flight, small_config, write_flight
+    from windowcount.synthetic.generator import build_facade, make_flight, small_config, write_flight
 
     gen = small_config()
     root = tmp_path_factory.mktemp("flight")
@@ -34,7 +34,7 @@ def small_flight(tmp_path_factory):
 
 
 def _gt_csv(flight_dir: Path, out: Path) -> Path:
-    from src.eval.flight_counting import gt_detections_csv
+    from windowcount.pipelines.flight_counting import gt_detections_csv
 
     return gt_detections_csv(flight_dir, out)
 
@@ -44,7 +44,7 @@ def test_count_synthetic_flight_with_true_boxes(small_flight, tmp_path):
     out = tmp_path / "out"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        count.run(_cfg(sequence=small_flight, detections=det, output_dir=out, **{"mapping.border_px": 0.0}))
+        run_count(_cfg(sequence=small_flight, detections=det, output_dir=out, **{"mapping.border_px": 0.0}))
     res = json.loads((out / "count.json").read_text())
     truth = json.loads((small_flight / "truth.json").read_text())
     assert KEYS <= set(res)
@@ -64,7 +64,7 @@ def test_depth_auto_and_paper_method(small_flight, tmp_path):
     det = _gt_csv(small_flight, tmp_path / "gt.csv")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = count.run(_cfg(sequence=small_flight, detections=det, output_dir=tmp_path / "a", depth_m="auto",
+        res = run_count(_cfg(sequence=small_flight, detections=det, output_dir=tmp_path / "a", depth_m="auto",
                              mapping="paper", **{"panorama.enabled": False}))
     truth = json.loads((small_flight / "truth.json").read_text())
     assert res["method"] == "paper" and res["pitch_source"] == "telemetry"
@@ -74,7 +74,7 @@ def test_depth_auto_and_paper_method(small_flight, tmp_path):
 
 def test_no_model_and_no_detections_is_a_clear_error(small_flight, tmp_path):
     with pytest.raises(SystemExit, match="no detector model|detector could not be loaded"):
-        count.run(_cfg(sequence=small_flight, output_dir=tmp_path, **{"paths.checkpoint_dir": str(tmp_path / "none")}))
+        run_count(_cfg(sequence=small_flight, output_dir=tmp_path, **{"paths.checkpoint_dir": str(tmp_path / "none")}))
 
 
 def test_unreadable_frame_is_skipped_and_named(small_flight, tmp_path):
@@ -86,7 +86,7 @@ def test_unreadable_frame_is_skipped_and_named(small_flight, tmp_path):
     bad.write_bytes(b"broken")
     det = _gt_csv(fl, tmp_path / "gt.csv")
     with pytest.warns(UserWarning, match=bad.name):
-        res = count.run(_cfg(sequence=fl, detections=det, output_dir=tmp_path / "o", **{"panorama.enabled": False}))
+        res = run_count(_cfg(sequence=fl, detections=det, output_dir=tmp_path / "o", **{"panorama.enabled": False}))
     assert res["frames_skipped"] == [bad.name] and res["frames"] == len(list((fl / "images").glob("*.png"))) - 1
 
 
@@ -94,7 +94,7 @@ def test_a_checkpoint_without_a_usable_detector_is_a_clear_error(small_flight, t
     ck = tmp_path / "model.ckpt"
     ck.write_bytes(b"x")
     with pytest.raises(SystemExit, match="detector could not be loaded|no detector"):
-        count.run(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o"))
+        run_count(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o"))
 
 
 class FakeDetector:
@@ -106,7 +106,7 @@ class FakeDetector:
         self.path = path
 
     def predict(self, image):
-        from src.structures import Detections
+        from windowcount.structures import Detections
 
         FakeDetector.calls += 1
         h, w = image.shape[:2]
@@ -120,7 +120,7 @@ def test_detector_path_with_postprocessing(small_flight, tmp_path):
     FakeDetector.calls = 0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = count.run(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o",
+        res = run_count(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o",
                              **{"detector._target_": "tests.test_count.FakeDetector", "panorama.enabled": False}))
     assert FakeDetector.calls == res["frames"] > 0
     assert res["detections"] == "model" and res["windows"] >= 1  # the 0.3-score box is below score_threshold
@@ -150,7 +150,7 @@ def test_window_px_picks_one_input_size_for_the_whole_flight(small_flight, tmp_p
     ScaleAwareDetector.sizes, ScaleAwareDetector.measured = [], []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = count.run(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o",
+        res = run_count(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o",
                              **{"detector._target_": "tests.test_count.ScaleAwareDetector", "panorama.enabled": False}, **extra))
     assert set(ScaleAwareDetector.sizes) == {side} and len(ScaleAwareDetector.sizes) == res["frames"]
     assert res["input_long_side"] == side
@@ -160,14 +160,14 @@ def test_window_px_picks_one_input_size_for_the_whole_flight(small_flight, tmp_p
 
 def test_missing_flight_is_a_clear_error(tmp_path):
     with pytest.raises(SystemExit, match="does not exist"):
-        count.run(_cfg(sequence=tmp_path / "nope", detections="x.csv", output_dir=tmp_path))
+        run_count(_cfg(sequence=tmp_path / "nope", detections="x.csv", output_dir=tmp_path))
 
 
 def test_real_flight_with_the_earlier_csv(shared_data, tmp_path):
     seq = shared_data / "iiith_bakul_uav" / "sample_seq_data"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = count.run(_cfg(sequence=seq / "002_new", detections=seq / "coordinatesFromPostProcessing-2_new-shufflenet.csv",
+        res = run_count(_cfg(sequence=seq / "002_new", detections=seq / "coordinatesFromPostProcessing-2_new-shufflenet.csv",
                              output_dir=tmp_path, heights="telemetry", **{"panorama.enabled": False, "mapping.pitch_source": "fixed"}))
     assert KEYS <= set(res) and res["frames"] == 26
     assert res["windows"] >= 3 and res["storeys"] >= 3
@@ -176,7 +176,7 @@ def test_real_flight_with_the_earlier_csv(shared_data, tmp_path):
 
 def test_evaluate_counting_metrics_through_the_count_pipeline(small_flight, tmp_path):
     """evaluate.py sequences=[DIR] runs count.py's pipeline per flight and scores it against truth.json."""
-    from src.eval.runner import evaluate_from_config
+    from windowcount.pipelines.evaluation import evaluate_from_config
 
     out = tmp_path / "eval"
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
@@ -200,7 +200,7 @@ def test_detections_sheet_shows_every_frame(small_flight, tmp_path):
     out = tmp_path / "out"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = count.run(_cfg(sequence=small_flight, detections=det, output_dir=out, **{"detections_sheet.cols": 4,
+        res = run_count(_cfg(sequence=small_flight, detections=det, output_dir=out, **{"detections_sheet.cols": 4,
                                                                                      "detections_sheet.cell": 100}))
     sheet = cv2.imread(str(out / "detections.png"))
     rows = -(-res["frames"] // 4)

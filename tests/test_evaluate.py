@@ -8,12 +8,12 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf, open_dict
 
-from src.config import CONFIG_DIR, PROJECT_ROOT
-from src.eval.runner import evaluate_from_config
-from tests.eval.fakes import write_fake_checkpoint
+from windowcount.config import CONFIG_DIR, PROJECT_ROOT
+from windowcount.pipelines.evaluation import evaluate_from_config
+from tests.helpers.fake_detectors import write_fake_checkpoint
 
 FAKE = {
-    "detector._target_=tests.eval.fakes.FakeDetector.from_checkpoint",
+    "detector._target_=tests.helpers.fake_detectors.FakeDetector.from_checkpoint",
 }
 
 
@@ -21,8 +21,8 @@ def compose_eval(overrides):
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose(config_name="evaluate", overrides=overrides)
     with open_dict(cfg):
-        cfg.data = OmegaConf.create({"_target_": "tests.eval.fakes.TinyFacades", "root": "tiny", "split": "test", "n": 9})
-        cfg.postproc = OmegaConf.create({"_target_": "tests.eval.fakes.FakePostprocessor"})
+        cfg.data = OmegaConf.create({"_target_": "tests.helpers.fake_detectors.TinyFacades", "root": "tiny", "split": "test", "n": 9})
+        cfg.postproc = OmegaConf.create({"_target_": "tests.helpers.fake_detectors.FakePostprocessor"})
     return cfg
 
 
@@ -31,7 +31,7 @@ def test_config_defaults():
         cfg = compose(config_name="evaluate", overrides=["ckpt=x.ckpt", "output_dir=out"])
     assert cfg.data.split == "test"
     assert cfg.iou_threshold == 0.5 and cfg.score_threshold == 0.4 and cfg.iou_type == "quad"
-    assert cfg.detector._target_ == "src.models.detector.WindowDetector.from_checkpoint"
+    assert cfg.detector._target_ == "windowcount.models.detector.WindowDetector.from_checkpoint"
     assert list(cfg.sequences) == []
 
 
@@ -108,7 +108,7 @@ def test_cli(tmp_path):
     out = tmp_path / "cli"
     env = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1", "PYTHONPATH": str(PROJECT_ROOT)}
     cmd = [sys.executable, "evaluate.py", f"ckpt={ck}", f"output_dir={out}",
-           "~data", "+data._target_=tests.eval.fakes.TinyFacades", "+data.root=tiny",
+           "~data", "+data._target_=tests.helpers.fake_detectors.TinyFacades", "+data.root=tiny",
            "postproc=off", *FAKE, f"hydra.run.dir={tmp_path / 'hydra'}", "progress=false"]
     r = subprocess.run(cmd, cwd=PROJECT_ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -120,12 +120,12 @@ def test_cli(tmp_path):
 
 def test_real_detector_checkpoint(tmp_path):
     """The default detector factory on a random-weight checkpoint: the interface, not the accuracy."""
-    pytest.importorskip("src.models.detector")
+    pytest.importorskip("windowcount.models.detector")
     import torch
     import yaml
     from safetensors.torch import save_file
 
-    from src.models.network import WindowNet
+    from windowcount.models.network import WindowNet
 
     torch.manual_seed(0)
     cfg = {"name": "rand", "backbone": {"name": "shufflenet_v2", "width": 0.5, "weights": None},

@@ -1,6 +1,6 @@
 import numpy as np
 
-from src.geometry import box_iou, nms
+from windowcount.geometry import box_iou, nms
 
 
 def test_box_iou_known_values():

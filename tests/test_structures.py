@@ -1,6 +1,6 @@
 import numpy as np
 
-from src.structures import HFLIP_CORNER_PERM, Detections, FacadeSample, boxes_to_quads, order_corners, quads_to_boxes
+from windowcount.structures import HFLIP_CORNER_PERM, Detections, FacadeSample, boxes_to_quads, order_corners, quads_to_boxes
 
 
 def test_boxes_quads_round_trip():

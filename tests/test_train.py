@@ -13,11 +13,12 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-import src  # noqa: F401
-from src.config import CONFIG_DIR, PROJECT_ROOT
-from src.models.detector import WindowDetector, export
-from src.models.training import build, train
-from tests.models.toy_data import TEST_CONF, ToyFacadeDataset, compose_train
+import windowcount  # noqa: F401
+from windowcount.config import CONFIG_DIR, PROJECT_ROOT
+from windowcount.models.detector import WindowDetector
+from windowcount.models.checkpoint import export
+from windowcount.pipelines.training import build, train
+from tests.helpers.toy_data import TEST_CONF, ToyFacadeDataset, compose_train
 
 MODELS = sorted(p.stem for p in (CONFIG_DIR / "model").glob("*.yaml"))
 DATA = sorted(p.stem for p in (CONFIG_DIR / "data").glob("*.yaml"))

@@ -1,6 +1,6 @@
 # CMP Facade Database, base set: ROOT/base/cmp_bNNNN.{jpg,xml}. Windows = labelname "window".
 # Split (no official one): files ranked by sha256("<seed>:<stem>"), cut 70/10/20 (train/val/test).
-_target_: src.datasets.cmp.CmpFacade
+_target_: windowcount.datasets.cmp.CmpFacade
 root: ${paths.data_dir}/cmp_facade
 split: train            # train | val | test | all
 subset: base

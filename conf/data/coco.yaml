@@ -2,7 +2,7 @@
 # "window"; bbox or a 4-point polygon segmentation as the quad; iscrowd: 1 -> ignore.
 # ann_file with "{split}" (annotations/{split}.json): one file per split; otherwise the file is
 # split 70/10/20 by file_name (seeded), and split=all is the whole file.
-_target_: src.datasets.coco.CocoDataset
+_target_: windowcount.datasets.coco.CocoDataset
 root: ${paths.data_dir}/coco
 split: train            # train | val | test | all
 ann_file: annotations.json

@@ -1,7 +1,7 @@
 # IIIT-H window dataset: ROOT/{images,annotation}, LabelMe 4-point polygons or 2-point rectangles.
 # Facade id = building from the file-name prefix: Bakul B, Vindhya V, NFQ/New Faculty Quarters N,
 # OBH O, Anand Niwas A (case-insensitive). Split: seeded 70/10/20 by file.
-_target_: src.datasets.iiith.IiithWindows
+_target_: windowcount.datasets.iiith.IiithWindows
 root: ${paths.data_dir}/iiith
 split: train            # train | val | test | all
 buildings: null         # e.g. [B] to keep only Bakul

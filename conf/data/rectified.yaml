@@ -5,7 +5,7 @@ defaults:
   - spb@parts.spb
   - _self_
 
-_target_: src.datasets.combined.CombinedDataset
+_target_: windowcount.datasets.combined.CombinedDataset
 _recursive_: false      # CombinedDataset builds its parts (passing split and root) itself
 root: ${paths.data_dir}
 split: train            # given to every part

@@ -1,8 +1,8 @@
-# Synthetic UAV facade flights (src/datasets/synthetic.py), single frames as detection samples.
+# Synthetic UAV facade flights (src/synthetic/generator.py), single frames as detection samples.
 # root: null -> flights generated from `seed` into cache_dir on first use (each split its own
 # seed stream: no facade shared between train/val/test); root: DIR -> flights written by
-# `python -m src.datasets.synthetic out=DIR`, split 70/10/20 by folder name.
-_target_: src.datasets.synthetic_frames.SyntheticFrames
+# `windowcount synthesize out=DIR`, split 70/10/20 by folder name.
+_target_: windowcount.datasets.synthetic_frames.SyntheticFrames
 _convert_: all
 root: null
 split: train            # train | val | test | all

@@ -1,6 +1,6 @@
 # Generic YOLO txt dataset: ROOT/images/<subset>/*.jpg + ROOT/labels/<subset>/<stem>.txt.
 # Lines 'class cx cy w h' (or 'class x1 y1 .. x4 y4'), normalised; window_class picks windows.
-_target_: src.datasets.yolo.YoloDataset
+_target_: windowcount.datasets.yolo.YoloDataset
 root: ${paths.data_dir}/yolo
 split: train            # train | val | test | all
 source: yolo

@@ -3,7 +3,7 @@
 # ROOT/TEST/{images,annotation}.
 # Splits: test = TEST; val = seeded hold-out of val_fraction of TRAIN (JSON + XML), train = the
 # rest (val_fraction: 0 -> all 3,143 TRAIN images, as the paper trained); all = TRAIN + TEST.
-_target_: src.datasets.zju.ZjuFacade
+_target_: windowcount.datasets.zju.ZjuFacade
 root: ${paths.data_dir}/zju
 split: train            # train | val | test | all
 val_fraction: 0.1

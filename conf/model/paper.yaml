@@ -1,7 +1,7 @@
 # Li et al. 2020 exactly: ShuffleNetV2 1.0 + two separate heads of 3 x [ConvTranspose 4x4 s2,
 # 256 ch, BN, ReLU] + 1x1 conv (5 heatmap, 4 tag channels), stride 4, input long side 384.
 # 13.8 M parameters, 91% in the heads. Adam 1e-3, MultiStepLR at 90 and 110, 120 epochs.
-_target_: src.models.lit_module.WindowDetectorModule
+_target_: windowcount.models.lit_module.WindowDetectorModule
 _convert_: all
 name: paper
 backbone:

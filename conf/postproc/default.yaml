@@ -1,6 +1,6 @@
 # Post-processing: template matching of detected windows along their storey + NMS merge
 # (paper section III-A2). Build with hydra.utils.instantiate(cfg.postproc).
-_target_: src.postproc.pipeline.PostProcessor
+_target_: windowcount.postproc.post_processor.PostProcessor
 enabled: true
 angles: [-2.5, 0.0, 2.5]        # template rotations, degrees (cv2: positive = counter-clockwise)
 match_threshold: 0.65           # TM_CCOEFF_NORMED score a peak must reach

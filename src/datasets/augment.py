@@ -19,7 +19,7 @@ import albumentations as A  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from src.structures import HFLIP_CORNER_PERM  # noqa: E402
+from windowcount.structures import HFLIP_CORNER_PERM  # noqa: E402
 
 
 @dataclass

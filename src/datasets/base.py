@@ -18,8 +18,8 @@ import numpy as np
 from PIL import Image
 from torch.utils.data import Dataset
 
-from src.datasets.splits import check_split
-from src.structures import FacadeSample
+from windowcount.datasets.splits import check_split
+from windowcount.structures import FacadeSample
 
 IMAGE_EXTS: tuple[str, ...] = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 BAD_IMAGE_POLICIES = ("warn", "error")

@@ -1,8 +1,8 @@
 """CMP Facade Database (Tylecek & Sara, GCPR 2013): ``ROOT/base/cmp_bNNNN.{jpg,xml}``.
 
-Windows are the XML objects whose ``labelname`` is ``window`` (see :mod:`src.datasets.cmp_xml`
+Windows are the XML objects whose ``labelname`` is ``window`` (see :mod:`windowcount.datasets.cmp_xml`
 for the x/y transposition of the format). Each image is its own facade (facade id = stem).
-No official split: :func:`src.datasets.splits.hash_split` over the file stems (70/10/20, seed 0).
+No official split: :func:`windowcount.datasets.splits.hash_split` over the file stems (70/10/20, seed 0).
 """
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from src.datasets.base import IMAGE_EXTS, FacadeDataset, Record, find_image, index_images
-from src.datasets.cmp_xml import read_cmp_xml
-from src.datasets.splits import hash_split
-from src.structures import boxes_to_quads
+from windowcount.datasets.base import IMAGE_EXTS, FacadeDataset, Record, find_image, index_images
+from windowcount.datasets.cmp_xml import read_cmp_xml
+from windowcount.datasets.splits import hash_split
+from windowcount.structures import boxes_to_quads
 
 
 def read_cmp_folder(

@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from src.datasets.base import FacadeDataset, Record
-from src.datasets.splits import hash_split
-from src.structures import boxes_to_quads, order_corners
+from windowcount.datasets.base import FacadeDataset, Record
+from windowcount.datasets.splits import hash_split
+from windowcount.structures import boxes_to_quads, order_corners
 
 EXPECTED_FORM = (
     'a COCO object {"images": [{"id", "file_name", "width", "height"}], "annotations": '

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 from torch.utils.data import Dataset
 
-from src.datasets.base import require_dir
-from src.datasets.splits import check_split
-from src.structures import FacadeSample
+from windowcount.datasets.base import require_dir
+from windowcount.datasets.splits import check_split
+from windowcount.structures import FacadeSample
 
 
 def build_part(cfg: Any, root: Path, split: str) -> Any:

@@ -15,9 +15,10 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, Dataset, WeightedRandomSampler
 
-from src.datasets.augment import AugmentConfig, TrainAugment
-from src.models.codec import CodecConfig, apply_letterbox, encode, make_letterbox, to_rgb3
-from src.structures import FacadeSample
+from windowcount.datasets.augment import AugmentConfig, TrainAugment
+from windowcount.codec.window_codec import CodecConfig, encode
+from windowcount.codec.letterbox import apply_letterbox, make_letterbox, to_rgb3
+from windowcount.structures import FacadeSample
 
 
 class TrainingSet(Dataset):

@@ -8,7 +8,7 @@ start of the file name (case-insensitive; spaces, ``_`` and ``-`` ignored):
 
 An unknown prefix is an error naming the file (``unknown_building: stem`` uses the file stem
 as the facade id instead). Split (none published): seeded 70/10/20 by file
-(:func:`src.datasets.splits.hash_split`).
+(:func:`windowcount.datasets.splits.hash_split`).
 """
 from __future__ import annotations
 
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from src.datasets.base import FacadeDataset, Record
-from src.datasets.labelme import LabelMeShape, read_labelme_folder
-from src.datasets.splits import hash_split
-from src.structures import boxes_to_quads, order_corners
+from windowcount.datasets.base import FacadeDataset, Record
+from windowcount.datasets.labelme import LabelMeShape, read_labelme_folder
+from windowcount.datasets.splits import hash_split
+from windowcount.structures import boxes_to_quads, order_corners
 
 # Normalised file-name prefix -> building id (the paper's Table I letters). Longest first so
 # "newfacultyquarters" is tried before shorter keys.

@@ -89,7 +89,7 @@ def read_labelme_folder(
     ``to_quads(file, shape) -> (4, 2) quad in CORNER_ORDER`` (raises naming file and shape);
     ``facade_id(image_path) -> str``. ``ds`` is the FacadeDataset being built.
     """
-    from src.datasets.base import find_image, index_images
+    from windowcount.datasets.base import find_image, index_images
 
     images = index_images(img_dir)
     out = []

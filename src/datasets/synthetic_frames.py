@@ -1,8 +1,8 @@
 """``data=synthetic``: single frames of synthetic UAV flights as a window detection dataset.
 
 Two ways to get the flights:
-- ``root=DIR``: flights already written by ``python -m src.datasets.synthetic out=DIR``; the
-  flight folders are split train/val/test by :func:`src.datasets.splits.hash_split` over their
+- ``root=DIR``: flights already written by ``windowcount synthesize out=DIR``; the
+  flight folders are split train/val/test by :func:`windowcount.datasets.splits.hash_split` over their
   names (70/10/20).
 - ``root=None`` (default): the flights are generated deterministically from ``seed`` into
   ``cache_dir`` on first use (``cache_dir/<key>/<split>-<n>/flight_NNNN``, key = hash of the generator
@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from src.datasets.base import FacadeDataset, Record
-from src.datasets.splits import check_split, hash_split
-from src.datasets.synthetic import GeneratorConfig, generate_flights, generator_config
+from windowcount.datasets.base import FacadeDataset, Record
+from windowcount.datasets.splits import check_split, hash_split
+from windowcount.synthetic.generator import GeneratorConfig, generate_flights, generator_config
 
 SPLIT_STREAMS = {"train": 1001, "val": 1002, "test": 1003}
 DEFAULT_SEQUENCES = {"train": 40, "val": 5, "test": 5}

@@ -6,7 +6,7 @@ Only lines whose class is ``window_class`` are windows. An image without a label
 objects (the YOLO convention; counted in a warning). Each image is its own facade.
 
 Splits: ``split_mode: hash`` (default) splits the one ``subset`` folder with
-:func:`src.datasets.splits.hash_split` (70/10/20, seed 0); ``split_mode: folders`` reads
+:func:`windowcount.datasets.splits.hash_split` (70/10/20, seed 0); ``split_mode: folders`` reads
 ``images/<split>`` (``all``: every ``train``/``val``/``test`` folder present).
 """
 from __future__ import annotations
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from src.datasets.base import IMAGE_EXTS, FacadeDataset, Record, index_images
-from src.datasets.splits import hash_split
-from src.structures import boxes_to_quads, order_corners
+from windowcount.datasets.base import IMAGE_EXTS, FacadeDataset, Record, index_images
+from windowcount.datasets.splits import hash_split
+from windowcount.structures import boxes_to_quads, order_corners
 
 EXPECTED_LINE = "'class cx cy w h' (5 numbers, coordinates normalised to [0, 1]) or 'class x1 y1 ... x4 y4' (9 numbers)"
 

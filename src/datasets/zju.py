@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from src.datasets.base import FacadeDataset, Record, index_images
-from src.datasets.cmp import read_cmp_folder
-from src.datasets.labelme import LabelMeShape, read_labelme_folder, signed_area
-from src.datasets.splits import hash_split
-from src.structures import order_corners
+from windowcount.datasets.base import FacadeDataset, Record, index_images
+from windowcount.datasets.cmp import read_cmp_folder
+from windowcount.datasets.labelme import LabelMeShape, read_labelme_folder, signed_area
+from windowcount.datasets.splits import hash_split
+from windowcount.structures import order_corners
 
 # LabelMe order of the published files (left-top, left-bottom, right-bottom, right-top) ->
 # CORNER_ORDER (top-left, top-right, bottom-right, bottom-left).

@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from src.structures import Detections, FacadeSample, quads_to_boxes
+from windowcount.structures import Detections, FacadeSample, quads_to_boxes
 
 
 def coco_ap(

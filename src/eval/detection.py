@@ -20,8 +20,8 @@ from typing import Sequence
 
 import numpy as np
 
-from src.eval.matching import MatchResult, match_dataset
-from src.structures import Detections, FacadeSample
+from windowcount.eval.matching import MatchResult, match_dataset
+from windowcount.structures import Detections, FacadeSample
 
 __all__ = [
     "pr_curve",

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.geometry import box_area, box_intersection, box_iou
+from windowcount.geometry import box_area, box_intersection, box_iou
 
 __all__ = [
     "convex_hull_quads",

@@ -26,7 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
-from src.eval.iou import convex_hull_quads, polygon_area, quad_intersection_pairs
+from windowcount.eval.iou import convex_hull_quads, polygon_area, quad_intersection_pairs
 
 IOU_TYPES = ("quad", "box")
 _PAD_BUDGET = 4_000_000  # elements of one padded (images, detections, windows) overlap block

@@ -11,7 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from src.mapping.camera import CameraIntrinsics, rotation_camera_to_world
+from windowcount.camera import CameraIntrinsics, rotation_camera_to_world
 
 
 def line_segments(image: np.ndarray, min_length_px: float = 40.0, max_side: int = 960) -> np.ndarray:

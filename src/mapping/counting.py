@@ -6,11 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from src.geometry import box_area
-from src.mapping.camera import CameraIntrinsics
-from src.mapping.merge import MergeResult, merge_windows, register_frames
-from src.mapping.plane import METHODS, frame_footprints, map_boxes_paper, map_boxes_pinhole, truncated_boxes
-from src.mapping.storeys import Storeys, count_storeys, swept_extent, window_to_facade_ratio
+from windowcount.geometry import box_area
+from windowcount.camera import CameraIntrinsics
+from windowcount.mapping.merge import MergeResult, merge_windows, register_frames
+from windowcount.mapping.plane import METHODS, frame_footprints, map_boxes_paper, map_boxes_pinhole, truncated_boxes
+from windowcount.mapping.storeys import Storeys, count_storeys, swept_extent, window_to_facade_ratio
 
 
 @dataclass

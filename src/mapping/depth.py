@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from src.mapping.camera import CameraIntrinsics
-from src.mapping.plane import pixels_to_facade
+from windowcount.camera import CameraIntrinsics
+from windowcount.mapping.plane import pixels_to_facade
 
 
 @dataclass

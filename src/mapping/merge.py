@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from src.geometry import box_area, box_iou
+from windowcount.geometry import box_area, box_iou
 
 
 @dataclass

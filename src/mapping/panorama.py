@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from src.mapping.camera import CameraIntrinsics, CameraPose, facade_to_image_homography
+from windowcount.camera import CameraIntrinsics, CameraPose, facade_to_image_homography
 
 
 def mosaic_transform(extent: np.ndarray, px_per_m: float) -> tuple[np.ndarray, tuple[int, int]]:

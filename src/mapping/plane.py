@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.mapping.camera import CameraIntrinsics, rotation_camera_to_world
+from windowcount.camera import CameraIntrinsics, rotation_camera_to_world
 
 PITCH_SOURCES = ("telemetry", "fixed", "image")
 METHODS = ("pinhole", "paper")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from src.geometry import box_area
+from windowcount.geometry import box_area
 
 
 @dataclass

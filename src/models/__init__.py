@@ -1,2 +1,2 @@
 """The window detector: backbones + heads (network), codec (targets and decoding), losses,
-LightningModule, and the inference API ``src.models.detector.WindowDetector``."""
+LightningModule, and the inference API ``windowcount.models.detector.WindowDetector``."""

@@ -1,7 +1,7 @@
 """Stride-32 feature extractors: torchvision ShuffleNetV2 and EfficientNet-Lite0.
 
 ``forward`` gives the stride-32 map; ``features`` the maps at strides 4, 8, 16 and 32 (channels
-in ``feature_channels``) for the FPN neck of ``src.models.network``.
+in ``feature_channels``) for the FPN neck of ``windowcount.models.network``.
 
 ShuffleNetV2 weights come from scratch or from a local torchvision-format state dict (ImageNet
 weights cannot be downloaded here). EfficientNet-Lite0 is defined here so that the ImageNet

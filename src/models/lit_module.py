@@ -13,12 +13,12 @@ import lightning as L
 import numpy as np
 import torch
 
-from src.models.codec import CodecConfig, decode
-from src.models.losses import WindowLoss
-from src.models.network import NetOutput, WindowNet, predict_maps
-from src.structures import Detections, FacadeSample
+from windowcount.codec.window_codec import CodecConfig, decode
+from windowcount.models.losses import WindowLoss
+from windowcount.models.network import NetOutput, WindowNet, predict_maps
+from windowcount.structures import Detections, FacadeSample
 
-from src.eval.detection import evaluate_detections
+from windowcount.eval.detection import evaluate_detections
 
 
 class WindowDetectorModule(L.LightningModule):
@@ -115,7 +115,7 @@ class WindowDetectorModule(L.LightningModule):
 
 
 def score_detections(preds: list[Detections], gts: list[FacadeSample], score_threshold: float = 0.5) -> dict[str, float]:
-    """AP50, precision and recall through ``src.eval.detection.evaluate_detections``."""
+    """AP50, precision and recall through ``windowcount.eval.detection.evaluate_detections``."""
     m = evaluate_detections(preds, gts, iou_threshold=0.5, score_threshold=score_threshold)
     return {"ap50": float(m["ap"]), "precision": float(m["precision"]), "recall": float(m["recall"])}
 

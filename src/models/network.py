@@ -18,8 +18,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from src.models.backbones import build_backbone
-from src.models.codec import NUM_CORNERS, NUM_HEATMAPS, NUM_OFFSETS, flip_merge, flip_merge_offsets
+from windowcount.models.backbones import build_backbone
+from windowcount.codec.window_codec import NUM_CORNERS, NUM_HEATMAPS, NUM_OFFSETS, flip_merge, flip_merge_offsets
 
 NECKS = ("none", "fpn")
 

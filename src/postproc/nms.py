@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.geometry import box_area
-from src.structures import Detections
+from windowcount.geometry import box_area
+from windowcount.structures import Detections
 
 
 def _intersection(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -6,7 +6,7 @@ strip of rows that window spans: windows of one storey share a height band, so s
 whole frame would only cost time and add false matches. Local maxima of the score map above a
 threshold become candidate windows with ``source="template"``. Duplicates (a template matches
 itself and the windows already detected; several templates of one storey agree) are removed
-later by :func:`src.postproc.nms.merge`.
+later by :func:`windowcount.postproc.nms.merge`.
 """
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from src.geometry import box_iou
-from src.structures import Detections, quads_to_boxes
+from windowcount.geometry import box_iou
+from windowcount.structures import Detections, quads_to_boxes
 
 
 @dataclass
@@ -240,7 +240,7 @@ def match_templates(
 
     Returns the candidates (quads = the source window's quad rotated/scaled/moved to the match,
     scores = match score, source "template"). Candidates that overlap detections less than
-    ``known_iou`` or each other are left to :func:`src.postproc.nms.merge`.
+    ``known_iou`` or each other are left to :func:`windowcount.postproc.nms.merge`.
     """
     stats = stats if stats is not None else MatchStats()
     if len(detections) == 0:

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from src.datasets.base import DatasetWarning
-from src.datasets.cmp import CmpFacade
-from src.datasets.cmp_xml import read_cmp_xml
-from src.structures import CORNER_ORDER
-from tests.datasets.writers import (RGB_FILL, cmp_object, write_cmp_root, write_cmp_xml, write_garbage, write_image,
+from windowcount.datasets.base import DatasetWarning
+from windowcount.datasets.cmp import CmpFacade
+from windowcount.datasets.cmp_xml import read_cmp_xml
+from windowcount.structures import CORNER_ORDER
+from tests.helpers.dataset_writers import (RGB_FILL, cmp_object, write_cmp_root, write_cmp_xml, write_garbage, write_image,
                                     write_truncated_png)
 
 

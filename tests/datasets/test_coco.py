@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from src.datasets.coco import CocoDataset
-from tests.datasets.writers import write_image, write_json
+from windowcount.datasets.coco import CocoDataset
+from tests.helpers.dataset_writers import write_image, write_json
 
 
 def coco_doc(n_images=10, w=64, h=48):

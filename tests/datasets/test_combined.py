@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from src.datasets.cmp import CmpFacade
-from src.datasets.combined import CombinedDataset
-from src.datasets.yolo import YoloDataset
-from tests.datasets.writers import write_cmp_root, write_yolo_root
+from windowcount.datasets.cmp import CmpFacade
+from windowcount.datasets.combined import CombinedDataset
+from windowcount.datasets.yolo import YoloDataset
+from tests.helpers.dataset_writers import write_cmp_root, write_yolo_root
 
 
 @pytest.fixture()
@@ -15,8 +15,8 @@ def two_roots(tmp_path):
 
 
 PARTS = {
-    "cmp": {"_target_": "src.datasets.cmp.CmpFacade", "root": "cmp_facade"},
-    "spb": {"_target_": "src.datasets.yolo.YoloDataset", "root": "spb_facades", "source": "spb"},
+    "cmp": {"_target_": "windowcount.datasets.cmp.CmpFacade", "root": "cmp_facade"},
+    "spb": {"_target_": "windowcount.datasets.yolo.YoloDataset", "root": "spb_facades", "source": "spb"},
 }
 
 
@@ -58,7 +58,7 @@ def test_built_datasets_as_parts_and_bad_weights(two_roots):
 
 
 def test_nested_combined_keeps_inner_weights(two_roots):
-    inner = {"_target_": "src.datasets.combined.CombinedDataset", "root": ".", "parts": PARTS,
+    inner = {"_target_": "windowcount.datasets.combined.CombinedDataset", "root": ".", "parts": PARTS,
              "weights": {"cmp": 1, "spb": 3}}
     outer = CombinedDataset(two_roots, split="all", parts={"inner": inner, "cmp2": PARTS["cmp"]},
                             weights={"inner": 1, "cmp2": 1})

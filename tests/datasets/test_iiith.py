@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from src.datasets.base import DatasetWarning
-from src.datasets.iiith import IiithWindows, building_id
-from tests.datasets.writers import labelme_doc, labelme_shape, write_image, write_json
+from windowcount.datasets.base import DatasetWarning
+from windowcount.datasets.iiith import IiithWindows, building_id
+from tests.helpers.dataset_writers import labelme_doc, labelme_shape, write_image, write_json
 
 
 @pytest.mark.parametrize(

@@ -1,6 +1,6 @@
 import pytest
 
-from src.datasets.splits import hash_split
+from windowcount.datasets.splits import hash_split
 
 
 def names(n):

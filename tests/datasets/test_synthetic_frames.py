@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from src.datasets.synthetic import generate_flights, generator_config
-from src.datasets.synthetic_frames import SyntheticFrames
-from src.structures import FacadeSample
+from windowcount.synthetic.generator import generate_flights, generator_config
+from windowcount.datasets.synthetic_frames import SyntheticFrames
+from windowcount.structures import FacadeSample
 
 TINY = {
     "flight": {"camera": {"width": 160, "height": 120, "fx": 153.0, "fy": 153.0}, "max_frames": 3},

@@ -10,12 +10,12 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
-from src.config import CONFIG_DIR, PROJECT_ROOT
-from src.datasets.show import contact_sheet, pick_indices, write_png_atomic
-from src.datasets.stats import dataset_stats
+from windowcount.config import CONFIG_DIR, PROJECT_ROOT
+from windowcount.datasets.contact_sheet import contact_sheet, pick_indices, write_png_atomic
+from windowcount.datasets.dataset_stats import dataset_stats
 from tests.datasets.test_coco import coco_doc, write_coco
 from tests.datasets.test_iiith import NAMES, write_iiith
-from tests.datasets.writers import write_cmp_root, write_yolo_root, write_zju_root
+from tests.helpers.dataset_writers import write_cmp_root, write_yolo_root, write_zju_root
 
 LOADERS = ["cmp", "spb", "yolo", "zju", "iiith", "coco", "combined", "rectified"]
 
@@ -88,7 +88,7 @@ def run_module(args, cwd):
 
 def test_stats_cli_prints_one_json_line(fixture_roots, tmp_path):
     # No data.split: stats default to the whole root (split=all).
-    r = run_module(["src.datasets.stats", "data=coco", f"data.root={fixture_roots / 'coco'}",
+    r = run_module(["windowcount", "stats", "data=coco", f"data.root={fixture_roots / 'coco'}",
                     "data.ann_file=annotations.json"], tmp_path)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.strip().splitlines()
@@ -100,13 +100,13 @@ def test_stats_cli_prints_one_json_line(fixture_roots, tmp_path):
 
 
 def test_stats_cli_bad_root_fails_naming_it(tmp_path):
-    r = run_module(["src.datasets.stats", "data=cmp", f"data.root={tmp_path / 'absent'}"], tmp_path)
+    r = run_module(["windowcount", "stats", "data=cmp", f"data.root={tmp_path / 'absent'}"], tmp_path)
     assert r.returncode != 0 and "absent" in r.stderr
 
 
 def test_show_cli_writes_png(fixture_roots, tmp_path):
     out = tmp_path / "sheet" / "cmp.png"
-    r = run_module(["src.datasets.show", "data=cmp", f"data.root={fixture_roots / 'cmp_facade'}", "n=3", "cols=2",
+    r = run_module(["windowcount", "show", "data=cmp", f"data.root={fixture_roots / 'cmp_facade'}", "n=3", "cols=2",
                     "cell=120", f"out={out}"], tmp_path)
     assert r.returncode == 0, r.stderr
     img = cv2.imread(str(out))
@@ -115,8 +115,8 @@ def test_show_cli_writes_png(fixture_roots, tmp_path):
 
 
 def test_contact_sheet_draws_corner_colours(fixture_roots):
-    from src.datasets.cmp import CmpFacade
-    from src.datasets.show import CORNER_COLOURS, HEADER
+    from windowcount.datasets.cmp import CmpFacade
+    from windowcount.datasets.contact_sheet import CORNER_COLOURS, HEADER
 
     ds = CmpFacade(fixture_roots / "cmp_facade", split="all")
     s = ds[0]

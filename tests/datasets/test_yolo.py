@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from src.datasets.base import DatasetWarning
-from src.datasets.yolo import YoloDataset, read_yolo_txt
-from tests.datasets.writers import write_image, write_yolo_root
+from windowcount.datasets.base import DatasetWarning
+from windowcount.datasets.yolo import YoloDataset, read_yolo_txt
+from tests.helpers.dataset_writers import write_image, write_yolo_root
 
 
 def test_boxes_class_filter_and_split(tmp_path):

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from src.datasets.base import DatasetWarning
-from src.datasets.zju import ZjuFacade
-from tests.datasets.writers import labelme_doc, labelme_shape, write_image, write_json, write_zju_root
+from windowcount.datasets.base import DatasetWarning
+from windowcount.datasets.zju import ZjuFacade
+from tests.helpers.dataset_writers import labelme_doc, labelme_shape, write_image, write_json, write_zju_root
 
 
 def test_layout_splits_and_corner_order(tmp_path):

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from src.eval.coco import coco_ap
-from src.eval.detection import (
+from windowcount.eval.coco import coco_ap
+from windowcount.eval.detection import (
     best_f1,
     average_precision,
     average_precision_101,
@@ -12,7 +12,7 @@ from src.eval.detection import (
     match_samples,
     summarize_groups,
 )
-from src.structures import Detections, FacadeSample, boxes_to_quads
+from windowcount.structures import Detections, FacadeSample, boxes_to_quads
 
 EMPTY_IMG = np.zeros((0, 0, 3), np.uint8)
 
@@ -209,7 +209,7 @@ def test_many_images_batched_matches_per_image():
 
 
 def test_small_pad_budget_gives_same_matching(monkeypatch):
-    import src.eval.matching as matching
+    import windowcount.eval.matching as matching
 
     rng = np.random.default_rng(8)
     preds, gts = random_case(rng, n_images=30, max_windows=20)
@@ -222,7 +222,7 @@ def test_small_pad_budget_gives_same_matching(monkeypatch):
 
 def reference_labels(pred: Detections, g: FacadeSample, thr: float) -> list[int]:
     """Plain-loop COCO-style greedy matching, for checking the batched one."""
-    from src.eval.iou import quad_overlaps
+    from windowcount.eval.iou import quad_overlaps
 
     order = np.argsort(-pred.scores, kind="stable")
     iou = quad_overlaps(pred.quads[order], g.quads, "iou")

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from src.eval.iou import box_overlaps, polygon_area, quad_intersection_pairs, quad_iou, quad_overlaps
-from src.structures import boxes_to_quads
+from windowcount.eval.iou import box_overlaps, polygon_area, quad_intersection_pairs, quad_iou, quad_overlaps
+from windowcount.structures import boxes_to_quads
 
 SQ = np.array([[0, 0], [2, 0], [2, 2], [0, 2]], np.float64)
 
@@ -90,7 +90,7 @@ def test_degenerate_quad_has_zero_iou():
 
 
 def test_crossing_and_concave_quads_use_convex_hull():
-    from src.eval.iou import convex_hull_quads
+    from windowcount.eval.iou import convex_hull_quads
 
     bowtie = SQ[[0, 2, 1, 3]]  # corners in a crossing order: same square
     assert quad_iou(SQ[None], bowtie[None])[0, 0] == pytest.approx(1.0)

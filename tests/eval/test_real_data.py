@@ -3,9 +3,9 @@ import numpy as np
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
-from src.config import CONFIG_DIR
-from src.eval.pipeline import compute_metrics, run_evaluation
-from src.structures import Detections
+from windowcount.config import CONFIG_DIR
+from windowcount.pipelines.eval_run import compute_metrics, run_evaluation
+from windowcount.structures import Detections
 
 
 def test_cmp_jittered_ground_truth(shared_data):

@@ -3,10 +3,10 @@ telemetry (whole-degree pitch, +-3 degree jitter, +-5 cm height, 5 % depth error
 import numpy as np
 import pytest
 
-from src.mapping.camera import CameraIntrinsics
-from src.mapping.counting import CountParams, count_flight, flatten
-from src.mapping.plane import camera_attitude
-from tests.mapping.helpers import facade_windows, seen_whole, simulate_flight
+from windowcount.camera import CameraIntrinsics
+from windowcount.mapping.counting import CountParams, count_flight, flatten
+from windowcount.mapping.plane import camera_attitude
+from tests.helpers.mapping_scenes import facade_windows, seen_whole, simulate_flight
 
 
 def _run(seed: int, method: str = "pinhole", source: str = "telemetry", depth_error: float = 0.05):
@@ -57,7 +57,7 @@ def test_ratio_uses_given_facade_size():
     area = np.sum((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]))
     assert 0 < res.window_to_facade_ratio < 1
     rng = np.random.default_rng(0)
-    from src.mapping.counting import count_flight as cf  # same inputs, user-given 10 x 20 m facade
+    from windowcount.mapping.counting import count_flight as cf  # same inputs, user-given 10 x 20 m facade
     win = facade_windows(storeys=int(rng.integers(2, 6)), per_storey=int(rng.integers(1, 4)),
                          storey_h=float(rng.uniform(2.8, 3.8)), x0=float(rng.uniform(-3.5, -1.0)))
     poses, boxes, _, log_h, log_pitch = simulate_flight(win, rng)
@@ -69,7 +69,7 @@ def test_ratio_uses_given_facade_size():
 
 
 def test_counting_errors():
-    from src.mapping.counting import counting_errors
+    from windowcount.mapping.counting import counting_errors
 
     e = counting_errors({"windows": 9, "storeys": 3, "window_to_facade_ratio": 0.2},
                         {"windows": 10, "storeys": 3, "window_to_facade_ratio_strip": 0.25})

@@ -2,9 +2,9 @@ import cv2
 import numpy as np
 import pytest
 
-from src.mapping.attitude import estimate_attitude, line_segments
-from src.mapping.camera import CameraIntrinsics, CameraPose, facade_to_image_homography, project_points
-from src.mapping.depth import depth_from_matches, pair_indices, refine_heights, visual_height_steps
+from windowcount.mapping.attitude import estimate_attitude, line_segments
+from windowcount.camera import CameraIntrinsics, CameraPose, facade_to_image_homography, project_points
+from windowcount.mapping.depth import depth_from_matches, pair_indices, refine_heights, visual_height_steps
 
 
 def _matches(intr, poses, n=200, seed=0):
@@ -97,7 +97,7 @@ def test_line_segments_find_the_edges_of_a_rendered_facade():
 
 
 def test_step_scale_calibrates_the_image_climb_on_trusted_heights():
-    from src.mapping.depth import step_scale
+    from windowcount.mapping.depth import step_scale
 
     h = np.arange(0.0, 10.0, 0.5)
     reliable = h < 6.0

@@ -1,7 +1,7 @@
 import numpy as np
 
-from src.mapping.merge import merge_windows, register_frames
-from src.mapping.storeys import count_storeys, swept_extent, window_to_facade_ratio
+from windowcount.mapping.merge import merge_windows, register_frames
+from windowcount.mapping.storeys import count_storeys, swept_extent, window_to_facade_ratio
 
 
 def test_merge_averages_the_frames_of_one_window():

@@ -1,8 +1,8 @@
 import cv2
 import numpy as np
 
-from src.mapping.camera import CameraIntrinsics, CameraPose, facade_to_image_homography
-from src.mapping.panorama import build_panorama, draw_windows, mosaic_transform, to_mosaic_px
+from windowcount.camera import CameraIntrinsics, CameraPose, facade_to_image_homography
+from windowcount.mapping.panorama import build_panorama, draw_windows, mosaic_transform, to_mosaic_px
 
 
 def _render(tex: np.ndarray, a: np.ndarray, intr: CameraIntrinsics, pose: CameraPose) -> np.ndarray:

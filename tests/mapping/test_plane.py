@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from src.mapping.camera import CameraIntrinsics, CameraPose, project_points
-from src.mapping.plane import pixels_to_facade, camera_attitude, frame_footprints, map_boxes_paper, map_boxes_pinhole, truncated_boxes
-from tests.mapping.helpers import facade_windows, project_boxes
+from windowcount.camera import CameraIntrinsics, CameraPose, project_points
+from windowcount.mapping.plane import pixels_to_facade, camera_attitude, frame_footprints, map_boxes_paper, map_boxes_pinhole, truncated_boxes
+from tests.helpers.mapping_scenes import facade_windows, project_boxes
 
 
 @pytest.mark.parametrize("pitch,roll,yaw", [(-11.5, 0.0, 0.0), (-20.0, 2.0, 5.0), (6.0, -3.0, -8.0)])

@@ -1,10 +1,10 @@
-"""A few generator flights (src.datasets.synthetic, geometry only): ground-truth boxes as
+"""A few generator flights (windowcount.synthetic.generator, geometry only): ground-truth boxes as
 detections, noisy telemetry (+-5 cm, 5 % depth error), exact counts. The 50-flight version is
 benchmarks/counting_accuracy.py."""
 import pytest
 
 from benchmarks.counting_accuracy import evaluate, make_flights
-from src.mapping.counting import CountParams
+from windowcount.mapping.counting import CountParams
 
 
 @pytest.mark.parametrize("mode,source", [("gimbal", "telemetry"), ("gimbal", "auto"), ("tello", "fixed"), ("tello", "auto")])

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.datasets.augment import TrainAugment, hflip
-from src.structures import boxes_to_quads, order_corners
-from tests.models.toy_data import draw_facade
+from windowcount.datasets.augment import TrainAugment, hflip
+from windowcount.structures import boxes_to_quads, order_corners
+from tests.helpers.toy_data import draw_facade
 
 
 def test_hflip_keeps_corner_order() -> None:

@@ -6,7 +6,7 @@ import itertools
 import pytest
 import torch
 
-from src.models.losses import ae_loss, heatmap_loss, offset_loss
+from windowcount.models.losses import ae_loss, heatmap_loss, offset_loss
 
 
 def reference_ae(tags, index, mask, push, margin=12.0, sigma=1.0):

@@ -6,8 +6,8 @@ import pytest
 import torch
 from torchvision.models import shufflenet_v2_x0_5
 
-from src.models.backbones import EfficientNetLite0Backbone, ShuffleNetV2Backbone, lite0_weights_path
-from src.models.network import WindowNet, count_parameters
+from windowcount.models.backbones import EfficientNetLite0Backbone, ShuffleNetV2Backbone, lite0_weights_path
+from windowcount.models.network import WindowNet, count_parameters
 
 
 def test_paper_network_matches_li_et_al() -> None:
@@ -99,9 +99,9 @@ def test_fpn_neck_and_offset_head_keep_stride_4(backbone: dict) -> None:
 
 def test_offset_head_trains_with_every_neck() -> None:
     """The offset loss reaches the offset head (gradients flow), with and without the FPN."""
-    from src.models.codec import CodecConfig, encode
-    from src.models.losses import WindowLoss
-    from src.structures import boxes_to_quads
+    from windowcount.codec.window_codec import CodecConfig, encode
+    from windowcount.models.losses import WindowLoss
+    from windowcount.structures import boxes_to_quads
 
     t = encode(boxes_to_quads(np.array([[20, 20, 60, 70], [80, 30, 120, 90]], np.float32)), 32, 32, CodecConfig())
     batch = {k: torch.from_numpy(v)[None] for k, v in t.items()}

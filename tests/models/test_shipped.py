@@ -8,9 +8,9 @@ import pytest
 import torch
 import yaml
 
-from src.config import PROJECT_ROOT
-from src.eval.detection import evaluate_detections
-from src.models.detector import WindowDetector
+from windowcount.config import PROJECT_ROOT
+from windowcount.eval.detection import evaluate_detections
+from windowcount.models.detector import WindowDetector
 
 SHIPPED = PROJECT_ROOT / "checkpoints" / "window_detector.safetensors"
 # Fixed CMP images of the cmp *test* split (the model never trained on them), at the inference
@@ -46,7 +46,7 @@ def test_shipped_files_are_small_and_the_config_matches(detector):
 
 
 def test_shipped_model_finds_windows_on_real_cmp_test_images(detector, shared_data):
-    from src.datasets.cmp import CmpFacade
+    from windowcount.datasets.cmp import CmpFacade
 
     ds = CmpFacade(str(shared_data / "cmp_facade"), split="test")
     samples = [ds[i] for i in range(CMP_IMAGES)]
@@ -58,7 +58,7 @@ def test_shipped_model_finds_windows_on_real_cmp_test_images(detector, shared_da
 def test_adaptive_scale_brings_the_windows_near_the_target_width(detector, shared_data):
     """window_px: the input size is chosen so the image's windows come out ~window_px wide; it
     moves a small-window facade up and a large-window one down, and an explicit size wins."""
-    from src.datasets.cmp import CmpFacade
+    from windowcount.datasets.cmp import CmpFacade
 
     ds = CmpFacade(str(shared_data / "cmp_facade"), split="val")
     for i in range(3):
@@ -78,7 +78,7 @@ def test_a_flight_pools_its_frames_to_one_input_size(detector, shared_data):
     image's size and pooled, so a frame and its half-size copy agree with the frame alone."""
     import cv2
 
-    from src.datasets.cmp import CmpFacade
+    from windowcount.datasets.cmp import CmpFacade
 
     img = CmpFacade(str(shared_data / "cmp_facade"), split="val")[0].image
     half = cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA)
@@ -97,6 +97,6 @@ def test_the_table_one_pretrained_model_loads_and_is_small():
     assert path.stat().st_size <= 10 * 2**20
     det = WindowDetector.from_checkpoint(path)
     assert det.net.has_offsets and det.codec.decoder == "center"
-    from src.models.detector import find_shipped_checkpoint
+    from windowcount.models.checkpoint import find_shipped_checkpoint
 
     assert find_shipped_checkpoint(PROJECT_ROOT / "checkpoints") == SHIPPED  # the default stays the shipped model

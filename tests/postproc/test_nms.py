@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.postproc.nms import box_ios, merge, suppress_candidates
-from src.structures import Detections
+from windowcount.postproc.nms import box_ios, merge, suppress_candidates
+from windowcount.structures import Detections
 
 
 def test_box_ios_is_intersection_over_the_first_box():
@@ -62,8 +62,8 @@ def test_merge_with_nothing_to_merge():
 
 
 def test_iou_from_the_shared_intersection_agrees_with_geometry():
-    from src.geometry import box_iou
-    from src.postproc.nms import _iou_ios
+    from windowcount.geometry import box_iou
+    from windowcount.postproc.nms import _iou_ios
 
     rng = np.random.default_rng(0)
     xy = rng.uniform(0, 50, (30, 2))

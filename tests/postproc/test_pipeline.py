@@ -9,10 +9,10 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
-from src.geometry import box_iou
-from src.postproc.pipeline import PostProcessor
-from src.postproc.synthetic import synthetic_facade
-from src.structures import Detections, quads_to_boxes
+from windowcount.geometry import box_iou
+from windowcount.postproc.post_processor import PostProcessor
+from windowcount.postproc.toy_facade import synthetic_facade
+from windowcount.structures import Detections, quads_to_boxes
 
 
 def _no_duplicates(out: Detections, thr: float = 0.3) -> bool:
@@ -85,7 +85,7 @@ def test_no_detection_and_tiny_windows(facade, caplog):
     out = pp(img, Detections())
     assert len(out) == 0
     tiny = Detections.from_boxes(np.array([[5, 5, 7, 40], [100, 100, 140, 102]]), [0.9, 0.8], "model")
-    with caplog.at_level(logging.WARNING, logger="src.postproc.pipeline"):
+    with caplog.at_level(logging.WARNING, logger="windowcount.postproc.post_processor"):
         out = pp(img, tiny)
     assert len(out) == 2 and pp.last_stats.skipped_small == 2
     assert "2 of 2 windows not used" in caplog.text
@@ -122,7 +122,7 @@ def test_configs_build_the_post_processor(config_dir, facade):
     with initialize_config_dir(config_dir=str(config_dir / "postproc"), version_base="1.3"):
         default = compose(config_name="default")
         off = compose(config_name="off")
-    assert default._target_ == "src.postproc.pipeline.PostProcessor"
+    assert default._target_ == "windowcount.postproc.post_processor.PostProcessor"
     assert list(default.angles) == [-2.5, 0.0, 2.5] and default.match_threshold == 0.65
     pp = instantiate(default)
     assert isinstance(pp, PostProcessor) and pp.enabled

@@ -7,9 +7,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from src.geometry import box_iou
-from src.postproc.pipeline import PostProcessor
-from src.structures import Detections
+from windowcount.geometry import box_iou
+from windowcount.postproc.post_processor import PostProcessor
+from windowcount.structures import Detections
 
 # Regular upright facades (4-11 storeys, 31-74 windows); see the per-image numbers in docs/postproc.md.
 STEMS = ("cmp_b0001", "cmp_b0042", "cmp_b0200")

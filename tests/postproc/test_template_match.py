@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from src.geometry import box_iou
-from src.postproc.synthetic import synthetic_facade
-from src.postproc.template_match import MatchStats, find_peaks, make_templates, match_templates, to_gray
-from src.structures import Detections, quads_to_boxes
+from windowcount.geometry import box_iou
+from windowcount.postproc.toy_facade import synthetic_facade
+from windowcount.postproc.template_match import MatchStats, find_peaks, make_templates, match_templates, to_gray
+from windowcount.structures import Detections, quads_to_boxes
 
 
 @pytest.fixture(scope="module")
@@ -167,7 +167,7 @@ def test_scale_search_fits_windows_of_another_size():
 
 
 def test_subpixel_offsets_of_a_sampled_parabola():
-    from src.postproc.template_match import subpixel_offsets
+    from windowcount.postproc.template_match import subpixel_offsets
 
     yy, xx = np.mgrid[0:9, 0:11].astype(np.float64)
     score = 1.0 - 0.05 * (xx - 4.3) ** 2 - 0.08 * (yy - 6.8) ** 2
@@ -197,7 +197,7 @@ def test_black_border_region_gives_no_match(match_side):
 
 
 def test_storey_groups_and_template_budget():
-    from src.postproc.template_match import pick_templates, storey_groups
+    from windowcount.postproc.template_match import pick_templates, storey_groups
 
     boxes = np.array(
         [[0, 0, 10, 20], [20, 2, 30, 22], [40, 1, 50, 21], [0, 50, 10, 70], [20, 52, 30, 72], [60, 30, 70, 42]], float
@@ -224,7 +224,7 @@ def test_template_budget_limits_templates_not_output(one_storey):
 def test_box_std_equals_numpy():
     import cv2
 
-    from src.postproc.template_match import box_std
+    from windowcount.postproc.template_match import box_std
 
     rng = np.random.default_rng(1)
     gray = rng.integers(0, 256, (50, 70), dtype=np.uint8)

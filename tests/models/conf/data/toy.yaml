@@ -1,5 +1,5 @@
 # Test-only dataset (tests/models/toy_data.py); used with hydra.searchpath=[file://tests/models/conf].
-_target_: tests.models.toy_data.ToyFacadeDataset
+_target_: tests.helpers.toy_data.ToyFacadeDataset
 root: ""
 split: train
 n: 6

@@ -1,0 +1,1 @@
+"""Configs of every task (Hydra), shipped inside the package: `pkg://windowcount.conf`."""

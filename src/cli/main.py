@@ -1,0 +1,75 @@
+"""``windowcount TASK key=value ...``: one installed command for every task.
+
+Each task takes the Hydra overrides of its config (``conf/<task>.yaml``) exactly as the
+checkout's scripts do (``python count.py ...`` == ``windowcount count ...``), multirun
+(``-m``) included. ``windowcount TASK --help`` prints what that task uses, with examples
+(``conf/hydra/help/<task>.yaml``); ``--hydra-help`` Hydra's own options. A bare path is read as
+the task's input: ``windowcount count DIR`` is ``windowcount count sequence=DIR``.
+"""
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+# task -> one-line summary (the full help lives with each task's config)
+SUMMARY = {
+    "train": "train the window detector (Lightning; sweeps with -m)",
+    "evaluate": "Tables I and II (AP, P, R per building; accuracy before/after post-processing), COCO AP",
+    "count": "count windows and storeys of one UAV flight folder",
+    "predict": "detect windows in an image, a folder, a glob or a video; annotated images + COCO JSON + CSV",
+    "synthesize": "render synthetic UAV flights with exact ground truth",
+    "export": "write a checkpoint as a shippable model file (format=safetensors|onnx)",
+    "stats": "one JSON line of dataset statistics",
+    "show": "a contact sheet of a dataset's images and windows",
+}
+# tasks whose main input a bare path stands for
+POSITIONAL = {"count": "sequence", "predict": "source", "evaluate": "ckpt", "export": "ckpt"}
+
+
+def usage() -> str:
+    rows = "\n".join(f"  {t:<11} {s}" for t, s in SUMMARY.items())
+    return ("usage: windowcount TASK [key=value ...] [-m] [--help]\n\ntasks:\n" + rows +
+            "\n\nwindowcount TASK --help lists the keys a task uses, with examples.\n")
+
+
+def task_argv(task: str, args: Sequence[str]) -> list[str]:
+    """Hydra's argv for a task: a bare existing-looking path becomes ``<input>=PATH``."""
+    out = []
+    key = POSITIONAL.get(task)
+    for a in args:
+        if key and not a.startswith("-") and "=" not in a:
+            a = f"{key}={a}"
+        out.append(a)
+    return out
+
+
+def run_task(task: str, args: Sequence[str], prog: str | None = None) -> int:
+    from windowcount.cli.tasks import TASKS
+
+    if task not in TASKS:
+        sys.stderr.write(f"windowcount: unknown task {task!r}\n\n{usage()}")
+        return 2
+    saved = sys.argv
+    sys.argv = [prog or f"windowcount {task}", *task_argv(task, args)]
+    try:
+        TASKS[task]()
+    finally:
+        sys.argv = saved
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        sys.stdout.write(usage())
+        return 0
+    if argv[0] in ("-V", "--version"):
+        from windowcount.provenance import package_version
+
+        print(f"windowcount {package_version()}")
+        return 0
+    return run_task(argv[0], argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

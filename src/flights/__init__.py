@@ -1,0 +1,1 @@
+"""Flight readers: images + Tello / CSV / DJI telemetry of one UAV flight."""

@@ -1,0 +1,583 @@
+"""Reading a UAV flight along a facade: frames, their telemetry, the camera, and given detections.
+
+A flight folder holds the frames in ``images/`` (or directly in the folder) and one telemetry
+source, looked up in this order:
+
+1. the ``telemetry=`` argument, else ``telemetry:`` in ``sequence.yaml``;
+2. ``telemetry.csv``: ``image,time_s,height_m,pitch_deg,roll_deg,yaw_deg[,tof_cm]`` (pitch is the
+   camera's pitch);
+3. ``images/myfile.txt``: the Tello frame log of the Bakul flights (airframe attitude; the
+   camera sits at ``pitch_offset_deg`` relative to the airframe);
+4. DJI XMP tags inside the JPEG frames (``drone-dji:RelativeAltitude``, ``GimbalPitchDegree``, ...).
+
+A telemetry file of raw Tello SDK state strings with timestamps (``<time_s>,pitch:1;...;h:120;``
+per line, or a CSV with ``time_s,state``) is synchronised to frame timestamps (``frame_times``:
+a CSV ``image,time_s``) by linear interpolation.
+
+``sequence.yaml`` (optional): ``camera: {width, height, fx, fy, cx, cy}``, ``depth_m``,
+``pitch_offset_deg``, ``telemetry``, ``frame_times``, ``facade: {width_m, height_m}``.
+
+Frames are ordered by the numeric height suffix of their file name (``_00090`` < ``_000100``),
+then by time. Bad input never passes silently: a frame without telemetry is interpolated (or
+skipped) with a warning naming it, out-of-range readings (``tof`` 6553, NaN, impossible angles)
+become NaN and are interpolated with a warning, duplicated log lines keep their first entry, a
+flight without frames raises :class:`FlightError`.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import re
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from windowcount.datasets.base import IMAGE_EXTS, image_size, read_rgb
+from windowcount.flights.tello_log import TOF_OUT_OF_RANGE_CM, TelloLogError, parse_raw_state, read_tello_log
+from windowcount.camera import CameraIntrinsics
+from windowcount.structures import Detections
+
+__all__ = [
+    "Flight",
+    "FlightError",
+    "FlightWarning",
+    "read_flight",
+    "read_detections",
+    "load_frame",
+    "parse_dji_xmp",
+    "height_suffix",
+    "sync_states",
+]
+
+DEFAULT_CAMERA = {"width": 960, "height": 720, "fx": 920.0, "fy": 920.0, "cx": None, "cy": None}
+DEFAULT_PITCH_OFFSET_DEG = -11.5
+# readings outside these ranges are sensor garbage (NaN), not poses
+VALID_RANGES = {"height_m": (-50.0, 2000.0), "pitch_deg": (-90.0, 90.0), "roll_deg": (-90.0, 90.0), "yaw_deg": (-360.0, 360.0)}
+POSE_FIELDS = ("time_s", "height_m", "pitch_deg", "roll_deg", "yaw_deg", "tof_cm")
+_SUFFIX = re.compile(r"(\d+)$")
+
+
+class FlightError(ValueError):
+    pass
+
+
+class FlightWarning(UserWarning):
+    """A frame or reading was skipped or repaired while reading a flight (always named)."""
+
+
+@dataclass
+class Flight:
+    """One flight: frames in flight order and their poses as (F,) arrays.
+
+    ``pitch_is_camera``: the logged pitch is the camera's (telemetry.csv, DJI gimbal) rather than
+    the airframe's (Tello log; camera pitch = airframe pitch + ``pitch_offset_deg``).
+    ``log_order``: image names in the order of the telemetry file's lines (the legacy detection
+    CSVs are aligned to it). ``interpolated``: frames whose pose was (partly) interpolated.
+    """
+
+    root: Path
+    image_dir: Path
+    images: list[str]
+    time_s: np.ndarray
+    height_m: np.ndarray
+    pitch_deg: np.ndarray
+    roll_deg: np.ndarray
+    yaw_deg: np.ndarray
+    tof_cm: np.ndarray
+    camera: CameraIntrinsics
+    depth_m: float | None
+    pitch_offset_deg: float
+    pitch_is_camera: bool
+    telemetry_path: Path | None
+    telemetry_kind: str
+    log_order: list[str]
+    interpolated: np.ndarray
+    facade_size_m: tuple[float, float] | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def paths(self) -> list[Path]:
+        return [self.image_dir / n for n in self.images]
+
+    def select(self, keep: np.ndarray) -> "Flight":
+        """A flight of the frames in ``keep`` (bool mask or indices), same order."""
+        idx = np.arange(len(self))[keep]
+        arr = {k: getattr(self, k)[idx] for k in (*POSE_FIELDS, "interpolated")}
+        return Flight(
+            self.root, self.image_dir, [self.images[i] for i in idx], **arr,
+            camera=self.camera, depth_m=self.depth_m, pitch_offset_deg=self.pitch_offset_deg,
+            pitch_is_camera=self.pitch_is_camera, telemetry_path=self.telemetry_path,
+            telemetry_kind=self.telemetry_kind, log_order=self.log_order,
+            facade_size_m=self.facade_size_m, warnings=list(self.warnings),
+        )
+
+
+def _warn(flight_warnings: list[str], msg: str) -> None:
+    flight_warnings.append(msg)
+    warnings.warn(msg, FlightWarning, stacklevel=3)
+
+
+def height_suffix(name: str) -> int | None:
+    """The numeric suffix of a file stem (``bakul3_002_00090.png`` -> 90), None without one."""
+    m = _SUFFIX.search(Path(name).stem)
+    return int(m.group(1)) if m else None
+
+
+def _natural_key(name: str):
+    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
+
+
+# ----------------------------------------------------------------------------- telemetry parsers
+def _float(value: str | None) -> float:
+    if value is None:
+        return math.nan
+    value = value.strip()
+    if not value or value.lower() in {"nan", "none", "null", "na"}:
+        return math.nan
+    return float(value)
+
+
+def _read_telemetry_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise FlightError(f"{path}: no rows; expected a header image,time_s,height_m,pitch_deg,roll_deg,yaw_deg[,tof_cm]")
+    header = set(rows[0])
+    if not {"image", "height_m"} <= header:
+        raise FlightError(f"{path}: header {sorted(header)} lacks 'image' and 'height_m'; expected "
+                          "image,time_s,height_m,pitch_deg,roll_deg,yaw_deg[,tof_cm]")
+    names, cols = [], {k: [] for k in POSE_FIELDS}
+    for i, row in enumerate(rows, start=2):
+        names.append((row.get("image") or "").strip())
+        for k in POSE_FIELDS:
+            try:
+                cols[k].append(_float(row.get(k)))
+            except ValueError:
+                raise FlightError(f"{path}:{i}: {k}={row.get(k)!r} is not a number") from None
+    return names, {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
+
+
+def _state_to_pose(states: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    def col(key: str, scale: float = 1.0) -> np.ndarray:
+        return np.array([s.get(key, math.nan) * scale for s in states], dtype=np.float64)
+
+    return {
+        "time_s": col("time"),
+        "height_m": col("h", 0.01),
+        "pitch_deg": col("pitch"),
+        "roll_deg": col("roll"),
+        "yaw_deg": col("yaw"),
+        "tof_cm": col("tof"),
+    }
+
+
+def _read_myfile(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
+    try:
+        frames = read_tello_log(path)
+    except TelloLogError as e:
+        raise FlightError(str(e)) from None
+    return [f.image for f in frames], _state_to_pose([f.state for f in frames])
+
+
+def _read_raw_state_log(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """``<time_s><sep><state string>`` lines (sep: comma, tab or space), or CSV ``time_s,state``."""
+    times, states = [], []
+    with path.open(encoding="utf-8", errors="replace") as f:
+        for i, line in enumerate(f, start=1):
+            line = line.strip()
+            if not line or line.lower().startswith("time_s"):
+                continue
+            m = re.match(r"^([-+0-9.eE]+)\s*[,\t ]\s*(.+)$", line)
+            if not m:
+                raise FlightError(f"{path}:{i}: expected '<time_s>,pitch:1;roll:0;...;h:120;', got {line[:80]!r}")
+            try:
+                states.append(parse_raw_state(m.group(2), f"{path}:{i}"))
+                times.append(float(m.group(1)))
+            except (TelloLogError, ValueError) as e:
+                raise FlightError(str(e)) from None
+    if not states:
+        raise FlightError(f"{path}: no state lines")
+    pose = _state_to_pose(states)
+    pose["time_s"] = np.asarray(times, dtype=np.float64)
+    return pose["time_s"], pose
+
+
+def sync_states(state_times: np.ndarray, states: dict[str, np.ndarray], frame_times: np.ndarray) -> dict[str, np.ndarray]:
+    """Telemetry sampled at ``state_times`` -> values at ``frame_times`` (linear interpolation;
+    frames outside the logged span take the nearest reading). NaN readings are ignored."""
+    st = np.asarray(state_times, dtype=np.float64)
+    order = np.argsort(st, kind="stable")
+    st = st[order]
+    ft = np.asarray(frame_times, dtype=np.float64)
+    out = {}
+    for k, v in states.items():
+        v = np.asarray(v, dtype=np.float64)[order]
+        ok = np.isfinite(v) & np.isfinite(st)
+        out[k] = np.interp(ft, st[ok], v[ok]) if ok.any() else np.full(len(ft), np.nan)
+    out["time_s"] = ft.copy()
+    return out
+
+
+def _read_frame_times(path: Path) -> dict[str, float]:
+    names, cols = [], []
+    with path.open(newline="", encoding="utf-8") as f:
+        for i, row in enumerate(csv.DictReader(f), start=2):
+            if "image" not in row or "time_s" not in row:
+                raise FlightError(f"{path}: expected a CSV with header image,time_s")
+            try:
+                cols.append(float(row["time_s"]))
+            except (TypeError, ValueError):
+                raise FlightError(f"{path}:{i}: time_s={row['time_s']!r} is not a number") from None
+            names.append(row["image"].strip())
+    return dict(zip(names, cols))
+
+
+_XMP_ATTR = re.compile(rb"drone-dji:(\w+)\s*=\s*\"([^\"]*)\"")
+_XMP_ELEM = re.compile(rb"<drone-dji:(\w+)>\s*([^<]*?)\s*</drone-dji:\1>")
+
+
+def parse_dji_xmp(data: bytes) -> dict[str, float]:
+    """``drone-dji:*`` numeric tags of a DJI photo's XMP block (attribute or element form;
+    values like ``"+12.30"``). Non-numeric tags are left out."""
+    out: dict[str, float] = {}
+    for m in list(_XMP_ATTR.finditer(data)) + list(_XMP_ELEM.finditer(data)):
+        try:
+            out.setdefault(m.group(1).decode("ascii", "replace"), float(m.group(2).decode("ascii", "replace")))
+        except ValueError:
+            continue
+    return out
+
+
+def _read_dji(image_dir: Path, names: list[str]) -> tuple[list[str], dict[str, np.ndarray], dict[str, float]]:
+    rows, kept, cam = [], [], {}
+    for n in names:
+        with (image_dir / n).open("rb") as f:
+            tags = parse_dji_xmp(f.read(1 << 20))  # XMP sits in the first APP segments
+        if "RelativeAltitude" not in tags:
+            continue
+        kept.append(n)
+        rows.append(tags)
+        if "CalibratedFocalLength" in tags and "fx" not in cam:
+            cam["fx"] = cam["fy"] = tags["CalibratedFocalLength"]
+            if "CalibratedOpticalCenterX" in tags and "CalibratedOpticalCenterY" in tags:
+                cam["cx"], cam["cy"] = tags["CalibratedOpticalCenterX"], tags["CalibratedOpticalCenterY"]
+
+    def col(key: str) -> np.ndarray:
+        return np.array([r.get(key, math.nan) for r in rows], dtype=np.float64)
+
+    pose = {
+        "time_s": np.full(len(rows), np.nan),
+        "height_m": col("RelativeAltitude"),
+        "pitch_deg": col("GimbalPitchDegree"),
+        "roll_deg": col("GimbalRollDegree"),
+        "yaw_deg": col("GimbalYawDegree"),
+        "tof_cm": np.full(len(rows), np.nan),
+    }
+    return kept, pose, cam
+
+
+# ----------------------------------------------------------------------------- the flight
+def _find_image_dir(root: Path) -> Path:
+    sub = root / "images"
+    return sub if sub.is_dir() else root
+
+
+def _list_images(image_dir: Path) -> list[str]:
+    return sorted((p.name for p in image_dir.iterdir() if p.suffix.lower() in IMAGE_EXTS and p.is_file()), key=_natural_key)
+
+
+def _read_sequence_yaml(root: Path) -> dict:
+    for p in (root / "sequence.yaml", root / "images" / "sequence.yaml"):
+        if p.is_file():
+            with p.open(encoding="utf-8") as f:
+                data = yaml.safe_load(f) or {}
+            if not isinstance(data, dict):
+                raise FlightError(f"{p}: expected a mapping with camera, depth_m, pitch_offset_deg, telemetry")
+            return data
+    return {}
+
+
+def _resolve(root: Path, image_dir: Path, name: str | Path) -> Path:
+    p = Path(name)
+    if p.is_absolute():
+        return p
+    for base in (root, image_dir):
+        if (base / p).is_file():
+            return base / p
+    raise FileNotFoundError(f"telemetry file {str(name)!r} not found in {root} or {image_dir}")
+
+
+def _telemetry_kind(path: Path) -> str:
+    with path.open(encoding="utf-8", errors="replace") as f:
+        first = next((ln for ln in f if ln.strip()), "")
+    if first.lstrip().startswith("ImgName:"):
+        return "tello_log"
+    head = [h.strip() for h in first.strip().split(",")]
+    if "image" in head:
+        return "telemetry_csv"
+    return "raw_state"
+
+
+def _fill_nan(values: np.ndarray, x: np.ndarray) -> np.ndarray:
+    ok = np.isfinite(values)
+    if ok.all() or not ok.any():
+        return values
+    out = values.copy()
+    out[~ok] = np.interp(x[~ok], x[ok], values[ok])
+    return out
+
+
+def read_flight(
+    path: str | Path,
+    telemetry: str | Path | None = None,
+    frame_times: str | Path | None = None,
+    camera: dict | None = None,
+    depth_m: float | None = None,
+    pitch_offset_deg: float | None = None,
+    missing_telemetry: str = "interpolate",
+) -> Flight:
+    """Read the flight in folder ``path``. Arguments that are not None override ``sequence.yaml``,
+    which overrides the Tello defaults (960x720, f = 920 px, mount pitch -11.5 degrees)."""
+    if missing_telemetry not in ("interpolate", "skip"):
+        raise ValueError(f"missing_telemetry must be 'interpolate' or 'skip', got {missing_telemetry!r}")
+    root = Path(str(path)).expanduser()
+    if not root.is_dir():
+        raise FlightError(f"flight folder {str(root)!r} does not exist (sequence=DIR)")
+    image_dir = _find_image_dir(root)
+    files = _list_images(image_dir)
+    if not files:
+        raise FlightError(f"{image_dir}: no frames (expected images {', '.join(IMAGE_EXTS)})")
+    seq = _read_sequence_yaml(root)
+    notes: list[str] = []
+
+    cam = dict(DEFAULT_CAMERA)
+    cam.update({k: v for k, v in (seq.get("camera") or {}).items()})
+    tel_name = telemetry or seq.get("telemetry")
+    ft_name = frame_times or seq.get("frame_times")
+    if tel_name:
+        tel_path = _resolve(root, image_dir, tel_name)
+    elif (root / "telemetry.csv").is_file():
+        tel_path = root / "telemetry.csv"
+    elif (image_dir / "myfile.txt").is_file() or (root / "myfile.txt").is_file():
+        tel_path = image_dir / "myfile.txt" if (image_dir / "myfile.txt").is_file() else root / "myfile.txt"
+    else:
+        tel_path = None
+
+    if tel_path is not None:
+        kind = _telemetry_kind(tel_path)
+        if kind == "tello_log":
+            log_names, pose = _read_myfile(tel_path)
+        elif kind == "telemetry_csv":
+            log_names, pose = _read_telemetry_csv(tel_path)
+        else:
+            if not ft_name:
+                raise FlightError(f"{tel_path}: raw Tello state lines need frame timestamps "
+                                  "(frame_times=FILE, a CSV image,time_s, or frame_times: in sequence.yaml)")
+            times = _read_frame_times(_resolve(root, image_dir, ft_name))
+            st, states = _read_raw_state_log(tel_path)
+            log_names = list(times)
+            pose = sync_states(st, states, np.array([times[n] for n in log_names]))
+        pitch_is_camera = kind == "telemetry_csv"
+    else:
+        jpgs = [n for n in files if n.lower().endswith((".jpg", ".jpeg"))]
+        log_names, pose, dji_cam = _read_dji(image_dir, jpgs) if jpgs else ([], {}, {})
+        if log_names:
+            kind, pitch_is_camera = "dji_xmp", True
+            for k, v in dji_cam.items():
+                if not (camera or {}).get(k):
+                    cam[k] = v
+            h, w = image_size(image_dir / log_names[0])
+            if "camera" not in seq:
+                cam["width"], cam["height"] = w, h
+                if "cx" not in dji_cam:
+                    cam["cx"] = cam["cy"] = None
+        elif all(height_suffix(n) is not None for n in files):
+            kind, pitch_is_camera = "file_names", False
+            log_names = list(files)
+            pose = {k: np.full(len(files), np.nan) for k in POSE_FIELDS}
+            pose["height_m"] = np.array([height_suffix(n) / 100.0 for n in files])
+            pose["pitch_deg"] = np.zeros(len(files))
+            _warn(notes, f"{root}: no telemetry (telemetry.csv, images/myfile.txt, DJI XMP); heights taken "
+                         "from the file-name suffixes (cm), attitude assumed level")
+        else:
+            raise FlightError(f"{root}: no telemetry found (telemetry.csv, images/myfile.txt, sequence.yaml "
+                              "telemetry:, or DJI XMP tags in the JPEGs)")
+    log_order = [Path(n).name for n in log_names]
+
+    if camera:
+        cam.update({k: v for k, v in camera.items() if v is not None})
+    intr = CameraIntrinsics.from_dict(cam)
+    d = depth_m if depth_m is not None else seq.get("depth_m")
+    po = pitch_offset_deg if pitch_offset_deg is not None else seq.get("pitch_offset_deg", DEFAULT_PITCH_OFFSET_DEG)
+    facade = seq.get("facade") or {}
+    facade_size = (float(facade["width_m"]), float(facade["height_m"])) if {"width_m", "height_m"} <= set(facade) else None
+
+    # --- join log entries to image files: first entry wins, missing files are named
+    present = set(files)
+    index: dict[str, int] = {}
+    for i, n in enumerate(log_order):
+        if n in index:
+            _warn(notes, f"{tel_path}: frame {n} logged more than once; keeping its first entry")
+            continue
+        if n not in present:
+            _warn(notes, f"{tel_path}: frame {n} has no image in {image_dir}; skipped")
+            continue
+        index[n] = i
+    rows = {k: np.asarray(v, dtype=np.float64) for k, v in pose.items()}
+
+    # --- range checks: garbage readings become NaN, filled below
+    tof = rows["tof_cm"].copy()
+    tof[(tof >= TOF_OUT_OF_RANGE_CM) | (tof < 0)] = np.nan
+    rows["tof_cm"] = tof
+    for k, (lo, hi) in VALID_RANGES.items():
+        v = rows[k]
+        bad = np.isfinite(v) & ((v < lo) | (v > hi))
+        if bad.any():
+            _warn(notes, f"{tel_path}: {k} out of range [{lo}, {hi}] for frames "
+                         f"{[log_order[i] for i in np.flatnonzero(bad)][:10]}; interpolated")
+            v[bad] = np.nan
+
+    names = [n for n in files if n in index]
+    missing = [n for n in files if n not in index]
+    if missing:
+        can_interp = missing_telemetry == "interpolate" and len(names) >= 2 and all(height_suffix(n) is not None for n in files)
+        if can_interp:
+            _warn(notes, f"{root}: no telemetry for frames {missing}; pose interpolated from the height in the file name")
+            names = list(files)
+        else:
+            _warn(notes, f"{root}: no telemetry for frames {missing}; skipped")
+    if not names:
+        raise FlightError(f"{root}: no frame has telemetry ({len(files)} images, {len(log_order)} log entries)")
+
+    arrays = {k: np.array([rows[k][index[n]] if n in index else np.nan for n in names]) for k in POSE_FIELDS}
+    interpolated = np.array([n not in index for n in names])
+    # frames without telemetry: height from the name, the rest interpolated over height
+    for i, n in enumerate(names):
+        if n not in index:
+            arrays["height_m"][i] = height_suffix(n) / 100.0
+
+    # --- flight order: numeric height suffix, then time, then name
+    suffixes = [height_suffix(n) for n in names]
+    t = arrays["time_s"]
+    if all(s is not None for s in suffixes):
+        order = sorted(range(len(names)), key=lambda i: (suffixes[i], t[i] if np.isfinite(t[i]) else math.inf, _natural_key(names[i])))
+    elif np.isfinite(t).all():
+        order = list(np.argsort(t, kind="stable"))
+    else:
+        order = sorted(range(len(names)), key=lambda i: _natural_key(names[i]))
+    names = [names[i] for i in order]
+    arrays = {k: v[order] for k, v in arrays.items()}
+    interpolated = interpolated[order]
+
+    # --- fill NaN readings from the neighbouring frames
+    pos = np.arange(len(names), dtype=np.float64)
+    for k in ("height_m", "pitch_deg", "roll_deg", "yaw_deg", "time_s"):
+        v = arrays[k]
+        nan = ~np.isfinite(v)
+        if nan.any() and k != "time_s":
+            repaired = [n for n, b, m in zip(names, nan, interpolated) if b and not m]
+            if repaired:
+                _warn(notes, f"{tel_path}: {k} missing or invalid for frames {repaired[:10]}; interpolated")
+            interpolated |= nan
+        arrays[k] = _fill_nan(v, pos)  # over flight order (heights need not be monotonic)
+        if k in ("pitch_deg", "roll_deg", "yaw_deg") and not np.isfinite(arrays[k]).any():
+            arrays[k] = np.zeros(len(names))
+    if not np.isfinite(arrays["height_m"]).all():
+        raise FlightError(f"{tel_path}: no valid height in any frame")
+
+    return Flight(
+        root=root, image_dir=image_dir, images=names, **arrays, camera=intr,
+        depth_m=None if d in (None, "auto") else float(d), pitch_offset_deg=float(po),
+        pitch_is_camera=pitch_is_camera, telemetry_path=tel_path, telemetry_kind=kind,
+        log_order=log_order, interpolated=interpolated, facade_size_m=facade_size, warnings=notes,
+    )
+
+
+def load_frame(flight: Flight, i: int) -> np.ndarray | None:
+    """Frame ``i`` as HxWx3 uint8 RGB, or None (with a warning naming it) when unreadable."""
+    p = flight.image_dir / flight.images[i]
+    img = read_rgb(p)
+    if img is None:
+        _warn(flight.warnings, f"{p}: unreadable image; frame skipped")
+    return img
+
+
+# ----------------------------------------------------------------------------- given detections
+def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
+    """Per-frame windows from a CSV, keyed by image name.
+
+    Two formats: the earlier system's (no header, one row per line of the telemetry log, groups
+    of ``x1,y1,x2,y2`` padded with ``nan``), or ``image,x1,y1,x2,y2[,score]`` (one window per
+    row, optional header). Frames the file does not mention have no windows.
+    """
+    path = Path(str(path)).expanduser()
+    if not path.is_file():
+        raise FileNotFoundError(f"detections file not found: {path}")
+    with path.open(newline="", encoding="utf-8") as f:
+        lines = [ln.rstrip("\r\n") for ln in f]
+    while lines and not lines[-1].strip():
+        lines.pop()
+    if not lines:
+        return {n: Detections() for n in flight.images}
+    first = lines[0].split(",")[0].strip()
+    try:
+        float(first)
+        legacy = True
+    except ValueError:
+        legacy = False
+    boxes: dict[str, list] = {n: [] for n in flight.images}
+    scores: dict[str, list] = {n: [] for n in flight.images}
+    if legacy:
+        if len(lines) != len(flight.log_order):
+            raise FlightError(f"{path}: {len(lines)} rows but the telemetry log {flight.telemetry_path} has "
+                              f"{len(flight.log_order)} frames; the earlier system's CSV has one row per log line")
+        for i, (line, name) in enumerate(zip(lines, flight.log_order), start=1):
+            if not line.strip():
+                continue
+            try:
+                v = np.array([float(x) for x in line.split(",")], dtype=np.float64)
+            except ValueError:
+                raise FlightError(f"{path}:{i}: not a list of numbers: {line[:80]!r}") from None
+            if len(v) % 4:
+                raise FlightError(f"{path}:{i}: {len(v)} values, expected groups of x1,y1,x2,y2")
+            v = v.reshape(-1, 4)
+            v = v[np.isfinite(v).all(axis=1)]
+            if name in boxes:
+                boxes[name].extend(v.tolist())
+                scores[name].extend([1.0] * len(v))
+    else:
+        unknown: set[str] = set()
+        non_finite: list[int] = []
+        for i, row in enumerate(csv.reader(lines), start=1):
+            if not row or (i == 1 and row[0].strip().lower() == "image"):
+                continue
+            if len(row) not in (5, 6):
+                raise FlightError(f"{path}:{i}: {len(row)} fields, expected image,x1,y1,x2,y2[,score]")
+            name = Path(row[0].strip()).name
+            try:
+                vals = [float(x) for x in row[1:]]
+            except ValueError:
+                raise FlightError(f"{path}:{i}: non-numeric box {row[1:]}; expected image,x1,y1,x2,y2[,score]") from None
+            if not np.isfinite(vals[:4]).all():
+                non_finite.append(i)
+                continue
+            if name not in boxes:
+                unknown.add(name)
+                continue
+            boxes[name].append(vals[:4])
+            scores[name].append(vals[4] if len(vals) == 5 else 1.0)
+        if non_finite:
+            _warn(flight.warnings, f"{path}: {len(non_finite)} rows with non-finite boxes ignored (lines {non_finite[:10]})")
+        if unknown:
+            _warn(flight.warnings, f"{path}: boxes for frames not in the flight ignored: {sorted(unknown)[:10]}")
+    out = {}
+    for n in flight.images:
+        b = np.asarray(boxes[n], dtype=np.float32).reshape(-1, 4)
+        b = np.concatenate([np.minimum(b[:, :2], b[:, 2:]), np.maximum(b[:, :2], b[:, 2:])], axis=1)
+        out[n] = Detections.from_boxes(b, np.asarray(scores[n], np.float32), source="given")
+    return out

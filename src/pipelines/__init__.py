@@ -1,0 +1,1 @@
+"""Application layer: training, evaluation, counting and demo runners over the libraries below."""

@@ -1,0 +1,276 @@
+"""Running detectors (and post-processing) over a dataset and turning the result into metrics.
+
+Pure functions over plain callables, so tests can pass a fake predictor:
+
+- ``run_evaluation(predictors, postproc_fn, dataset)`` decodes each image once, runs every
+  predictor (``image -> Detections``) and the post-processor (``(image, Detections) ->
+  Detections``) on it, and keeps the annotations (image dropped) and the detections.
+- ``compute_metrics(result)`` gives the content of ``metrics.json``.
+
+Which detections feed which number (per checkpoint):
+
+- Table I (``ap``, ``precision``, ``recall``, ``ap50_coco``): the model's own detections, as
+  ``predict`` returns them (after its decoding threshold).
+- Table II: ``accuracy_model`` = fraction of windows found by those detections (any score);
+  ``accuracy_postproc`` = the same for the post-processed detections (model + template
+  windows), the pipeline ``count.py`` runs. NaN (``null`` in JSON) without a post-processor.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from windowcount.eval.coco import coco_ap
+from windowcount.eval.detection import match_samples, summarize, summarize_groups
+from windowcount.eval.matching import MatchResult
+from windowcount.structures import Detections, FacadeSample
+
+log = logging.getLogger(__name__)
+
+PredictFn = Callable[[np.ndarray], Detections]
+PostprocFn = Callable[[np.ndarray, Detections], Detections]
+GROUP_KEYS = ("facade_id", "source", "path", "none", "auto")
+METRIC_KEYS = ("ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc")
+
+
+@dataclass
+class CheckpointRun:
+    """Detections of one checkpoint on every image (``postproc`` is None without post-processing)."""
+
+    name: str
+    model: list[Detections] = field(default_factory=list)
+    postproc: list[Detections] | None = None
+    seconds: float = 0.0  # total predict (+ post-processing) time
+
+
+@dataclass
+class EvalResult:
+    samples: list[FacadeSample]  # annotations only: images are dropped after use
+    runs: dict[str, CheckpointRun]
+    image_shapes: list[tuple[int, int]]
+
+
+def _strip_image(s: FacadeSample) -> FacadeSample:
+    return FacadeSample(np.zeros((0, 0, 3), np.uint8), s.quads, s.path, s.source, s.facade_id, s.ignore)
+
+
+def _check_detections(d, what: str) -> Detections:
+    if not isinstance(d, Detections):
+        raise TypeError(f"{what} returned {type(d).__name__}, expected windowcount.structures.Detections")
+    return d
+
+
+def run_evaluation(
+    predictors: Mapping[str, PredictFn],
+    postproc_fn: PostprocFn | None,
+    dataset,
+    limit: int | None = None,
+    progress: bool = True,
+) -> EvalResult:
+    """Run every predictor (and the post-processor) on every image of ``dataset``.
+
+    ``dataset``: anything with ``__len__`` and ``__getitem__(i) -> FacadeSample``. ``limit``:
+    only the first N images (quick checks).
+    """
+    n = len(dataset) if limit is None else min(int(limit), len(dataset))
+    if not predictors:
+        raise ValueError("run_evaluation: no predictor given")
+    runs = {name: CheckpointRun(name, postproc=[] if postproc_fn is not None else None) for name in predictors}
+    samples, shapes = [], []
+    t_start, last_print = time.perf_counter(), 0.0
+    skipped = []
+    for i in range(n):
+        s = dataset[i]
+        if not isinstance(s, FacadeSample):
+            raise TypeError(f"dataset item {i} is {type(s).__name__}, expected FacadeSample")
+        # loaders replace an unreadable image by the next readable one during training; here that
+        # would score one image twice: skip it (and say so) instead
+        expected = dataset.annotations(i).path if hasattr(dataset, "annotations") else s.path
+        if s.path != expected:
+            skipped.append(expected)
+            continue
+        for name, fn in predictors.items():
+            t0 = time.perf_counter()
+            d = _check_detections(fn(s.image), f"predictor {name!r} on {s.path}")
+            runs[name].model.append(d)
+            if postproc_fn is not None:
+                runs[name].postproc.append(_check_detections(postproc_fn(s.image, d), f"post-processing on {s.path}"))
+            runs[name].seconds += time.perf_counter() - t0
+        samples.append(_strip_image(s))
+        shapes.append(tuple(s.image.shape[:2]))
+        now = time.perf_counter()
+        if progress and (now - last_print > 2.0 or i == n - 1):
+            last_print = now
+            print(f"\revaluate: {i + 1}/{n} images ({now - t_start:.0f} s)", end="\n" if i == n - 1 else "",
+                  file=sys.stderr, flush=True)
+    if skipped:
+        warnings.warn(f"evaluate: {len(skipped)} unreadable images skipped: {skipped[:5]}", stacklevel=2)
+    return EvalResult(samples, runs, shapes)
+
+
+def group_ids(samples: Sequence[FacadeSample], group_by: str = "facade_id") -> list[str]:
+    """Group name per sample: its ``facade_id`` (default), ``source``, ``path`` or one group ``all``.
+
+    ``auto``: by facade when some facade has several images (buildings, flights), else by
+    source (datasets such as cmp/spb where every image is its own facade would give one row
+    per image)."""
+    if group_by not in GROUP_KEYS:
+        raise ValueError(f"group_by must be one of {GROUP_KEYS}, got {group_by!r}")
+    if group_by == "auto":
+        ids = [str(s.facade_id) for s in samples]
+        return ids if len(set(ids)) < len(ids) else [str(s.source) for s in samples]
+    if group_by == "none":
+        return ["all"] * len(samples)
+    return [str(getattr(s, group_by)) for s in samples]
+
+
+@dataclass
+class RunMetrics:
+    """Everything computed for one checkpoint (matching kept for plots and worst images)."""
+
+    all: dict
+    per_building: dict[str, dict]
+    detail: dict
+    match_model: MatchResult
+    match_postproc: MatchResult | None
+
+
+def _nan_if_none(x) -> float:
+    return float("nan") if x is None else float(x)
+
+
+def _metric_row(model_sum: dict, post_sum: dict | None, ap_coco: float) -> dict:
+    return {
+        "ap": model_sum["ap"],
+        "ap50_coco": ap_coco,
+        "precision": model_sum["precision"],
+        "recall": model_sum["recall"],
+        # Table II: share of ground-truth windows the system finds at its operating point
+        # (recall at score_threshold), from the model alone and after post-processing
+        "accuracy_model": model_sum["recall"],
+        "accuracy_postproc": post_sum["recall"] if post_sum is not None else float("nan"),
+    }
+
+
+def _source_counts(match: MatchResult, t: int, score_threshold: float) -> dict:
+    out = {}
+    for src in sorted(set(match.det_source.tolist())):
+        sel = match.det_source == src
+        lab = match.det_label[t, sel]
+        above = match.det_score[sel] >= score_threshold
+        out[src] = {"n": int(sel.sum()), "tp_any_score": int(np.sum(lab == 1)), "fp_any_score": int(np.sum(lab == 0)),
+                    "tp": int(np.sum((lab == 1) & above)), "fp": int(np.sum((lab == 0) & above))}
+    return out
+
+
+def compute_run_metrics(
+    samples: Sequence[FacadeSample],
+    run: CheckpointRun,
+    iou_threshold: float = 0.5,
+    score_threshold: float = 0.5,
+    iou_type: str = "quad",
+    group_by: str = "facade_id",
+    coco_per_building: bool = True,
+) -> RunMetrics:
+    groups = group_ids(samples, group_by)
+    garr = np.asarray(groups)
+    mm = match_samples(run.model, samples, (iou_threshold,), iou_type)
+    mp = match_samples(run.postproc, samples, (iou_threshold,), iou_type) if run.postproc is not None else None
+    s_model = summarize(mm, iou_threshold, score_threshold)
+    s_post = summarize(mp, iou_threshold, score_threshold) if mp is not None else None
+    g_model = summarize_groups(mm, groups, iou_threshold, score_threshold)
+    g_post = summarize_groups(mp, groups, iou_threshold, score_threshold) if mp is not None else None
+    all_row = _metric_row(s_model, s_post, coco_ap(run.model, samples, iou_threshold))
+    per = {}
+    for g in g_model:
+        idx = np.nonzero(garr == g)[0]
+        ap_c = (coco_ap([run.model[i] for i in idx], [samples[i] for i in idx], iou_threshold)
+                if coco_per_building else float("nan"))
+        per[g] = _metric_row(g_model[g], g_post[g] if g_post is not None else None, ap_c)
+    detail = {
+        "model": s_model,
+        "postproc": s_post,
+        "per_building_model": g_model,
+        "per_building_postproc": g_post,
+        "sources_model": _source_counts(mm, 0, score_threshold),
+        "sources_postproc": _source_counts(mp, 0, score_threshold) if mp is not None else None,
+        "seconds_per_image": run.seconds / max(len(samples), 1),
+    }
+    return RunMetrics(all_row, per, detail, mm, mp)
+
+
+def compute_metrics(
+    result: EvalResult,
+    iou_threshold: float = 0.5,
+    score_threshold: float = 0.5,
+    iou_type: str = "quad",
+    group_by: str = "facade_id",
+    coco_per_building: bool = True,
+) -> dict[str, RunMetrics]:
+    """:func:`compute_run_metrics` for every checkpoint of ``result``, in order."""
+    return {
+        name: compute_run_metrics(result.samples, run, iou_threshold, score_threshold, iou_type, group_by,
+                                  coco_per_building)
+        for name, run in result.runs.items()
+    }
+
+
+def metrics_document(metrics: Mapping[str, RunMetrics], config: Mapping) -> dict:
+    """The ``metrics.json`` object.
+
+    One checkpoint: ``{"all": {...}, "per_building": {...}, "config": {...}}`` (the issue's form).
+    Several: the same top-level ``all``/``per_building`` for the last checkpoint (``trained``), plus
+    ``{"checkpoints": {name: {"all": ..., "per_building": ...}, ...}}``, names in the order given
+    (``pretrained``, ``trained`` for ``ckpts.*``).
+    NaN values are written as ``null``.
+    """
+    if len(metrics) == 1:
+        (m,) = metrics.values()
+        doc = {"all": m.all, "per_building": m.per_building, "config": dict(config)}
+    else:
+        last = list(metrics.values())[-1]  # top-level keys keep the issue's form: the last ("trained") one
+        doc = {"all": last.all, "per_building": last.per_building,
+               "checkpoints": {k: {"all": m.all, "per_building": m.per_building} for k, m in metrics.items()},
+               "config": dict(config)}
+    return json_safe(doc)
+
+
+def json_safe(x):
+    """Replace NaN/inf by None and numpy scalars by Python numbers, recursively."""
+    if isinstance(x, Mapping):
+        return {str(k): json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return [json_safe(v) for v in x.tolist()]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return None if not math.isfinite(float(x)) else float(x)
+    return x
+
+
+def per_image_errors(match: MatchResult, score_threshold: float) -> np.ndarray:
+    """Misses + false positives per image at the operating score (for picking the worst images)."""
+    t = 0
+    above = match.det_score >= score_threshold
+    fp = np.bincount(match.det_image[(match.det_label[t] == 0) & above], minlength=match.n_images)
+    tp = np.bincount(match.det_image[(match.det_label[t] == 1) & above], minlength=match.n_images)
+    n_gt = np.bincount(match.gt_image[~match.gt_ignore], minlength=match.n_images)
+    return (n_gt - tp) + fp
+
+
+def worst_images(match: MatchResult, score_threshold: float, n: int) -> list[int]:
+    """Indices of the ``n`` images with the most errors (ties: lower index first); error-free ones excluded."""
+    err = per_image_errors(match, score_threshold)
+    order = np.argsort(-err, kind="stable")
+    return [int(i) for i in order[:n] if err[i] > 0]

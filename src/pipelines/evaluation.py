@@ -1,0 +1,139 @@
+"""The body of ``evaluate.py``: from a composed config to the written report.
+
+Kept out of the entry point so it can be driven from tests (with a fake detector factory in
+``cfg.detector``) and from other scripts.
+"""
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Mapping
+
+from omegaconf import DictConfig, ListConfig, OmegaConf
+
+log = logging.getLogger(__name__)
+
+
+def resolve_checkpoints(ckpt, ckpts, default_ckpt=None) -> dict[str, str]:
+    """Name -> path of the checkpoints to evaluate, in order.
+
+    ``ckpts`` (a mapping, e.g. ``{pretrained: A, trained: B}``) keeps its names; ``ckpt`` (a path
+    or a list of paths) is named by file stem (``_2``, ``_3`` appended to repeats). Without
+    either, ``default_ckpt`` when given. Missing files are an error naming them.
+    """
+    if isinstance(ckpts, (DictConfig, Mapping)):
+        named = {str(k): str(v) for k, v in ckpts.items() if v is not None}
+    elif ckpts is None:
+        named = {}
+    else:
+        raise ValueError(f"ckpts must be a mapping name: path (ckpts.pretrained=A ckpts.trained=B), got {ckpts!r}")
+    if ckpt is not None and named:
+        raise ValueError("give either ckpt=PATH / ckpt=[A,B] or ckpts.NAME=PATH, not both")
+    if not named:
+        if ckpt is None:
+            paths = [] if default_ckpt is None else [str(default_ckpt)]
+        elif isinstance(ckpt, (list, tuple, ListConfig)):
+            paths = [str(p) for p in ckpt]
+        else:
+            paths = [str(ckpt)]
+        for p in paths:
+            stem, name, k = Path(p).stem, Path(p).stem, 2
+            while name in named:
+                name, k = f"{stem}_{k}", k + 1
+            named[name] = p
+    missing = [f"{k}={v}" for k, v in named.items() if not Path(v).exists()]
+    if missing:
+        raise FileNotFoundError(f"checkpoint not found: {', '.join(missing)}")
+    return named
+
+
+
+
+def find_default_checkpoint(default_ckpt, checkpoint_dir) -> str | None:
+    """``default_ckpt`` as a path; ``auto``: the first model file (sorted, as count.py) in ``checkpoint_dir``."""
+    if default_ckpt is None:
+        return None
+    if str(default_ckpt) != "auto":
+        return str(default_ckpt)
+    from windowcount.models.checkpoint import find_shipped_checkpoint
+
+    found = find_shipped_checkpoint(checkpoint_dir) if checkpoint_dir is not None else None
+    return str(found) if found is not None else None
+
+
+def evaluate_from_config(cfg: DictConfig) -> dict:
+    """Run the evaluation described by ``conf/evaluate.yaml``; returns the metrics.json object."""
+    from hydra.utils import instantiate
+
+    from windowcount.eval.counting import evaluate_sequences
+    from windowcount.pipelines.eval_run import compute_metrics, json_safe, metrics_document, run_evaluation
+    from windowcount.pipelines.report import atomic_write_text, write_report
+
+    if cfg.get("threads"):
+        import torch
+
+        torch.set_num_threads(int(cfg.threads))
+    out_dir = Path(str(cfg.output_dir))
+    sequences = list(cfg.get("sequences") or [])
+    # With sequences=[...] and no checkpoint named, only the counting is evaluated.
+    default = None if sequences else find_default_checkpoint(cfg.get("default_ckpt"), cfg.paths.get("checkpoint_dir"))
+    ckpts = resolve_checkpoints(cfg.get("ckpt"), cfg.get("ckpts"), default)
+    if not ckpts and not sequences:
+        raise ValueError(f"nothing to evaluate: no model in {cfg.paths.get('checkpoint_dir')}; give ckpt=PATH "
+                         "(or ckpts.NAME=PATH), or sequences=[DIR,...]")
+
+    counting = None
+    if sequences:
+        if cfg.counting.get("count_fn") is None:
+            raise ValueError("sequences=[...] needs counting.count_fn (a _partial_ callable DIR -> count dict)")
+        count_fn = instantiate(cfg.counting.count_fn)
+        counting = evaluate_sequences(sequences, count_fn, truth_name=str(cfg.counting.truth_name))
+
+    config_doc = {
+        "checkpoints": ckpts,
+        "data": OmegaConf.to_container(cfg.data, resolve=True) if cfg.get("data") is not None else None,
+        "postproc": OmegaConf.to_container(cfg.postproc, resolve=True) if cfg.get("postproc") is not None else None,
+        "predict": OmegaConf.to_container(cfg.predict, resolve=True),
+        "iou_threshold": float(cfg.iou_threshold),
+        "score_threshold": float(cfg.score_threshold),
+        "iou_type": str(cfg.iou_type),
+        "group_by": str(cfg.group_by),
+        "limit": cfg.get("limit"),
+        "sequences": sequences,
+    }
+    if not ckpts:
+        doc = json_safe({"counting": counting, "config": config_doc})
+        atomic_write_text(out_dir / "metrics.json", json.dumps(doc, indent=2) + "\n")
+        print(json.dumps(counting["all"], indent=2))
+        return doc
+
+    if cfg.get("data") is None:
+        raise ValueError("give data=NAME (a config in conf/data/)")
+    dataset = instantiate(cfg.data)
+    factory = instantiate(cfg.detector)
+    predict_kwargs = OmegaConf.to_container(cfg.predict, resolve=True)
+    predictors = {}
+    for name, path in ckpts.items():
+        det = factory(path)
+        predictors[name] = (lambda d: (lambda image: d.predict(image, **predict_kwargs)))(det)
+    postproc_fn = instantiate(cfg.postproc) if cfg.get("postproc") is not None else None
+    if postproc_fn is not None:
+        # the post-processor works on the system's output at its operating point (as count.py
+        # runs it); the low-score tail below it only feeds the AP of the model alone
+        post, thr = postproc_fn, float(cfg.score_threshold)
+        postproc_fn = lambda image, d: post(image, d.select(d.scores >= thr))  # noqa: E731
+    result = run_evaluation(predictors, postproc_fn, dataset, limit=cfg.get("limit"), progress=bool(cfg.progress))
+    config_doc["n_images"] = len(result.samples)
+    metrics = compute_metrics(result, float(cfg.iou_threshold), float(cfg.score_threshold), str(cfg.iou_type),
+                              str(cfg.group_by), bool(cfg.coco_per_building))
+    tables = write_report(out_dir, result, metrics, config_doc, load_image=lambda i: dataset[i].image,
+                          iou_threshold=float(cfg.iou_threshold), score_threshold=float(cfg.score_threshold),
+                          iou_type=str(cfg.iou_type), n_worst=int(cfg.n_worst), counting=counting)
+    print(tables["table1.md"])
+    print(tables["table2.md"])
+    print(f"written to {out_dir}")
+    doc = metrics_document(metrics, config_doc)
+    if counting is not None:
+        doc["counting"] = json_safe(counting)
+    return doc

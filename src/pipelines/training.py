@@ -1,0 +1,82 @@
+"""The body of ``train.py``: build datamodule, model, callbacks, loggers, trainer from a config and fit."""
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import hydra
+import lightning as L
+from omegaconf import DictConfig, OmegaConf
+
+from windowcount.config import register_resolvers
+from windowcount.datasets.datamodule import FacadeDataModule
+
+log = logging.getLogger(__name__)
+
+
+def _instantiate_group(node: DictConfig | None) -> list[Any]:
+    if not node:
+        return []
+    return [hydra.utils.instantiate(c) for c in node.values() if isinstance(c, DictConfig) and "_target_" in c]
+
+
+def load_network_weights(model: L.LightningModule, path: str, strict: bool = True) -> None:
+    """Initialise ``model.net`` from a checkpoint (.ckpt or .safetensors): fine-tuning from a
+    pre-trained model, as the paper trains on zju first and then on zju + UAV images. Unlike
+    ``ckpt_path`` (exact resume) the optimizer, schedule and counters start afresh.
+
+    ``strict=False`` (``init_strict=false``) loads every tensor whose name and shape match and
+    leaves the rest as built, e.g. a trained backbone under a new neck; the backbone must load
+    completely, or it is an error."""
+    from pathlib import Path
+
+    from windowcount.models.checkpoint import _read_ckpt, _read_safetensors
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"init_from: {p} does not exist")
+    _, state = (_read_safetensors if p.suffix == ".safetensors" else _read_ckpt)(p)
+    if not strict:
+        own = model.net.state_dict()
+        matching = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+        left = sorted(k for k in own if k not in matching and k.startswith("backbone."))
+        if left:
+            raise ValueError(f"init_from {p}: the backbone does not match (e.g. {left[:5]}); init_strict=false only skips non-backbone layers")
+        model.net.load_state_dict(matching, strict=False)
+        log.info("initialised %d of %d network tensors from %s (%d skipped there, %d new here)",
+                 len(matching), len(own), p, len(state) - len(matching), len(own) - len(matching))
+        return
+    missing, unexpected = model.net.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise ValueError(f"init_from {p}: network mismatch (missing {missing[:5]}, unexpected {unexpected[:5]}); init_strict=false loads what matches")
+    log.info("initialised the network from %s", p)
+
+
+def build(cfg: DictConfig) -> tuple[FacadeDataModule, L.LightningModule, L.Trainer]:
+    register_resolvers()
+    if cfg.get("seed") is not None:
+        L.seed_everything(int(cfg.seed), workers=True)
+    codec = OmegaConf.to_container(cfg.model.codec, resolve=True)
+    dm_kwargs = OmegaConf.to_container(cfg.datamodule, resolve=True)
+    datamodule = FacadeDataModule(data=cfg.data, codec=codec, **dm_kwargs)
+    model = hydra.utils.instantiate(cfg.model)
+    if cfg.get("require_init_from") and not cfg.get("init_from"):
+        raise ValueError("this experiment fine-tunes a trained model: give init_from=PATH (.ckpt or .safetensors)")
+    if cfg.get("init_from"):
+        load_network_weights(model, cfg.init_from, bool(cfg.get("init_strict", True)))
+    callbacks = _instantiate_group(cfg.get("callbacks"))
+    loggers = _instantiate_group(cfg.get("logger"))
+    trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
+    return datamodule, model, trainer
+
+
+def train(cfg: DictConfig) -> dict[str, float]:
+    """Fit (resuming from ``cfg.ckpt_path`` when set); returns the final callback metrics."""
+    datamodule, model, trainer = build(cfg)
+    log.info("model %s: %.2f M parameters", cfg.model.get("name"), sum(p.numel() for p in model.parameters()) / 1e6)
+    trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    ckpt = getattr(trainer, "checkpoint_callback", None)
+    if ckpt is not None and ckpt.best_model_path:
+        log.info("best checkpoint: %s (%s=%s)", ckpt.best_model_path, ckpt.monitor, ckpt.best_model_score)
+    return metrics

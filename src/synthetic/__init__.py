@@ -1,0 +1,1 @@
+"""Synthetic UAV flights: procedural / CMP facades, flight plans, pinhole rendering."""

@@ -1,0 +1,192 @@
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from windowcount.flights.flight import (
+    FlightError, FlightWarning, height_suffix, load_frame, parse_dji_xmp, read_detections, read_flight, sync_states,
+)
+from windowcount.flights.tello_log import format_log_line
+
+
+def _png(path: Path, value: int = 100) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), np.full((6, 8, 3), value, np.uint8))
+
+
+def _state(h: float, pitch: float = 1, tof: float | None = None) -> dict:
+    return {"pitch": pitch, "roll": 0, "yaw": 128, "tof": h + 20 if tof is None else tof, "h": h, "bat": 80, "baro": 600.0, "time": h / 10}
+
+
+def _bakul(root: Path, heights=(90, 100, 130), log=None) -> Path:
+    names = [f"bakul3_002_000{h}.png" if h >= 100 else f"bakul3_002_000{h}.png" for h in heights]
+    names = [n.replace("000090", "00090") for n in names]
+    for n in names:
+        _png(root / "images" / n)
+    lines = log if log is not None else [format_log_line(n, _state(h)) for n, h in zip(names, heights)]
+    (root / "images" / "myfile.txt").write_text("\n".join(lines) + "\n")
+    return root
+
+
+def test_numeric_height_suffix_order(tmp_path):
+    assert height_suffix("bakul3_002_00090.png") == 90 < height_suffix("bakul3_002_000100.png")
+    root = _bakul(tmp_path, heights=(130, 90, 100))  # log lines unsorted
+    f = read_flight(root)
+    assert f.images == ["bakul3_002_00090.png", "bakul3_002_000100.png", "bakul3_002_000130.png"]
+    np.testing.assert_allclose(f.height_m, [0.9, 1.0, 1.3])
+    assert f.telemetry_kind == "tello_log" and not f.pitch_is_camera and f.pitch_offset_deg == -11.5
+    assert f.camera.width == 960 and f.camera.fx == 920.0
+    assert f.log_order[0] == "bakul3_002_000130.png"  # the file's own line order, for legacy CSVs
+
+
+def test_tof_out_of_range_nan_pitch_and_duplicates(tmp_path):
+    names = ["a_000100.png", "a_000130.png", "a_000160.png"]
+    for n in names:
+        _png(tmp_path / "images" / n)
+    log = [format_log_line(names[0], _state(100, 2, 6553)), format_log_line(names[1], _state(130, 400)),
+           format_log_line(names[1], _state(999)), format_log_line(names[2], _state(160, 4))]
+    (tmp_path / "images" / "myfile.txt").write_text("\n".join(log))
+    with pytest.warns(FlightWarning) as rec:
+        f = read_flight(tmp_path)
+    msgs = " ".join(str(w.message) for w in rec)
+    assert "a_000130.png logged more than once" in msgs and "pitch_deg out of range" in msgs
+    assert np.isnan(f.tof_cm[0]) and f.tof_cm[1] == 150
+    np.testing.assert_allclose(f.height_m, [1.0, 1.3, 1.6])  # the first entry of the duplicate kept
+    assert f.pitch_deg[1] == pytest.approx(3.0)  # interpolated from its neighbours
+    assert f.interpolated.tolist() == [False, True, False]
+
+
+def test_frame_without_telemetry_is_interpolated_or_skipped(tmp_path):
+    root = _bakul(tmp_path, heights=(100, 130, 160))
+    _png(root / "images" / "bakul3_002_000145.png")
+    with pytest.warns(FlightWarning, match="bakul3_002_000145.png"):
+        f = read_flight(root)
+    assert f.images[2] == "bakul3_002_000145.png" and f.height_m[2] == pytest.approx(1.45) and f.interpolated[2]
+    with pytest.warns(FlightWarning, match="skipped"):
+        f = read_flight(root, missing_telemetry="skip")
+    assert "bakul3_002_000145.png" not in f.images
+
+
+def test_logged_frame_without_image_is_named(tmp_path):
+    root = _bakul(tmp_path)
+    (root / "images" / "bakul3_002_000130.png").unlink()
+    with pytest.warns(FlightWarning, match="bakul3_002_000130.png has no image"):
+        f = read_flight(root)
+    assert len(f) == 2 and len(f.log_order) == 3
+
+
+def test_no_frames_and_bad_log_are_clear_errors(tmp_path):
+    (tmp_path / "images").mkdir()
+    with pytest.raises(FlightError, match="no frames"):
+        read_flight(tmp_path)
+    with pytest.raises(FlightError, match="does not exist"):
+        read_flight(tmp_path / "nope")
+    _bakul(tmp_path / "x", log=["ImgName: a.png , {'pitch': __import__('os')}"])
+    with pytest.raises(FlightError, match="myfile.txt:1"):
+        read_flight(tmp_path / "x")
+
+
+def test_telemetry_csv_and_sequence_yaml(tmp_path):
+    for n in ("f_000100.png", "f_000150.png"):
+        _png(tmp_path / "images" / n)
+    (tmp_path / "telemetry.csv").write_text(
+        "image,time_s,height_m,pitch_deg,roll_deg,yaw_deg,tof_cm\n"
+        "f_000150.png,12,1.5,-12.5,0.5,1.0,6553\nf_000100.png,10,1.0,,0,0,120\n")
+    (tmp_path / "sequence.yaml").write_text(
+        "camera: {width: 640, height: 480, fx: 600, fy: 600, cx: 320, cy: 240}\ndepth_m: 6.5\npitch_offset_deg: -10\n"
+        "facade: {width_m: 12, height_m: 9}\n")
+    with pytest.warns(FlightWarning, match="pitch_deg missing or invalid for frames \\['f_000100.png'\\]"):
+        f = read_flight(tmp_path)
+    assert f.telemetry_kind == "telemetry_csv" and f.pitch_is_camera
+    assert f.images == ["f_000100.png", "f_000150.png"]
+    np.testing.assert_allclose(f.pitch_deg, [-12.5, -12.5])  # the empty reading filled
+    assert f.camera.width == 640 and f.depth_m == 6.5 and f.pitch_offset_deg == -10.0
+    assert f.facade_size_m == (12.0, 9.0)
+    # arguments override sequence.yaml
+    with pytest.warns(FlightWarning):
+        g = read_flight(tmp_path, camera={"fx": 700.0}, depth_m=7.0, pitch_offset_deg=-11.5)
+    assert g.camera.fx == 700.0 and g.camera.width == 640 and g.depth_m == 7.0 and g.pitch_offset_deg == -11.5
+
+
+def test_raw_state_strings_synchronised_by_time(tmp_path):
+    for n in ("v_a.png", "v_b.png"):
+        _png(tmp_path / "images" / n)
+    (tmp_path / "state.log").write_text(
+        "10.0,pitch:0;roll:0;yaw:10;tof:100;h:100;\n"
+        "12.0,pitch:2;roll:0;yaw:12;tof:140;h:140;\n"
+        "14.0 pitch:2;roll:0;yaw:14;tof:6553;h:180;\n")
+    (tmp_path / "frames.csv").write_text("image,time_s\nv_a.png,11.0\nv_b.png,13.5\n")
+    f = read_flight(tmp_path, telemetry="state.log", frame_times="frames.csv")
+    assert f.telemetry_kind == "raw_state"
+    np.testing.assert_allclose(f.height_m, [1.2, 1.7])
+    np.testing.assert_allclose(f.pitch_deg, [1.0, 2.0])
+    np.testing.assert_allclose(f.time_s, [11.0, 13.5])
+    with pytest.raises(FlightError, match="frame timestamps"):
+        read_flight(tmp_path, telemetry="state.log")
+    out = sync_states(np.array([2.0, 0.0]), {"h": np.array([2.0, np.nan])}, np.array([1.0, 3.0]))
+    np.testing.assert_allclose(out["h"], [2.0, 2.0])  # NaN readings ignored, ends clamp
+
+
+def test_dji_xmp(tmp_path):
+    xmp = (b'<x:xmpmeta><rdf:Description drone-dji:RelativeAltitude="+12.30" drone-dji:GimbalPitchDegree="-15.50" '
+           b'drone-dji:GimbalRollDegree="+0.00" drone-dji:GimbalYawDegree="+91.20" drone-dji:FlightYawDegree="+88.0">'
+           b'<drone-dji:CalibratedFocalLength>2950.5</drone-dji:CalibratedFocalLength><drone-dji:Model>FC</drone-dji:Model>')
+    tags = parse_dji_xmp(xmp)
+    assert tags["RelativeAltitude"] == 12.3 and tags["GimbalPitchDegree"] == -15.5 and tags["CalibratedFocalLength"] == 2950.5
+    assert "Model" not in tags
+    for i, alt in enumerate((12.3, 9.1)):
+        ok, buf = cv2.imencode(".jpg", np.zeros((30, 40, 3), np.uint8))
+        data = buf.tobytes()
+        payload = b"http://ns.adobe.com/xap/1.0/\x00" + xmp.replace(b"+12.30", f"{alt:+.2f}".encode())
+        app1 = b"\xff\xe1" + (len(payload) + 2).to_bytes(2, "big") + payload  # an XMP APP1 segment
+        (tmp_path / f"DJI_{i:04d}.JPG").write_bytes(data[:2] + app1 + data[2:])
+    f = read_flight(tmp_path)
+    assert f.telemetry_kind == "dji_xmp" and f.pitch_is_camera
+    np.testing.assert_allclose(f.height_m, [12.3, 9.1])
+    assert f.camera.fx == 2950.5 and (f.camera.width, f.camera.height) == (40, 30)
+
+
+def test_legacy_and_plain_detection_csvs(tmp_path):
+    root = _bakul(tmp_path, heights=(130, 90, 100))  # log order: 130, 90, 100
+    f = read_flight(root)
+    csv = tmp_path / "legacy.csv"
+    csv.write_text("1,2,30,40,50,60,70,80\nnan,nan,nan,nan\n5,6,7,8,nan,nan,nan,nan\n")
+    d = read_detections(csv, f)
+    assert len(d["bakul3_002_000130.png"]) == 2 and len(d["bakul3_002_00090.png"]) == 0
+    np.testing.assert_allclose(d["bakul3_002_000100.png"].boxes, [[5, 6, 7, 8]])
+    assert d["bakul3_002_000130.png"].sources.tolist() == ["given", "given"]
+    (tmp_path / "short.csv").write_text("1,2,3,4\n")
+    with pytest.raises(FlightError, match="1 rows but the telemetry log"):
+        read_detections(tmp_path / "short.csv", f)
+    (tmp_path / "bad.csv").write_text("1,2,3\n1,2,3,4\n5,6,7,8\n")
+    with pytest.raises(FlightError, match="bad.csv:1"):
+        read_detections(tmp_path / "bad.csv", f)
+    plain = tmp_path / "plain.csv"
+    plain.write_text("image,x1,y1,x2,y2,score\nimages/bakul3_002_00090.png,30,40,10,20,0.9\nzzz.png,1,2,3,4,1\n")
+    with pytest.warns(FlightWarning, match="zzz.png"):
+        d = read_detections(plain, f)
+    np.testing.assert_allclose(d["bakul3_002_00090.png"].boxes, [[10, 20, 30, 40]])  # corners ordered
+    assert d["bakul3_002_00090.png"].scores[0] == pytest.approx(0.9)
+
+
+def test_unreadable_frame_is_named(tmp_path):
+    root = _bakul(tmp_path)
+    (root / "images" / "bakul3_002_000100.png").write_bytes(b"not a png")
+    f = read_flight(root)
+    with pytest.warns(FlightWarning, match="bakul3_002_000100.png: unreadable"):
+        assert load_frame(f, 1) is None
+    assert load_frame(f, 0).shape == (6, 8, 3)
+
+
+def test_real_bakul_flights(shared_data):
+    seq = shared_data / "iiith_bakul_uav" / "sample_seq_data"
+    for i, n in ((1, 29), (2, 26), (3, 20)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # the real flights read cleanly
+            f = read_flight(seq / f"00{i}_new")
+        assert len(f) == n and np.all(np.diff(f.height_m) > -0.2)
+        d = read_detections(seq / f"coordinatesFromPostProcessing-{i}_new-shufflenet.csv", f)
+        assert sum(len(v) for v in d.values()) > 20
+    assert f.images[-1] == "bakul3_003_0001000.png" and np.isnan(f.tof_cm[-1])
