@@ -1,4 +1,4 @@
-"""Train the window detector:  python train.py [data=cmp] [model=shipped] [experiment=...]
+"""Train the window detector:  python train.py [data=cmp] [model=shufflenet_small] [experiment=...]
 
 Sweeps: python train.py -m model.backbone.width=0.5,1.0   |   python train.py -m hparams_search=optuna
 See docs/detector.md.

@@ -1,6 +1,6 @@
 """Training images/s and inference ms/image of each model config on this machine.
 
-    python -m benchmarks.bench_model [--models paper shipped ...] [--threads 2] [--out FILE.json]
+    python -m benchmarks.bench_model [--models paper shufflenet_small ...] [--threads 2] [--out FILE.json]
 
 Training: Adam steps on batch ``--batch`` of ``--size`` x ``--size`` images with the real loss
 (random targets with 30 windows per image), fp32 and bf16-mixed autocast, channels_last as the
@@ -26,6 +26,7 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 import windowcount  # noqa: E402,F401
+from windowcount.atomic_io import atomic_write_text  # noqa: E402
 from windowcount.config import CONFIG_DIR  # noqa: E402
 from windowcount.codec.window_codec import CodecConfig, decode, encode  # noqa: E402
 from windowcount.codec.letterbox import make_letterbox  # noqa: E402
@@ -136,10 +137,7 @@ def main() -> None:
         print(name, json.dumps(r), flush=True)
     res["machine"]["loadavg_at_end"] = os.getloadavg()[0]
     if a.out:
-        tmp = a.out + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(res, f, indent=2)
-        os.replace(tmp, a.out)
+        atomic_write_text(a.out, json.dumps(res, indent=2))
     print(json.dumps(res, indent=2))
 
 

@@ -1,17 +1,14 @@
-"""count.py over rendered flight folders that carry ``truth.json`` (synthetic), ground-truth
-boxes as detections, one run per pitch source: exact-match rates and per-flight counts.
+"""The counting pipeline over rendered flight folders that carry ``truth.json`` (synthetic),
+ground-truth boxes as detections, one run per pitch source: exact-match rates and per-flight counts.
 
     .venv/bin/python -m benchmarks.counting_flights DIR [--sources fixed telemetry image auto]
         [--heights visual telemetry] [--out OUT]
 
-(Make flights with ``windowcount synthesize out=DIR sequences=N seed=S``.)
+Reports are built in memory (``build_count_report``); ``--out`` also writes each flight's
+count.json and unique_windows.csv there. (Make flights with ``windowcount synthesize out=DIR
+sequences=N seed=S``.)
 """
 from __future__ import annotations
-
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import argparse
 import json
@@ -33,10 +30,10 @@ def main() -> None:
     ap.add_argument("--heights", nargs="+", default=["visual"])
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
-    from windowcount.pipelines.counting import run_count
+    from windowcount.pipelines.counting import build_count_report, write_count_report
 
     flights = sorted(p for p in Path(a.root).iterdir() if (p / "truth.json").is_file())
-    tmp = Path(a.out or tempfile.mkdtemp(prefix="count_flights_"))
+    tmp = Path(a.out or tempfile.mkdtemp(prefix="count_flights_"))  # the ground-truth CSVs (and outputs with --out)
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         for hs in a.heights:
             for src in a.sources:
@@ -51,7 +48,10 @@ def main() -> None:
                     ])
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore")
-                        res = run_count(cfg)
+                        report = build_count_report(cfg)
+                    if a.out:
+                        write_count_report(report, cfg.output_dir)
+                    res = report.summary
                     t = json.loads((fd / "truth.json").read_text())
                     rows.append((fd.name, t["windows"], res["windows"], t["storeys"], res["storeys"], res["pitch_source"], res["depth_m"],
                                  t["depth_m_true_mean"], res["counts_by_pitch_source"]))

@@ -7,6 +7,7 @@ defaults:
   - mapping: pinhole
   - postproc: default        # postproc=off: the detector output as is
   - _self_
+  - override hydra/help: count
 
 task_name: count
 sequence: ???               # flight folder (images/ + telemetry, see docs/counting.md)
@@ -19,7 +20,7 @@ pitch_source: null          # null: mapping.pitch_source
 depth_m: null               # metres; null: sequence.yaml, else auto; auto: estimated from the flight
 telemetry: null             # telemetry file (overrides sequence.yaml / auto-detection)
 frame_times: null           # CSV image,time_s for raw Tello state logs with timestamps
-camera: {width: null, height: null, fx: null, fy: null, cx: null, cy: null}   # null: sequence.yaml, else Tello 960x720 f=920
+camera: {width: null, height: null, fx: null, fy: null, cx: null, cy: null}   # null: sequence.yaml, else windowcount.camera.TELLO_CAMERA (960x720, f=920)
 pitch_offset_deg: null      # camera pitch vs airframe; null: sequence.yaml, else -11.5
 facade: {width_m: null, height_m: null}   # facade size for the window-to-facade ratio (null: swept extent)
 heights: null               # null: mapping.heights (visual | telemetry)

@@ -8,6 +8,7 @@ defaults:
   - data: cmp
   - optional postproc: default     # postproc=off: post-processing returns the model output
   - _self_
+  - override hydra/help: evaluate
 
 task_name: evaluate
 
@@ -37,7 +38,7 @@ iou_threshold: 0.5    # a detection matches a window at IoU >= this
 score_threshold: 0.4  # operating point for precision / recall: the shipped model's best-F1 threshold on the cmp + spb val splits (0.44 / 0.39)
 iou_type: quad        # quad: exact polygon IoU of the quads; box: IoU of their axis-aligned boxes
 group_by: auto        # rows of the tables: auto (facade_id when facades repeat, else source) | facade_id | source | path | none
-coco_per_building: true   # pycocotools AP50 for every row (false: only for All)
+coco_per_building: true   # pycocotools AP50 and COCO AP@[.5:.95]/AP75/AR100 for every row (false: only for All)
 limit: null           # evaluate only the first N images
 n_worst: 8            # overlay images of the worst images (most misses + false positives)
 progress: true

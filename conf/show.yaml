@@ -5,6 +5,7 @@ defaults:
   - _self_
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
+  - override hydra/help: show
 
 task_name: show
 n: 8              # images on the sheet (spread evenly over the dataset)

@@ -5,6 +5,7 @@ defaults:
   - _self_
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
+  - override hydra/help: stats
 
 task_name: stats
 data:

@@ -1,12 +1,13 @@
 # windowcount synthesize out=DIR sequences=N seed=S [facade=procedural|cmp] [...]
 # Writes DIR/flight_0000 .. flight_{N-1} (layout: docs/synthetic.md); same seed -> same bytes.
-# Every key below overrides the generator's defaults (src/datasets/synthetic*.py dataclasses);
+# Every key below overrides the generator's defaults (src/synthetic/*.py dataclasses);
 # ranges [lo, hi] are drawn uniformly per facade / flight.
 defaults:
   - paths: default
   - _self_
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
+  - override hydra/help: synthesize
 
 task_name: synthetic
 out: null               # output folder (required)
@@ -54,7 +55,7 @@ cmp:
   min_windows: 4
 
 flight:
-  camera: {width: 960, height: 720, fx: 920.0, fy: 920.0, cx: null, cy: null}
+  camera: {width: 960, height: 720, fx: 920.0, fy: 920.0, cx: null, cy: null}   # = windowcount.camera.TELLO_CAMERA (a test checks)
   depth_m: 7.5                    # nominal distance (sequence.yaml)
   depth_error: 0.0                # true mean distance = depth_m * (1 + U(-e, e))
   depth_jitter_m: 0.1

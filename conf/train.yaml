@@ -1,4 +1,4 @@
-# Root config of train.py:  python train.py [data=cmp] [model=shipped] [trainer=default] ...
+# Root config of train.py:  python train.py [data=cmp] [model=shufflenet_small] [trainer=default] ...
 # Groups: data/ (datasets), model/ (network + codec + loss + schedule), trainer/, callbacks/,
 # logger/, experiment/ (whole recipes), hparams_search/ (Optuna sweeps).
 defaults:
@@ -6,12 +6,13 @@ defaults:
   - paths: default
   - hydra: default
   - data: cmp
-  - model: shipped
+  - model: shufflenet_small
   - trainer: default
   - callbacks: default
   - logger: tensorboard
   - experiment: null
   - hparams_search: null
+  - override hydra/help: train
 
 task_name: train
 seed: 42

@@ -24,6 +24,8 @@ _BASE_CAM_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
+    """Pinhole intrinsics in pixels; the defaults are the DJI Tello's camera (:data:`TELLO_CAMERA`)."""
+
     width: int = 960
     height: int = 720
     fx: float = 920.0
@@ -53,6 +55,11 @@ class CameraIntrinsics:
     def to_dict(self) -> dict:
         cx, cy = self.principal_point
         return {"width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy, "cx": cx, "cy": cy}
+
+
+# The one default camera (flight readers, the synthetic generator, conf/synthetic.yaml): the Tello's
+# 960x720 frames, f = 920 px, principal point at the image centre.
+TELLO_CAMERA = CameraIntrinsics()
 
 
 @dataclass(frozen=True)

@@ -63,6 +63,16 @@ def register_resolvers() -> None:
     """Idempotent: safe to call from every entry point."""
     for name, fn in (("project_root", default_root_dir), ("default_data_dir", default_data_dir),
                      ("default_cache_dir", default_cache_dir), ("default_log_dir", default_log_dir),
-                     ("shipped_checkpoint_dir", lambda: str(CHECKPOINT_DIR))):
+                     ("shipped_checkpoint_dir", lambda: str(CHECKPOINT_DIR)), ("run_dir", run_dir)):
         if not OmegaConf.has_resolver(name):
             OmegaConf.register_new_resolver(name, fn)
+
+
+def run_dir(task_overrides, default: str) -> str:
+    """Hydra's run folder: the ``output_dir=`` the user gave, so nothing else (no ``outputs/``) is
+    created beside it; else ``default`` (``outputs/<task>/<date>_<time>``)."""
+    for o in task_overrides or ():
+        key, sep, value = str(o).lstrip("+").partition("=")
+        if sep and key == "output_dir" and value not in ("", "null"):
+            return value.strip("'\"")
+    return default

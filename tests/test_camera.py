@@ -59,3 +59,19 @@ def test_rays_missing_the_facade_are_nan():
     out = image_to_facade(np.array([[480.0, 360.0]]), K, away)
     assert np.isnan(out).all()
     assert np.isfinite(image_to_facade(np.array([[480.0, 0.0]]), K, pose)).all()
+
+
+def test_one_tello_default_camera():
+    import dataclasses
+
+    import yaml
+
+    from windowcount.camera import TELLO_CAMERA
+    from windowcount.config import CONFIG_DIR
+    from windowcount.synthetic.flight_plan import CameraConfig
+
+    assert (TELLO_CAMERA.width, TELLO_CAMERA.height, TELLO_CAMERA.fx, TELLO_CAMERA.fy) == (960, 720, 920.0, 920.0)
+    assert TELLO_CAMERA.principal_point == (479.5, 359.5)
+    assert CameraConfig().intrinsics() == TELLO_CAMERA
+    conf = yaml.safe_load((CONFIG_DIR / "synthetic.yaml").read_text())
+    assert conf["flight"]["camera"] == dataclasses.asdict(TELLO_CAMERA)

@@ -10,27 +10,20 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
-from windowcount.pipelines.counting import run_count
 from windowcount.config import CONFIG_DIR
+from windowcount.pipelines.counting import run_count
+
+from tests.helpers.count_flights import count_cfg, write_small_flight
 
 KEYS = {"windows", "storeys", "windows_per_storey", "window_to_facade_ratio", "top_window_height_m", "frames", "unique_windows"}
 
 
-def _cfg(**over):
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        return compose("count", overrides=[f"{k}={v}" for k, v in over.items()] + ["progress=false"])
+_cfg = count_cfg
 
 
 @pytest.fixture(scope="module")
 def small_flight(tmp_path_factory):
-    from windowcount.synthetic.generator import build_facade, make_flight, small_config, write_flight
-
-    gen = small_config()
-    root = tmp_path_factory.mktemp("flight")
-    facade, rng = build_facade(gen, (5, 0), "flight_0000")
-    fl, _ = make_flight(facade, gen.flight, rng, gen.render, flight_id="flight_0000")
-    write_flight(fl, root / "flight_0000")
-    return root / "flight_0000"
+    return write_small_flight(tmp_path_factory.mktemp("flight"))
 
 
 def _gt_csv(flight_dir: Path, out: Path) -> Path:
@@ -52,6 +45,8 @@ def test_count_synthetic_flight_with_true_boxes(small_flight, tmp_path):
     assert res["windows_per_storey"] == truth["windows_per_storey"]
     assert res["frames"] == len(truth["poses"]) and len(res["unique_windows"]) == res["windows"]
     assert res["depth_source"] == "sequence.yaml" and res["depth_m"] == 7.5
+    assert res["schema_version"] >= 1 and res["provenance"]["model"] is None  # boxes given: no model
+    assert res["provenance"]["config"]["detections"] == str(det)
     assert abs(res["top_window_height_m"] - truth["top_window_height_m"]) < 0.5
     pano = cv2.imread(str(out / "panorama.png"))
     assert pano is not None and pano.shape[0] > 50
@@ -124,6 +119,7 @@ def test_detector_path_with_postprocessing(small_flight, tmp_path):
                              **{"detector._target_": "tests.test_count.FakeDetector", "panorama.enabled": False}))
     assert FakeDetector.calls == res["frames"] > 0
     assert res["detections"] == "model" and res["windows"] >= 1  # the 0.3-score box is below score_threshold
+    assert res["provenance"]["model"]["file"] == "model.safetensors" and len(res["provenance"]["model"]["sha256"]) == 64
 
 
 class ScaleAwareDetector(FakeDetector):

@@ -1,6 +1,8 @@
 """evaluate.py end to end with a fake detector (no checkpoint, no network) on a tiny dataset."""
+import hashlib
 import json
 import os
+from pathlib import Path
 import subprocess
 import sys
 
@@ -41,7 +43,12 @@ def test_single_checkpoint(tmp_path, capsys):
     cfg = compose_eval([f"ckpt={ck}", f"output_dir={out}", *FAKE, "predict.flip_tta=true", "n_worst=2"])
     doc = evaluate_from_config(cfg)
     on_disk = json.loads((out / "metrics.json").read_text())
-    assert set(on_disk) == {"all", "per_building", "config"}
+    assert set(on_disk) == {"all", "per_building", "coco", "config", "schema_version", "provenance"}
+    assert on_disk["provenance"]["model"]["file"] == "model.json"
+    assert on_disk["provenance"]["model"]["sha256"] == hashlib.sha256(ck.read_bytes()).hexdigest()
+    assert on_disk["provenance"]["config"]["ckpt"] == str(ck)
+    pred = json.loads((out / "predictions_model.json").read_text())
+    assert pred["schema_version"] == on_disk["schema_version"] and len(pred["images"]) == 9
     assert set(on_disk["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
     assert on_disk["all"]["accuracy_postproc"] == 1.0
     assert 0 < on_disk["all"]["accuracy_model"] < 1
@@ -65,7 +72,11 @@ def test_named_checkpoints_side_by_side(tmp_path):
     assert doc["checkpoints"]["trained"]["all"]["accuracy_model"] > doc["checkpoints"]["pretrained"]["all"]["accuracy_model"]
     header = (out / "table1.csv").read_text().splitlines()[0]
     assert header == ("Building,Images,Windows,pretrained AP,pretrained Precision,pretrained Recall,"
-                      "trained AP,trained Precision,trained Recall")
+                      "trained AP,trained Precision,trained Recall,"
+                      "pretrained COCO AP,pretrained COCO AP50,pretrained COCO AP75,pretrained COCO AR100,"
+                      "trained COCO AP,trained COCO AP50,trained COCO AP75,trained COCO AR100")
+    assert set(doc["provenance"]["models"]) == {"pretrained", "trained"}
+    assert {p.name for p in out.glob("predictions_*.json")} == {"predictions_pretrained.json", "predictions_trained.json"}
 
 
 def test_counting_sequences(tmp_path):
@@ -79,6 +90,45 @@ def test_counting_sequences(tmp_path):
     doc = evaluate_from_config(cfg)
     assert doc["counting"]["per_flight"]["flight1"]["window_error"] == -1
     assert json.loads((out / "metrics.json").read_text())["counting"]["all"]["storey_exact_rate"] == 1.0
+
+
+class ShiftedDetector:
+    """Finds the tiny dataset's windows exactly, then moves them ``shift`` px right (from a JSON file)."""
+
+    def __init__(self, shift: float) -> None:
+        self.shift = shift
+
+    @classmethod
+    def from_checkpoint(cls, path: str) -> "ShiftedDetector":
+        return cls(float(json.loads(Path(path).read_text())["shift"]))
+
+    def predict(self, image, **kwargs):
+        import numpy as np
+
+        from tests.helpers.fake_detectors import find_rectangles
+        from windowcount.structures import Detections, boxes_to_quads
+
+        b = find_rectangles(image) + np.float32([self.shift, 0, self.shift, 0])
+        return Detections(boxes_to_quads(b), np.linspace(0.9, 0.8, len(b)), "model")
+
+
+def test_coco_ap_of_perfect_and_shifted_boxes(tmp_path, capsys):
+    (tmp_path / "perfect.json").write_text(json.dumps({"shift": 0}))
+    (tmp_path / "shifted.json").write_text(json.dumps({"shift": 4}))
+    out = tmp_path / "out"
+    cfg = compose_eval([f"+ckpts.perfect={tmp_path / 'perfect.json'}", f"+ckpts.shifted={tmp_path / 'shifted.json'}",
+                        f"output_dir={out}", "detector._target_=tests.test_evaluate.ShiftedDetector.from_checkpoint",
+                        "n_worst=0", "progress=false"])
+    doc = evaluate_from_config(cfg)
+    perfect, moved = doc["checkpoints"]["perfect"]["coco"], doc["checkpoints"]["shifted"]["coco"]
+    assert perfect["ap"] == pytest.approx(1.0) and perfect["ar100"] == pytest.approx(1.0)
+    assert moved["ap"] < 0.6 and moved["ap50"] == pytest.approx(1.0) and moved["ap75"] == 0.0
+    assert json.loads((out / "metrics.json").read_text())["checkpoints"]["shifted"]["coco"] == moved
+    assert "perfect COCO AP" in capsys.readouterr().out  # printed in Table I
+    pred = json.loads((out / "predictions_perfect.json").read_text())
+    assert pred["provenance"]["models"]["perfect"]["file"] == "perfect.json"
+    n_windows = sum(3 + i % 4 for i in range(9))
+    assert len(pred["annotations"]) == n_windows and pred["annotations"][0]["category_id"] == 1
 
 
 def fake_count(folder):

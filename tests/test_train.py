@@ -179,7 +179,7 @@ def test_ddp_on_cpu_with_two_processes(tmp_path: Path) -> None:
     out = tmp_path / "run"
     cmd = [
         sys.executable, str(PROJECT_ROOT / "train.py"), "trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2", "trainer.sync_batchnorm=false",
-        "data=toy", f"hydra.searchpath=[file://{TEST_CONF}]", "data.n=4", "model=shipped", "model.head.channels=16",
+        "data=toy", f"hydra.searchpath=[file://{TEST_CONF}]", "data.n=4", "model=shufflenet_small", "model.head.channels=16",
         "model.codec.input_long_side=128", "datamodule.num_workers=0", "datamodule.batch_size=1", "datamodule.eval_batch_size=1",
         "trainer.max_epochs=1", "trainer.limit_train_batches=2", "trainer.limit_val_batches=1", "trainer.num_sanity_val_steps=0",
         "callbacks.progress_bar=null", "trainer.enable_progress_bar=false", "trainer.enable_model_summary=false", "logger=csv", f"hydra.run.dir={out}",
@@ -195,7 +195,7 @@ def test_ddp_on_cpu_with_two_processes(tmp_path: Path) -> None:
 def _run_train_py(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT), "NO_ALBUMENTATIONS_UPDATE": "1", "OMP_NUM_THREADS": "1"}
     base = [sys.executable, str(PROJECT_ROOT / "train.py"), "data=toy", f"hydra.searchpath=[file://{TEST_CONF}]", "data.n=2",
-            "model=shipped", "model.head.channels=8", "model.codec.input_long_side=128", "datamodule.num_workers=0",
+            "model=shufflenet_small", "model.head.channels=8", "model.codec.input_long_side=128", "datamodule.num_workers=0",
             "datamodule.batch_size=1", "datamodule.eval_batch_size=1", "trainer.accelerator=cpu", "trainer.fast_dev_run=true",
             "trainer.enable_model_summary=false", "logger=none", "callbacks=none", f"hydra.sweep.dir={cwd}/multirun"]
     flags = [a for a in args if a.startswith("-")]  # hydra wants its flags before the overrides

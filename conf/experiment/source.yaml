@@ -1,6 +1,6 @@
 # @package _global_
 # The "source" (pre-trained) model on rectified facade photos, CMP + SPB (data=rectified), as
-# the paper first trains on zju: ImageNet EfficientNet-Lite0 backbone + the shipped head.
+# the paper first trains on zju: ImageNet EfficientNet-Lite0 backbone + the shufflenet_small head.
 # The CPU run of checkpoints/README.md: python train.py experiment=source (fp32, ~45 min on 2 cores).
 defaults:
   - override /data: rectified

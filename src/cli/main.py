@@ -32,12 +32,19 @@ def usage() -> str:
             "\n\nwindowcount TASK --help lists the keys a task uses, with examples.\n")
 
 
+# Hydra flags followed by a value (that value is no input path)
+_VALUE_FLAGS = {"--cfg", "-c", "--package", "-p", "--info", "-i", "--config-path", "-cp", "--config-name", "-cn",
+                "--config-dir", "-cd", "--experimental-rerun"}
+
+
 def task_argv(task: str, args: Sequence[str]) -> list[str]:
-    """Hydra's argv for a task: a bare existing-looking path becomes ``<input>=PATH``."""
-    out = []
+    """Hydra's argv for a task: a bare path becomes ``<input>=PATH``; overrides (``k=v``,
+    ``~k``, ``+k=v``), flags and flag values pass unchanged."""
+    out: list[str] = []
     key = POSITIONAL.get(task)
     for a in args:
-        if key and not a.startswith("-") and "=" not in a:
+        after_flag = bool(out) and out[-1] in _VALUE_FLAGS
+        if key and not after_flag and "=" not in a and not a.startswith(("-", "~", "+")):
             a = f"{key}={a}"
         out.append(a)
     return out

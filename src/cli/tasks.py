@@ -47,9 +47,17 @@ def predict(cfg: DictConfig) -> None:
 
 @hydra.main(config_path=CONFIG_PATH, config_name="synthetic", version_base="1.3")
 def synthesize(cfg: DictConfig) -> None:
-    from windowcount.synthetic.generator import generate_from_config
+    from omegaconf import OmegaConf
 
-    generate_from_config(cfg)
+    from windowcount.datasets.synthetic_frames import cmp_images_for
+    from windowcount.synthetic.generator import generate_flights, generator_config
+
+    if cfg.out is None:
+        raise SystemExit("synthesize: give the output folder, e.g. out=DIR")
+    d = OmegaConf.to_container(cfg, resolve=True)
+    gen = generator_config({"facade": d["procedural"], "flight": d["flight"], "render": d["render"],
+                            "cmp": d["cmp"], "source": d["facade"], "png_compression": d["png_compression"]})
+    generate_flights(gen, d["out"], d["sequences"], d["seed"], progress=True, cmp_images=cmp_images_for(gen))
 
 
 @hydra.main(config_path=CONFIG_PATH, config_name="export", version_base="1.3")

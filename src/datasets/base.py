@@ -15,13 +15,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from PIL import Image
 from torch.utils.data import Dataset
 
 from windowcount.datasets.splits import check_split
+from windowcount.image_io import IMAGE_EXTS, image_size, read_rgb  # noqa: F401  (the datasets' names for them)
 from windowcount.structures import FacadeSample
 
-IMAGE_EXTS: tuple[str, ...] = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 BAD_IMAGE_POLICIES = ("warn", "error")
 # Corners at most this fraction of the image width/height outside the image are clipped onto
 # it (annotation tools let a click land a pixel or two past the border); farther is an error.
@@ -49,28 +48,6 @@ def require_dir(path: str | Path, what: str) -> Path:
     if not p.is_dir():
         raise FileNotFoundError(f"{what}: root folder {str(p)!r} does not exist (set data.root=PATH)")
     return p
-
-
-def image_size(path: str | Path) -> tuple[int, int]:
-    """(height, width) from the file header only (no decoding); OSError when unreadable."""
-    try:
-        with Image.open(path) as im:
-            w, h = im.size
-    except Exception as e:  # PIL raises several types for bad files
-        raise OSError(f"{path}: unreadable image ({type(e).__name__}: {e})") from e
-    return int(h), int(w)
-
-
-def read_rgb(path: str | Path) -> np.ndarray | None:
-    """HxWx3 uint8 RGB, or None when the file cannot be decoded.
-
-    EXIF orientation is ignored on purpose: annotations refer to the stored pixel grid, which is
-    also what :func:`image_size` reports.
-    """
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
-    if img is None:
-        return None
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
 def index_images(folder: Path, exts: Sequence[str] = IMAGE_EXTS) -> dict[str, list[Path]]:

@@ -9,14 +9,13 @@ by its index in CORNER_ORDER (legend at the bottom): 0 top-left red, 1 top-right
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from windowcount.atomic_io import atomic_write_bytes
 from windowcount.structures import CORNER_ORDER, FacadeSample
 
 CORNER_COLOURS: tuple[tuple[int, int, int], ...] = ((255, 40, 40), (255, 220, 0), (40, 120, 255), (230, 0, 230))
@@ -74,21 +73,11 @@ def contact_sheet(samples: Sequence[FacadeSample], cols: int = 4, cell: int = 40
 
 
 def write_png_atomic(path: str | Path, rgb: np.ndarray) -> Path:
-    """Encode to PNG in a temp file beside ``path``, then rename it into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Encode to PNG, then write it atomically (a reader never sees half a sheet)."""
     ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     if not ok:
         raise OSError(f"{path}: PNG encoding failed")
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_bytes(path, buf.tobytes())
 
 
 def pick_indices(n_items: int, n: int, shuffle: bool = False, seed: int = 0) -> list[int]:

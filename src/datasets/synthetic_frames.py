@@ -37,6 +37,22 @@ def _config_key(cfg: GeneratorConfig, seed: int, n: int) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+_CMP_IMAGES: dict[tuple[str, str], object] = {}
+
+
+def cmp_images_for(cfg: GeneratorConfig):
+    """The CMP dataset a ``facade=cmp`` generator draws from (read once per root and split);
+    None for procedural facades."""
+    if cfg.source != "cmp":
+        return None
+    from windowcount.datasets.cmp import CmpFacade
+
+    key = (str(cfg.cmp.root), cfg.cmp.split)
+    if key not in _CMP_IMAGES:
+        _CMP_IMAGES[key] = CmpFacade(cfg.cmp.root, split=cfg.cmp.split)
+    return _CMP_IMAGES[key]
+
+
 def ensure_generated(cfg: GeneratorConfig, folder: Path, n: int, seed: int, stream: int) -> Path:
     """``folder`` holding ``n`` flights of a seed stream; generated (into a temporary sibling,
     then renamed, so a half-written cache is never read) when absent."""
@@ -45,7 +61,7 @@ def ensure_generated(cfg: GeneratorConfig, folder: Path, n: int, seed: int, stre
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = folder.parent / f".{folder.name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
-    generate_flights(cfg, tmp, n, seed, stream=stream)
+    generate_flights(cfg, tmp, n, seed, stream=stream, cmp_images=cmp_images_for(cfg))
     (tmp / "complete.json").write_text(json.dumps({"flights": n, "seed": seed, "stream": stream}))
     try:
         os.rename(tmp, folder)

@@ -1,10 +1,12 @@
-"""COCO AP50 from pycocotools, the cross-check of our own AP.
+"""pycocotools on our records: the COCO-results form of detections, COCO AP50 (the cross-check of
+our own AP) and the COCO summary (AP@[.5:.95], AP50, AP75, AR100).
 
 pycocotools caps detections per image at ``maxDets`` (100 by default, fewer than the windows of
-many facades); here the cap is lifted to ``max_dets`` (default 10,000) through
-``params.maxDets``. It compares boxes (``iouType="bbox"``: the quads' axis-aligned hulls), treats
-ignored regions as ``iscrowd: 1`` and samples the PR curve at 101 recall points, so it agrees
-with ``average_precision`` of ``iou_type="box"`` matching within 0.01 (docs/evaluation.md).
+many facades); here the cap of the AP is lifted to ``max_dets`` (default 10,000) through
+``params.maxDets`` (AR100 keeps COCO's 100). It compares boxes (``iouType="bbox"``: the quads'
+axis-aligned hulls), treats ignored regions as ``iscrowd: 1`` and samples the PR curve at 101
+recall points, so its AP50 agrees with ``average_precision`` of ``iou_type="box"`` matching
+within 0.01 (docs/evaluation.md).
 """
 from __future__ import annotations
 
@@ -16,6 +18,91 @@ import numpy as np
 
 from windowcount.structures import Detections, FacadeSample, quads_to_boxes
 
+CATEGORIES = [{"id": 1, "name": "window"}]
+# COCO's ten IoU thresholds of AP@[.5:.95]
+COCO_IOUS = np.linspace(0.5, 0.95, 10)
+
+
+def _bbox_xywh(quads: np.ndarray) -> np.ndarray:
+    b = quads_to_boxes(quads).astype(np.float64)
+    return np.concatenate([b[:, :2], b[:, 2:] - b[:, :2]], axis=1)
+
+
+def coco_results(
+    predictions: Sequence[Detections],
+    image_ids: Sequence[int] | None = None,
+    decimals: int | None = None,
+) -> list[dict]:
+    """COCO results (``loadRes`` form) of per-image detections: ``image_id``, ``category_id``,
+    ``bbox`` [x, y, w, h] (the quad's hull), ``score``, ``segmentation`` (the quad as one
+    polygon) and ``source``. ``image_ids``: one per image (default 1, 2, ...); ``decimals``:
+    round coordinates and scores for a file (None: exact)."""
+    ids = list(range(1, len(predictions) + 1)) if image_ids is None else list(image_ids)
+    if len(ids) != len(predictions):
+        raise ValueError(f"{len(ids)} image ids for {len(predictions)} prediction sets")
+    rnd = (lambda a: a) if decimals is None else (lambda a: np.round(a, int(decimals)))  # noqa: E731
+    out = []
+    for img_id, d in zip(ids, predictions):
+        if not len(d):
+            continue
+        bbox = rnd(_bbox_xywh(d.quads)).tolist()
+        seg = rnd(d.quads.astype(np.float64).reshape(-1, 8)).tolist()
+        score = rnd(d.scores.astype(np.float64)).tolist()
+        out += [{"image_id": int(img_id), "category_id": 1, "bbox": b, "score": s, "segmentation": [p], "source": str(src)}
+                for b, s, p, src in zip(bbox, score, seg, d.sources.tolist())]
+    return out
+
+
+def coco_ground_truth(ground_truths: Sequence[FacadeSample], image_shapes: Sequence[tuple[int, int]] | None = None) -> dict:
+    """COCO ground truth of the samples (image ids 1, 2, ...): boxes of the quads, ignored
+    windows as ``iscrowd: 1``. ``image_shapes``: (height, width) per image, when known."""
+    images, anns = [], []
+    for i, g in enumerate(ground_truths):
+        im = {"id": i + 1, "file_name": str(g.path)}
+        if image_shapes is not None:
+            im["height"], im["width"] = int(image_shapes[i][0]), int(image_shapes[i][1])
+        images.append(im)
+        for b, ig in zip(_bbox_xywh(g.quads).tolist(), g.ignore.tolist()):
+            anns.append({"id": len(anns) + 1, "image_id": i + 1, "category_id": 1, "bbox": b,
+                         "area": b[2] * b[3], "iscrowd": int(bool(ig))})
+    return {"images": images, "annotations": anns, "categories": CATEGORIES}
+
+
+def _cocoeval(predictions: Sequence[Detections], ground_truths: Sequence[FacadeSample], iou_thrs: np.ndarray,
+              max_dets: int):
+    """The accumulated ``COCOeval`` (maxDets 1, 100, ``max_dets``; one area range); None
+    without detections."""
+    from pycocotools.coco import COCO
+    from pycocotools.cocoeval import COCOeval
+
+    if len(predictions) != len(ground_truths):
+        raise ValueError(f"{len(predictions)} prediction sets for {len(ground_truths)} ground-truth samples")
+    dets = coco_results(predictions)
+    if not dets:
+        return None
+    with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress
+        gt = COCO()
+        gt.dataset = coco_ground_truth(ground_truths)
+        gt.createIndex()
+        dt = gt.loadRes(dets)
+        ev = COCOeval(gt, dt, iouType="bbox")
+        ev.params.maxDets = [1, min(100, int(max_dets)), int(max_dets)]
+        ev.params.iouThrs = np.asarray(iou_thrs, dtype=np.float64)
+        ev.params.areaRng = [[0.0, 1e12]]
+        ev.params.areaRngLbl = ["all"]
+        ev.evaluate()
+        ev.accumulate()
+    return ev
+
+
+def _n_gt(ground_truths: Sequence[FacadeSample]) -> int:
+    return sum(int(np.sum(~g.ignore)) for g in ground_truths)
+
+
+def _mean_valid(a: np.ndarray) -> float:
+    v = a[a > -1]  # -1: no ground truth for that entry (pycocotools' convention)
+    return float(v.mean()) if v.size else float("nan")
+
 
 def coco_ap(
     predictions: Sequence[Detections],
@@ -24,39 +111,47 @@ def coco_ap(
     max_dets: int = 10_000,
 ) -> float:
     """pycocotools bbox AP at one IoU threshold (101-point); NaN without ground truth, 0 without detections."""
-    from pycocotools.coco import COCO
-    from pycocotools.cocoeval import COCOeval
-
     if len(predictions) != len(ground_truths):
         raise ValueError(f"{len(predictions)} prediction sets for {len(ground_truths)} ground-truth samples")
-    images, anns, dets = [], [], []
-    for i, (p, g) in enumerate(zip(predictions, ground_truths)):
-        images.append({"id": i + 1})
-        for b, ig in zip(quads_to_boxes(g.quads).astype(np.float64), g.ignore):
-            w, h = float(b[2] - b[0]), float(b[3] - b[1])
-            anns.append({"id": len(anns) + 1, "image_id": i + 1, "category_id": 1, "bbox": [float(b[0]), float(b[1]), w, h],
-                         "area": w * h, "iscrowd": int(bool(ig))})
-        for b, s in zip(quads_to_boxes(p.quads).astype(np.float64), p.scores):
-            dets.append({"image_id": i + 1, "category_id": 1, "score": float(s),
-                         "bbox": [float(b[0]), float(b[1]), float(b[2] - b[0]), float(b[3] - b[1])]})
-    n_gt = sum(int(np.sum(~g.ignore)) for g in ground_truths)
-    if n_gt == 0:
+    if _n_gt(ground_truths) == 0:
         return float("nan")
-    if not dets:
+    ev = _cocoeval(predictions, ground_truths, np.array([float(iou_threshold)]), max_dets)
+    if ev is None:
         return 0.0
-    with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress
-        gt = COCO()
-        gt.dataset = {"images": images, "annotations": anns, "categories": [{"id": 1, "name": "window"}]}
-        gt.createIndex()
-        dt = gt.loadRes(dets)
-        ev = COCOeval(gt, dt, iouType="bbox")
-        ev.params.maxDets = [1, 10, int(max_dets)]
-        ev.params.iouThrs = np.array([float(iou_threshold)])
-        ev.params.areaRng = [[0.0, 1e12]]
-        ev.params.areaRngLbl = ["all"]
-        ev.evaluate()
-        ev.accumulate()
-    prec = ev.eval["precision"][0, :, 0, 0, -1]  # (recall thresholds,) for IoU thr, class, area, maxDets
-    if np.all(prec < 0):
-        return float("nan")
-    return float(np.mean(np.where(prec < 0, 0.0, prec)))
+    return _mean_valid(ev.eval["precision"][0, :, 0, 0, -1])  # (recall points,) at the threshold, class, area, cap
+
+
+def coco_summary(
+    predictions: Sequence[Detections],
+    ground_truths: Sequence[FacadeSample],
+    iou_threshold: float | None = None,
+    max_dets: int = 10_000,
+) -> dict[str, float]:
+    """pycocotools bbox summary: ``ap`` (AP@[.5:.95]), ``ap50``, ``ap75`` (AP capped at
+    ``max_dets`` detections per image) and ``ar100`` (AR@[.5:.95] at 100 per image, COCO's;
+    ``max_dets`` when lower).
+    With ``iou_threshold`` also ``ap_iou``, the AP at that threshold (:func:`coco_ap`'s number,
+    from the same run). NaN without ground truth, 0 without detections."""
+    keys = ["ap", "ap50", "ap75", "ar100"] + (["ap_iou"] if iou_threshold is not None else [])
+    if len(predictions) != len(ground_truths):
+        raise ValueError(f"{len(predictions)} prediction sets for {len(ground_truths)} ground-truth samples")
+    if _n_gt(ground_truths) == 0:
+        return {k: float("nan") for k in keys}
+    thrs = COCO_IOUS
+    if iou_threshold is not None and not np.isclose(COCO_IOUS, float(iou_threshold)).any():
+        thrs = np.sort(np.append(COCO_IOUS, float(iou_threshold)))
+    ev = _cocoeval(predictions, ground_truths, thrs, max_dets)
+    if ev is None:
+        return {k: 0.0 for k in keys}
+    std = np.isclose(thrs[:, None], COCO_IOUS[None, :]).any(axis=1)  # the ten COCO thresholds
+    prec = ev.eval["precision"][:, :, 0, 0, -1]  # (thresholds, recall points)
+    rec = ev.eval["recall"][:, 0, 0, 1]  # (thresholds,) at 100 detections per image
+
+    def at(t: float) -> np.ndarray:
+        return prec[int(np.argmin(np.abs(thrs - t)))]
+
+    out = {"ap": _mean_valid(prec[std]), "ap50": _mean_valid(at(0.5)), "ap75": _mean_valid(at(0.75)),
+           "ar100": _mean_valid(rec[std])}
+    if iou_threshold is not None:
+        out["ap_iou"] = _mean_valid(at(float(iou_threshold)))
+    return out

@@ -29,16 +29,17 @@ import csv
 import math
 import re
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from windowcount.datasets.base import IMAGE_EXTS, image_size, read_rgb
+from windowcount.image_io import IMAGE_EXTS, image_size, read_rgb
 from windowcount.flights.tello_log import TOF_OUT_OF_RANGE_CM, TelloLogError, parse_raw_state, read_tello_log
-from windowcount.camera import CameraIntrinsics
+from windowcount.camera import TELLO_CAMERA, CameraIntrinsics
 from windowcount.structures import Detections
+from windowcount.detections_csv import DetectionsCSVError, is_legacy, parse_legacy, parse_plain, read_lines, to_detections
 
 __all__ = [
     "Flight",
@@ -52,7 +53,6 @@ __all__ = [
     "sync_states",
 ]
 
-DEFAULT_CAMERA = {"width": 960, "height": 720, "fx": 920.0, "fy": 920.0, "cx": None, "cy": None}
 DEFAULT_PITCH_OFFSET_DEG = -11.5
 # readings outside these ranges are sensor garbage (NaN), not poses
 VALID_RANGES = {"height_m": (-50.0, 2000.0), "pitch_deg": (-90.0, 90.0), "roll_deg": (-90.0, 90.0), "yaw_deg": (-360.0, 360.0)}
@@ -355,7 +355,7 @@ def read_flight(
     seq = _read_sequence_yaml(root)
     notes: list[str] = []
 
-    cam = dict(DEFAULT_CAMERA)
+    cam = asdict(TELLO_CAMERA)  # the fields as they are (cx/cy None: the centre of the final size)
     cam.update({k: v for k, v in (seq.get("camera") or {}).items()})
     tel_name = telemetry or seq.get("telemetry")
     ft_name = frame_times or seq.get("frame_times")
@@ -509,75 +509,35 @@ def load_frame(flight: Flight, i: int) -> np.ndarray | None:
 
 # ----------------------------------------------------------------------------- given detections
 def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
-    """Per-frame windows from a CSV, keyed by image name.
+    """Per-frame windows from a CSV, keyed by image name (parsed by :mod:`windowcount.detections_csv`).
 
     Two formats: the earlier system's (no header, one row per line of the telemetry log, groups
-    of ``x1,y1,x2,y2`` padded with ``nan``), or ``image,x1,y1,x2,y2[,score]`` (one window per
-    row, optional header). Frames the file does not mention have no windows.
+    of ``x1,y1,x2,y2`` padded with ``nan``), or ``image,x1,y1,x2,y2[,score[,source]]`` (one window
+    per row, optional header; image paths are matched by file name). Frames the file does not
+    mention have no windows.
     """
     path = Path(str(path)).expanduser()
-    if not path.is_file():
-        raise FileNotFoundError(f"detections file not found: {path}")
-    with path.open(newline="", encoding="utf-8") as f:
-        lines = [ln.rstrip("\r\n") for ln in f]
-    while lines and not lines[-1].strip():
-        lines.pop()
+    lines = read_lines(path)
     if not lines:
         return {n: Detections() for n in flight.images}
-    first = lines[0].split(",")[0].strip()
     try:
-        float(first)
-        legacy = True
-    except ValueError:
-        legacy = False
-    boxes: dict[str, list] = {n: [] for n in flight.images}
-    scores: dict[str, list] = {n: [] for n in flight.images}
-    if legacy:
-        if len(lines) != len(flight.log_order):
-            raise FlightError(f"{path}: {len(lines)} rows but the telemetry log {flight.telemetry_path} has "
-                              f"{len(flight.log_order)} frames; the earlier system's CSV has one row per log line")
-        for i, (line, name) in enumerate(zip(lines, flight.log_order), start=1):
-            if not line.strip():
-                continue
-            try:
-                v = np.array([float(x) for x in line.split(",")], dtype=np.float64)
-            except ValueError:
-                raise FlightError(f"{path}:{i}: not a list of numbers: {line[:80]!r}") from None
-            if len(v) % 4:
-                raise FlightError(f"{path}:{i}: {len(v)} values, expected groups of x1,y1,x2,y2")
-            v = v.reshape(-1, 4)
-            v = v[np.isfinite(v).all(axis=1)]
-            if name in boxes:
-                boxes[name].extend(v.tolist())
-                scores[name].extend([1.0] * len(v))
-    else:
-        unknown: set[str] = set()
-        non_finite: list[int] = []
-        for i, row in enumerate(csv.reader(lines), start=1):
-            if not row or (i == 1 and row[0].strip().lower() == "image"):
-                continue
-            if len(row) not in (5, 6):
-                raise FlightError(f"{path}:{i}: {len(row)} fields, expected image,x1,y1,x2,y2[,score]")
-            name = Path(row[0].strip()).name
-            try:
-                vals = [float(x) for x in row[1:]]
-            except ValueError:
-                raise FlightError(f"{path}:{i}: non-numeric box {row[1:]}; expected image,x1,y1,x2,y2[,score]") from None
-            if not np.isfinite(vals[:4]).all():
-                non_finite.append(i)
-                continue
-            if name not in boxes:
-                unknown.add(name)
-                continue
-            boxes[name].append(vals[:4])
-            scores[name].append(vals[4] if len(vals) == 5 else 1.0)
-        if non_finite:
-            _warn(flight.warnings, f"{path}: {len(non_finite)} rows with non-finite boxes ignored (lines {non_finite[:10]})")
+        if is_legacy(lines):
+            # its rows are the telemetry log's lines: check the count before parsing a value
+            if len(lines) != len(flight.log_order):
+                raise FlightError(f"{path}: {len(lines)} rows but the telemetry log {flight.telemetry_path} has "
+                                  f"{len(flight.log_order)} frames; the earlier system's CSV has one row per log line")
+            parsed = parse_legacy(lines, path)
+            keys = [flight.log_order[i - 1] for i in parsed.line]
+        else:
+            parsed = parse_plain(lines, path)
+            keys = [Path(n).name for n in parsed.images]
+    except DetectionsCSVError as e:
+        raise FlightError(str(e)) from None
+    if not parsed.legacy:
+        if parsed.non_finite_lines:
+            _warn(flight.warnings, f"{path}: {len(parsed.non_finite_lines)} rows with non-finite boxes ignored "
+                                   f"(lines {parsed.non_finite_lines[:10]})")
+        unknown = set(keys) - set(flight.images)
         if unknown:
             _warn(flight.warnings, f"{path}: boxes for frames not in the flight ignored: {sorted(unknown)[:10]}")
-    out = {}
-    for n in flight.images:
-        b = np.asarray(boxes[n], dtype=np.float32).reshape(-1, 4)
-        b = np.concatenate([np.minimum(b[:, :2], b[:, 2:]), np.maximum(b[:, :2], b[:, 2:])], axis=1)
-        out[n] = Detections.from_boxes(b, np.asarray(scores[n], np.float32), source="given")
-    return out
+    return to_detections(keys, parsed, flight.images)

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import ast
 import math
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+
+from windowcount.atomic_io import atomic_write_text
 
 _LINE = re.compile(r"^\s*ImgName:\s*(?P<image>\S.*?)\s*,\s*(?P<state>\{.*\})\s*$")
 EXPECTED_LINE = "ImgName: <file> , {'pitch': 1, 'roll': 0, 'yaw': 128, ..., 'h': 100, ...}"
@@ -111,9 +111,4 @@ def format_log_line(image: str, state: dict[str, float]) -> str:
 
 def write_tello_log(path: str | Path, frames: list[tuple[str, dict[str, float]]]) -> None:
     """Write a ``myfile.txt`` atomically."""
-    path = Path(path)
-    text = "".join(format_log_line(img, st) + "\n" for img, st in frames)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    atomic_write_text(path, "".join(format_log_line(img, st) + "\n" for img, st in frames))

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from windowcount.geometry import box_area
+from windowcount.rows import group_rows_by_overlap
 
 
 @dataclass
@@ -21,31 +22,17 @@ class Storeys:
 
 
 def count_storeys(boxes: np.ndarray, min_overlap: float = 0.3) -> Storeys:
-    """Sweep a horizontal line up the facade: windows whose vertical extents overlap (by at least
-    ``min_overlap`` of the smaller of the window and the current band) form one storey; a
-    window starting above the band starts the next storey."""
+    """Storeys by :func:`windowcount.rows.group_rows_by_overlap`: windows whose vertical extents
+    overlap the current band by at least ``min_overlap`` of the smaller height form one storey."""
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     if len(b) == 0:
         return Storeys(np.zeros(0, np.int64), np.zeros((0, 2)), [], [], None)
-    order = np.argsort(0.5 * (b[:, 1] + b[:, 3]), kind="stable")
-    labels = np.empty(len(b), np.int64)
-    bands: list[list[float]] = []
-    for i in order:
-        lo, hi = b[i, 1], b[i, 3]
-        if bands:
-            blo, bhi = bands[-1]
-            overlap = min(hi, bhi) - max(lo, blo)
-            if overlap >= min_overlap * min(hi - lo, bhi - blo):
-                bands[-1] = [min(lo, blo), max(hi, bhi)]
-                labels[i] = len(bands) - 1
-                continue
-        bands.append([lo, hi])
-        labels[i] = len(bands) - 1
+    labels, bands = group_rows_by_overlap(b, min_overlap)
     n = len(bands)
     per = np.bincount(labels, minlength=n)
     sills = np.array([np.median(b[labels == s, 1]) for s in range(n)])
     top = float(np.median(b[labels == n - 1, 3]))
-    return Storeys(labels, np.asarray(bands), per.tolist(), np.diff(sills).tolist(), top)
+    return Storeys(labels, bands, per.tolist(), np.diff(sills).tolist(), top)
 
 
 def swept_extent(footprints: np.ndarray, ground_y: float = 0.0) -> tuple[float, np.ndarray]:

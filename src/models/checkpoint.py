@@ -2,12 +2,12 @@
 ``NAME.yaml`` pairs; the default-model rule of count, evaluate and the demo."""
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import torch
 import yaml
+
+from windowcount.atomic_io import atomic_write_text, atomic_write_with
 
 _CONFIG_KEYS = ("name", "backbone", "head", "codec", "channels_last")
 
@@ -45,17 +45,28 @@ def export(checkpoint: str | Path, out: str | Path) -> Path:
 
     cfg, sd = (_read_safetensors if Path(checkpoint).suffix == ".safetensors" else _read_ckpt)(Path(checkpoint))
     out = Path(out).with_suffix(".safetensors")
-    out.parent.mkdir(parents=True, exist_ok=True)
     half = {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in sd.items()}
-    for target, write in ((out, lambda p: save_file(half, p)), (out.with_suffix(".yaml"), lambda p: Path(p).write_text(yaml.safe_dump(cfg, sort_keys=False)))):
-        fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=target.suffix)
-        os.close(fd)
-        write(tmp)
-        os.replace(tmp, target)
+    atomic_write_with(out, lambda tmp: save_file(half, str(tmp)))
+    atomic_write_text(out.with_suffix(".yaml"), yaml.safe_dump(cfg, sort_keys=False))
     return out
 
 
 SHIPPED_PATTERNS = ("*.safetensors", "*.ckpt", "*.pt", "*.pth")
+def resolve_checkpoint(ckpt: str | Path | None, checkpoint_dir: str | Path, task: str, hint: str = "pass ckpt=PATH") -> Path:
+    """The model file a task uses: ``ckpt`` when given (it must exist), else the shipped model in
+    ``checkpoint_dir``; SystemExit naming the file or the folder otherwise."""
+    if ckpt:
+        p = Path(str(ckpt)).expanduser()
+        if not p.is_file():
+            raise SystemExit(f"{task}: checkpoint {p} not found (ckpt=PATH)")
+        return p
+    d = Path(str(checkpoint_dir))
+    found = find_shipped_checkpoint(d)
+    if found is None:  # (the shipped model is NAME.safetensors + NAME.yaml; it wins over training checkpoints)
+        raise SystemExit(f"{task}: no detector model in {d}; {hint}")
+    return found
+
+
 def find_shipped_checkpoint(directory: str | Path) -> Path | None:
     """The default model of count.py, evaluate.py and the demo: the first file (sorted) of the
     first pattern that matches, so a shipped ``NAME.safetensors`` wins over training checkpoints."""

@@ -1,55 +1,41 @@
-"""The counting pipeline: one UAV flight folder (+ a detector or given boxes) -> count.json and its files.
+"""The counting pipeline: one UAV flight folder (+ a detector or given boxes) -> a :class:`CountReport`.
 
     python count.py sequence=DIR [ckpt=PATH] [detections=FILE] [output_dir=OUT]
         [mapping=paper] [pitch_source=auto|telemetry|fixed|image] [depth_m=auto|7.0]
 
-Writes OUT/count.json, OUT/unique_windows.csv and OUT/panorama.png (docs/counting.md).
+:func:`build_count_report` runs the stages (read the flight, detect or read the boxes, the
+attitude candidates, depth, camera heights, counting under each attitude, choosing one, the
+summary) and writes nothing; ``windowcount.pipelines.count_report.write_count_report`` writes
+OUT/count.json, OUT/unique_windows.csv, OUT/detections.png and OUT/panorama.png
+(docs/counting.md); :func:`run_count` (``count.py``) is the two, plus a printed line.
 """
 from __future__ import annotations
 
-import csv
-import io
-import json
 import logging
 import warnings
 from pathlib import Path
+from typing import Any, Mapping
 
 import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
-from windowcount.atomic_io import atomic_write_bytes as atomic_write
-from windowcount.flights.flight import Flight, FlightError, load_frame, read_detections, read_flight
 from windowcount.camera import CameraIntrinsics
+from windowcount.flights.flight import Flight, FlightError, load_frame, read_detections, read_flight
 from windowcount.mapping.counting import CountParams, FlightCount, count_flight, flatten
 from windowcount.mapping.plane import PITCH_SOURCES, camera_attitude
+from windowcount.pipelines.count_report import CountReport, frame_progress, write_count_report
+from windowcount.provenance import provenance
 from windowcount.structures import Detections
+
+__all__ = ["CountReport", "FrameCache", "build_count_report", "run_count", "read_count_flight", "load_detector",
+           "detect_frames", "attitude_candidates", "estimate_depth", "camera_tracks", "count_params",
+           "choose_attitude", "write_count_report"]
 
 log = logging.getLogger("count")
 
-
-def _progress(it, total: int, desc: str, enabled: bool):
-    if not enabled:
-        return it
-    from tqdm import tqdm
-
-    return tqdm(it, total=total, desc=desc, unit="frame")
-
-
-def _find_checkpoint(cfg: DictConfig) -> Path:
-    if cfg.ckpt:
-        p = Path(str(cfg.ckpt)).expanduser()
-        if not p.exists():
-            raise SystemExit(f"count: checkpoint {p} not found")
-        return p
-    from windowcount.models.checkpoint import find_shipped_checkpoint
-
-    d = Path(str(cfg.paths.checkpoint_dir))
-    found = find_shipped_checkpoint(d)
-    if found is None:  # (the shipped model is NAME.safetensors + NAME.yaml; it wins over training checkpoints)
-        raise SystemExit(f"count: no detector model in {d} and no detections given; pass ckpt=PATH "
-                         "or detections=FILE (a CSV of per-frame boxes, see docs/counting.md)")
-    return found
+UNIQUE_WINDOW_BOX_FORMAT = "[x_left, y_bottom, x_right, y_top] metres on the facade plane (X right, Y up from take-off)"
 
 
 class FrameCache:
@@ -64,11 +50,49 @@ class FrameCache:
             self._frames[i] = load_frame(self.flight, i)
         return self._frames[i]
 
+    def __len__(self) -> int:
+        return len(self.flight)
+
     def all(self, progress: bool, desc: str = "reading frames") -> list[np.ndarray | None]:
-        return [self[i] for i in _progress(range(len(self.flight)), len(self.flight), desc, progress)]
+        return [self[i] for i in frame_progress(range(len(self.flight)), len(self.flight), desc, progress)]
+
+    def select(self, idx: np.ndarray) -> "FrameCache":
+        """The cache of ``flight.select(idx)``, sharing the frames decoded so far."""
+        sub = FrameCache(self.flight.select(idx))
+        sub._frames = {k: self._frames[i] for k, i in enumerate(idx) if i in self._frames}
+        return sub
 
 
-def _fit_camera(flight: Flight, frames: FrameCache) -> CameraIntrinsics:
+# ----------------------------------------------------------------------------- input
+def read_count_flight(cfg: DictConfig) -> Flight:
+    """``cfg.sequence`` with count.yaml's overrides (camera, depth, telemetry, ...)."""
+    cam_over = {k: v for k, v in OmegaConf.to_container(cfg.camera, resolve=True).items() if v is not None}
+    depth_arg = cfg.depth_m
+    try:
+        return read_flight(
+            cfg.sequence, telemetry=cfg.telemetry, frame_times=cfg.frame_times, camera=cam_over or None,
+            depth_m=None if depth_arg in (None, "auto") else float(depth_arg),
+            pitch_offset_deg=cfg.pitch_offset_deg, missing_telemetry=cfg.missing_telemetry,
+        )
+    except (FlightError, FileNotFoundError) as e:
+        raise SystemExit(f"count: {e}") from None
+
+
+def _options(cfg: DictConfig) -> dict[str, Any]:
+    """The mapping choices (cfg keys over the mapping group's), checked before any work."""
+    m = cfg.mapping
+    source = cfg.pitch_source or m.pitch_source
+    candidates = list(m.auto_candidates) if source == "auto" else [source]
+    for c in candidates:
+        if c not in PITCH_SOURCES:
+            raise SystemExit(f"count: pitch_source must be one of {PITCH_SOURCES} or auto, got {c!r}")
+    heights, lateral = cfg.heights or m.heights, cfg.lateral or m.lateral
+    if heights not in ("visual", "telemetry") or lateral not in ("visual", "none"):
+        raise SystemExit(f"count: heights must be visual|telemetry and lateral visual|none, got {heights!r}, {lateral!r}")
+    return {"method": cfg.method or m.method, "source": source, "candidates": candidates, "heights": heights, "lateral": lateral}
+
+
+def fit_camera(flight: Flight, frames: FrameCache) -> CameraIntrinsics:
     """The camera scaled to the frames' real size when it differs (warned)."""
     cam = flight.camera
     for i in range(len(flight)):
@@ -85,6 +109,27 @@ def _fit_camera(flight: Flight, frames: FrameCache) -> CameraIntrinsics:
     return cam
 
 
+# ----------------------------------------------------------------------------- detections
+def find_checkpoint(cfg: DictConfig) -> Path:
+    """``cfg.ckpt``, else the shipped model in ``cfg.paths.checkpoint_dir``."""
+    from windowcount.models.checkpoint import resolve_checkpoint
+
+    return resolve_checkpoint(cfg.ckpt, cfg.paths.checkpoint_dir, "count", "no detections given either; pass ckpt=PATH "
+                              "or detections=FILE (a CSV of per-frame boxes, see docs/counting.md)")
+
+
+def load_detector(cfg: DictConfig) -> tuple[Any, Path]:
+    """``cfg.detector`` (a ``_partial_`` factory PATH -> detector) applied to the checkpoint."""
+    ckpt = find_checkpoint(cfg)
+    try:
+        factory = hydra.utils.instantiate(cfg.detector)
+        detector = factory(str(ckpt))
+    except Exception as e:  # the detector module or checkpoint is not usable
+        raise SystemExit(f"count: the detector could not be loaded from {ckpt} ({type(e).__name__}: {e}); "
+                         "pass detections=FILE") from e
+    return detector, ckpt
+
+
 def _flight_long_side(detector, frames: FrameCache, predict: dict) -> int | None:
     """predict.window_px: one input size for the whole flight, at which its windows come out
     window_px wide (measured by the detector on a few evenly spaced frames: a frame alone often
@@ -96,244 +141,269 @@ def _flight_long_side(detector, frames: FrameCache, predict: dict) -> int | None
     return detector.common_long_side(readable, float(wpx), bool(predict.get("flip_tta", False)))
 
 
-def _detect(cfg: DictConfig, flight: Flight, frames: FrameCache) -> tuple[dict[str, Detections], list[str], int | None]:
-    ckpt = _find_checkpoint(cfg)
-    try:
-        factory = hydra.utils.instantiate(cfg.detector)
-        detector = factory(str(ckpt))
-    except Exception as e:  # the detector module or checkpoint is not usable
-        raise SystemExit(f"count: the detector could not be loaded from {ckpt} ({type(e).__name__}: {e}); "
-                         "pass detections=FILE") from e
-    post = hydra.utils.instantiate(cfg.postproc) if "postproc" in cfg and cfg.postproc is not None else None
-    out, skipped = {}, []
-    predict = OmegaConf.to_container(cfg.predict, resolve=True) or {}
+def detect_frames(detector, frames: FrameCache, predict: Mapping[str, Any], score_threshold: float, postproc=None,
+                  progress: bool = False) -> tuple[dict[str, Detections], list[str], int | None]:
+    """Every readable frame's windows (scores >= ``score_threshold``, then ``postproc``), the
+    unreadable frames' names, and the input long side used (None: the model's own)."""
+    flight = frames.flight
+    predict = dict(predict)
     side = _flight_long_side(detector, frames, predict)
     if side is not None:
         predict["long_side"] = side
-    for i in _progress(range(len(flight)), len(flight), "detecting", cfg.progress):
+    out, skipped = {}, []
+    for i in frame_progress(range(len(flight)), len(flight), "detecting", progress):
         img = frames[i]
         name = flight.images[i]
         if img is None:
             skipped.append(name)
             continue
         det = detector.predict(img, **predict)
-        det = det.select(det.scores >= float(cfg.score_threshold))
-        if post is not None:
-            det = post(img, det)
+        det = det.select(det.scores >= float(score_threshold))
+        if postproc is not None:
+            det = postproc(img, det)
         out[name] = det
     return out, skipped, predict.get("long_side")
 
 
-def _image_attitude(flight: Flight, frames: FrameCache, cam: CameraIntrinsics, progress: bool) -> np.ndarray:
+def _run_detector(cfg: DictConfig, detector, frames: FrameCache):
+    post = hydra.utils.instantiate(cfg.postproc) if "postproc" in cfg and cfg.postproc is not None else None
+    predict = OmegaConf.to_container(cfg.predict, resolve=True) or {}
+    return detect_frames(detector, frames, predict, float(cfg.score_threshold), post, bool(cfg.progress))
+
+
+# ----------------------------------------------------------------------------- geometry
+def _image_attitude(frames: FrameCache, cam: CameraIntrinsics, progress: bool) -> np.ndarray:
     from windowcount.mapping.attitude import estimate_attitude, line_segments
 
-    est = np.full((len(flight), 3), np.nan)
-    for i in _progress(range(len(flight)), len(flight), "attitude from lines", progress):
+    n = len(frames)
+    est = np.full((n, 3), np.nan)
+    for i in frame_progress(range(n), n, "attitude from lines", progress):
         img = frames[i]
         if img is not None:
             est[i] = estimate_attitude(line_segments(img), cam)
     return est
 
 
-def _match_pairs(cfg: DictConfig, flight: Flight, frames: FrameCache, need_depth: bool, need_steps: bool):
+def attitude_candidates(frames: FrameCache, cam: CameraIntrinsics, candidates: list[str],
+                        progress: bool = False) -> dict[str, np.ndarray]:
+    """The (F, 3) camera attitude of the flight under each pitch source in ``candidates``."""
+    fl = frames.flight
+    image_est = _image_attitude(frames, cam, progress) if "image" in candidates else None
+    return {c: camera_attitude(fl.pitch_deg, fl.roll_deg, fl.yaw_deg, fl.pitch_offset_deg, fl.pitch_is_camera, c, image_est)
+            for c in candidates}
+
+
+def match_pairs(frames: FrameCache, depth_opts: Mapping[str, Any], need_depth: bool, need_steps: bool,
+                progress: bool = False) -> dict[tuple[int, int], tuple]:
     """Feature matches of the frame pairs depth estimation and height refinement use."""
     from windowcount.mapping.depth import match_features, pair_indices
 
+    flight = frames.flight
     pairs = set()
     if need_depth:
-        pairs |= set(pair_indices(flight.height_m, cfg.depth.min_dh_m, cfg.depth.max_dh_m, cfg.depth.max_gap))
+        pairs |= set(pair_indices(flight.height_m, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"]))
     if need_steps:
         pairs |= {(k, k + 1) for k in range(len(flight) - 1)}
     out = {}
-    for a, b in _progress(sorted(pairs), len(pairs), "matching frames", cfg.progress):
+    for a, b in frame_progress(sorted(pairs), len(pairs), "matching frames", progress):
         if frames[a] is not None and frames[b] is not None:
             out[(a, b)] = match_features(frames[a], frames[b])
     return out
 
 
-def _reliable_heights(flight: Flight) -> np.ndarray:
+def reliable_heights(flight: Flight) -> np.ndarray:
     """Logged heights to trust: the Tello's ToF ground sensor in range (above it the height is
     barometric and drifts); every frame when the log has no ToF at all."""
     tof = np.isfinite(flight.tof_cm)
     return tof if tof.any() else np.ones(len(flight), bool)
 
 
-def _unique_csv(res: FlightCount) -> bytes:
-    s = io.StringIO()
-    wr = csv.writer(s)
-    wr.writerow(["id", "storey", "x_left_m", "y_bottom_m", "x_right_m", "y_top_m", "width_m", "height_m", "frames"])
-    for i, b in enumerate(res.unique):
-        wr.writerow([i, int(res.storey_of[i]), *(f"{v:.4f}" for v in b), f"{b[2] - b[0]:.4f}", f"{b[3] - b[1]:.4f}", int(res.support[i])])
-    return s.getvalue().encode("utf-8")
+def estimate_depth(matches: Mapping[tuple[int, int], tuple], flight: Flight, reliable: np.ndarray, att: np.ndarray,
+                   cam: CameraIntrinsics, min_dh_m: float, fallback_m: float) -> tuple[float, str, dict]:
+    """Facade distance from the feature matches (pairs of trusted heights first): depth, its
+    source (``auto`` or ``fallback``) and ``{pairs, spread_m}``."""
+    from windowcount.mapping.depth import depth_from_matches
+
+    trusted = [(a, b, *mt) for (a, b), mt in matches.items() if reliable[a] and reliable[b]]
+    est = depth_from_matches(trusted, flight.height_m, att, cam, min_dh_m=min_dh_m)
+    if est.pairs < 3:  # too few trusted pairs: every pair
+        est = depth_from_matches([(a, b, *mt) for (a, b), mt in matches.items()], flight.height_m, att, cam, min_dh_m=min_dh_m)
+    info = {"pairs": est.pairs, "spread_m": est.spread_m}
+    if est.depth_m is None:
+        warnings.warn(f"count: no depth estimate from {flight.root} (too few feature matches); using {float(fallback_m)} m")
+        return float(fallback_m), "fallback", info
+    return est.depth_m, "auto", info
 
 
-def run_count(cfg: DictConfig) -> dict:
-    out_dir = Path(str(cfg.output_dir))
-    cam_over = {k: v for k, v in OmegaConf.to_container(cfg.camera, resolve=True).items() if v is not None}
-    depth_arg = cfg.depth_m
-    try:
-        flight = read_flight(
-            cfg.sequence, telemetry=cfg.telemetry, frame_times=cfg.frame_times, camera=cam_over or None,
-            depth_m=None if depth_arg in (None, "auto") else float(depth_arg),
-            pitch_offset_deg=cfg.pitch_offset_deg, missing_telemetry=cfg.missing_telemetry,
-        )
-    except (FlightError, FileNotFoundError) as e:
-        raise SystemExit(f"count: {e}") from None
-    frames = FrameCache(flight)
-    cam = _fit_camera(flight, frames)
+def camera_tracks(matches: Mapping[tuple[int, int], tuple], flight: Flight, reliable: np.ndarray, att: np.ndarray,
+                  cam: CameraIntrinsics, depth: float, heights: str, lateral: str) -> tuple[np.ndarray, np.ndarray]:
+    """(F,) camera heights and sideways positions (metres): the logged heights and 0, or with
+    ``heights=visual`` refined by the images' vertical steps (and ``lateral=visual`` their sideways ones)."""
+    h, x = flight.height_m, np.zeros(len(flight))
+    if heights != "visual":
+        return h, x
+    from windowcount.mapping.depth import refine_heights, step_scale, visual_height_steps
 
-    if cfg.detections:
-        try:
-            dets = read_detections(cfg.detections, flight)
-        except (FlightError, FileNotFoundError) as e:
-            raise SystemExit(f"count: {e}") from None
-        skipped = [n for i, n in enumerate(flight.images) if frames[i] is None]  # unreadable: skipped, named
-        input_long_side = None
-    else:
-        dets, skipped, input_long_side = _detect(cfg, flight, frames)
-    keep = np.array([n in dets and n not in skipped for n in flight.images])
-    if not keep.any():
-        raise SystemExit(f"count: no readable frame in {flight.image_dir}")
-    used = flight.select(keep)
-    idx = np.flatnonzero(keep)
-    boxes, frame, scores = flatten([dets[n].boxes for n in used.images], [dets[n].scores for n in used.images])
+    steps, ok = visual_height_steps(matches, len(flight), att, cam, depth)
+    steps = steps * step_scale(steps[:, 1], ok, flight.height_m, reliable)  # D error would drift
+    h = refine_heights(flight.height_m, reliable, steps[:, 1], ok)
+    if lateral == "visual":  # no sideways telemetry: the image chain, anchored at 0 on average
+        x = refine_heights(np.zeros(len(flight)), np.zeros(len(flight), bool), steps[:, 0], ok, sigma_unreliable_m=10.0)
+        x = x - x.mean()
+    return h, x
 
-    m = cfg.mapping
-    method = cfg.method or m.method
-    source = cfg.pitch_source or m.pitch_source
-    candidates = list(m.auto_candidates) if source == "auto" else [source]
-    for c in candidates:
-        if c not in PITCH_SOURCES:
-            raise SystemExit(f"count: pitch_source must be one of {PITCH_SOURCES} or auto, got {c!r}")
-    image_est = None
-    if "image" in candidates:
-        image_est = _image_attitude(flight, frames, cam, cfg.progress)[idx]
-    atts = {c: camera_attitude(used.pitch_deg, used.roll_deg, used.yaw_deg, used.pitch_offset_deg, used.pitch_is_camera, c, image_est)
-            for c in candidates}
 
-    # depth: given > sequence.yaml > estimated from the flight; heights: refined by the images
-    from windowcount.mapping.depth import depth_from_matches, refine_heights, step_scale, visual_height_steps
-
-    depth_source = "given" if depth_arg not in (None, "auto") else "sequence.yaml"
-    depth, depth_info = used.depth_m, {}
-    need_depth = depth_arg == "auto" or depth is None
-    heights_source = cfg.heights or m.heights
-    lateral_source = cfg.lateral or m.lateral
-    if heights_source not in ("visual", "telemetry") or lateral_source not in ("visual", "none"):
-        raise SystemExit(f"count: heights must be visual|telemetry and lateral visual|none, got {heights_source!r}, {lateral_source!r}")
-    need_steps = heights_source == "visual"
-    sub = FrameCache(used)
-    sub._frames = {k: frames[i] for k, i in enumerate(idx)}
-    matches = _match_pairs(cfg, used, sub, need_depth, need_steps) if (need_depth or need_steps) else {}
-    reliable = _reliable_heights(used)
-    if need_depth:
-        att0 = atts[candidates[0]]
-        trusted = [(a, b, *mt) for (a, b), mt in matches.items() if reliable[a] and reliable[b]]
-        est = depth_from_matches(trusted, used.height_m, att0, cam, min_dh_m=cfg.depth.min_dh_m)
-        if est.pairs < 3:
-            est = depth_from_matches([(a, b, *mt) for (a, b), mt in matches.items()], used.height_m, att0, cam,
-                                     min_dh_m=cfg.depth.min_dh_m)
-        depth_info = {"pairs": est.pairs, "spread_m": est.spread_m}
-        if est.depth_m is None:
-            depth, depth_source = float(cfg.depth.fallback_m), "fallback"
-            warnings.warn(f"count: no depth estimate from {flight.root} (too few feature matches); using {depth} m")
-        else:
-            depth, depth_source = est.depth_m, "auto"
-    heights, lateral = {}, {}
-    for c in candidates:
-        heights[c], lateral[c] = used.height_m, np.zeros(len(used))
-        if need_steps:
-            steps, ok = visual_height_steps(matches, len(used), atts[c], cam, depth)
-            steps = steps * step_scale(steps[:, 1], ok, used.height_m, reliable)  # D error would drift
-            heights[c] = refine_heights(used.height_m, reliable, steps[:, 1], ok)
-            if lateral_source == "visual":  # no sideways telemetry: the image chain, anchored at 0 on average
-                x = refine_heights(np.zeros(len(used)), np.zeros(len(used), bool), steps[:, 0], ok,
-                                   sigma_unreliable_m=10.0)
-                lateral[c] = x - x.mean()
-
-    params = CountParams(
-        method=method, merge_iou=m.merge_iou, contain_threshold=m.contain_threshold, min_frames=m.min_frames,
-        count_truncated_only=m.count_truncated_only, border_px=m.border_px, register=m.register,
-        register_max_shift=m.register_max_shift, storey_overlap=m.storey_overlap,
+# ----------------------------------------------------------------------------- counting
+def count_params(mapping: Mapping[str, Any], method: str) -> CountParams:
+    m = mapping
+    return CountParams(
+        method=method, merge_iou=m["merge_iou"], contain_threshold=m["contain_threshold"], min_frames=m["min_frames"],
+        count_truncated_only=m["count_truncated_only"], border_px=m["border_px"], register=m["register"],
+        register_max_shift=m["register_max_shift"], storey_overlap=m["storey_overlap"],
     )
-    facade = (float(cfg.facade.width_m), float(cfg.facade.height_m)) if cfg.facade.width_m and cfg.facade.height_m else used.facade_size_m
-    results = {c: count_flight(boxes, frame, scores, heights[c], atts[c], cam, depth, params, facade, lateral[c]) for c in candidates}
-    # the attitude under which the frames agree best: fewest unique windows (wrong attitudes split
-    # windows), then the highest mean IoU of the frames' boxes with their window
-    chosen = min(candidates, key=lambda c: (results[c].windows, -results[c].extra["consistency"]))
-    res, att = results[chosen], atts[chosen]
 
-    text = f"W = {res.windows}  S = {res.storeys}"
-    unique = [
-        {"id": i, "storey": int(res.storey_of[i]), "box_m": [round(float(v), 4) for v in b], "frames": int(res.support[i])}
-        for i, b in enumerate(res.unique)
-    ]
-    summary = {
+
+def choose_attitude(results: Mapping[str, FlightCount]) -> str:
+    """The attitude under which the frames agree best: fewest unique windows (wrong attitudes
+    split windows), then the highest mean IoU of the frames' boxes with their window."""
+    return min(results, key=lambda c: (results[c].windows, -results[c].extra["consistency"]))
+
+
+def _r(v: float | None, nd: int) -> float | None:
+    return None if v is None else round(v, nd)
+
+
+def summarize(res: FlightCount, results: Mapping[str, FlightCount], chosen: str, flight: Flight, used: Flight,
+              frame_of_box: np.ndarray, heights_m: np.ndarray, camera_x_m: np.ndarray, depth: float,
+              depth_source: str, depth_info: dict, opts: Mapping[str, Any], detections: str,
+              input_long_side: int | None, skipped: list[str]) -> dict[str, Any]:
+    """count.json's result keys (docs/counting.md)."""
+    names = used.images
+    return {
         "windows": res.windows,
         "storeys": res.storeys,
         "windows_per_storey": res.windows_per_storey,
-        "window_to_facade_ratio": None if res.window_to_facade_ratio is None else round(res.window_to_facade_ratio, 6),
-        "top_window_height_m": None if res.top_window_height_m is None else round(res.top_window_height_m, 4),
+        "window_to_facade_ratio": _r(res.window_to_facade_ratio, 6),
+        "top_window_height_m": _r(res.top_window_height_m, 4),
         "frames": len(used),
-        "unique_windows": unique,
+        "unique_windows": [
+            {"id": i, "storey": int(res.storey_of[i]), "box_m": [round(float(v), 4) for v in b], "frames": int(res.support[i])}
+            for i, b in enumerate(res.unique)
+        ],
         "storey_heights_m": [round(v, 4) for v in res.storey_heights_m],
         "depth_m": round(float(depth), 4),
         "depth_source": depth_source,
         "depth_estimate": depth_info,
-        "heights": heights_source,
-        "lateral": lateral_source,
-        "camera_x_m": {n: round(float(v), 3) for n, v in zip(used.images, lateral[chosen])},
-        "heights_m": {n: round(float(v), 3) for n, v in zip(used.images, heights[chosen])},
-        "method": method,
+        "heights": opts["heights"],
+        "lateral": opts["lateral"],
+        "camera_x_m": {n: round(float(v), 3) for n, v in zip(names, camera_x_m)},
+        "heights_m": {n: round(float(v), 3) for n, v in zip(names, heights_m)},
+        "method": opts["method"],
         "pitch_source": chosen,
-        "pitch_source_requested": source,
+        "pitch_source_requested": opts["source"],
         "consistency": {c: round(r.extra["consistency"], 4) for c, r in results.items()},
         "counts_by_pitch_source": {c: {"windows": r.windows, "storeys": r.storeys} for c, r in results.items()},
-        "facade_area_m2": None if res.facade_area_m2 is None else round(res.facade_area_m2, 4),
+        "facade_area_m2": _r(res.facade_area_m2, 4),
         "facade_extent_m": [round(v, 4) for v in res.facade_extent],
-        "unique_window_box_format": "[x_left, y_bottom, x_right, y_top] metres on the facade plane (X right, Y up from take-off)",
-        "detections": str(cfg.detections) if cfg.detections else "model",
+        "unique_window_box_format": UNIQUE_WINDOW_BOX_FORMAT,
+        "detections": detections,
         "input_long_side": input_long_side,  # the detector's input size (null: the model's own, or no detector)
         "frames_skipped": skipped,
-        "frames_interpolated": [n for n, b in zip(used.images, used.interpolated) if b],
-        "per_frame_windows": {n: int((frame == k).sum()) for k, n in enumerate(used.images)},
+        "frames_interpolated": [n for n, b in zip(names, used.interpolated) if b],
+        "per_frame_windows": {n: int((frame_of_box == k).sum()) for k, n in enumerate(names)},
         "sequence": str(flight.root),
         "telemetry": str(flight.telemetry_path) if flight.telemetry_path else flight.telemetry_kind,
-        "warnings": flight.warnings,
+        "warnings": list(flight.warnings),
     }
-    atomic_write(out_dir / "count.json", json.dumps(summary, indent=1).encode("utf-8"))
-    atomic_write(out_dir / "unique_windows.csv", _unique_csv(res))
 
-    if cfg.get("detections_sheet", {}).get("enabled", False):
-        import cv2
 
-        from windowcount.pipelines.report import detections_sheet
+def _provenance(cfg: DictConfig, model: str | Path | None) -> dict[str, Any]:
+    try:
+        return provenance(config=cfg, models=model)
+    except OmegaConfBaseException:  # e.g. output_dir=${hydra:...} outside a Hydra app: the config as written
+        return provenance(config=OmegaConf.to_container(cfg, resolve=False), models=model)
 
-        sheet = detections_sheet([frames[i] for i in idx], [dets[n] for n in used.images], list(used.images),
-                                 cols=int(cfg.detections_sheet.cols), cell=int(cfg.detections_sheet.cell))
-        ok_png, buf = cv2.imencode(".png", sheet)
-        if ok_png:
-            atomic_write(out_dir / "detections.png", buf.tobytes())
-    if cfg.panorama.enabled:
-        import cv2
 
-        from windowcount.mapping.panorama import build_panorama, draw_windows
-        from windowcount.mapping.plane import frame_footprints
+# ----------------------------------------------------------------------------- the pipeline
+def build_count_report(cfg: DictConfig, *, detector=None, model: str | Path | None = None,
+                       detections: Mapping[str, Detections] | None = None) -> CountReport:
+    """Count the windows and storeys of the flight folder ``cfg.sequence``; writes nothing.
 
-        centres = np.column_stack([lateral[chosen], heights[chosen], np.full(len(used), depth)])
-        fp = frame_footprints(cam, centres, att)
-        ok = np.isfinite(fp).all(axis=(1, 2))
-        lo = np.nanmin(fp[ok].reshape(-1, 2), axis=0) if ok.any() else np.zeros(2)
-        hi = np.nanmax(fp[ok].reshape(-1, 2), axis=0) if ok.any() else np.ones(2)
-        lo[1] = max(lo[1], 0.0)
-        extent = np.r_[lo, hi]
-        ppm = min(float(cfg.panorama.px_per_m), float(cfg.panorama.max_side) / max(float((hi - lo).max()), 1e-6))
-        imgs = [frames[i] for i in _progress(idx, len(idx), "panorama", cfg.progress)]
-        pano = build_panorama(imgs, cam, centres, att, extent, ppm, res.shifts if params.register else None)
-        pano = draw_windows(pano, res.unique, res.storey_of, extent, ppm, text)
-        ok_png, buf = cv2.imencode(".png", cv2.cvtColor(pano, cv2.COLOR_RGB2BGR))
-        if ok_png:
-            atomic_write(out_dir / "panorama.png", buf.tobytes())
-    log.info("%s: %s (%d frames, pitch source %s, D = %.2f m %s) -> %s", flight.root, text, len(used), chosen, depth, depth_source, out_dir)
-    print(f"{flight.root}: {text}, windows per storey {res.windows_per_storey} -> {out_dir / 'count.json'}")
-    return summary
+    The boxes: ``detections`` (image name -> :class:`Detections`), else ``cfg.detections`` (a
+    CSV), else ``detector`` (``.predict(image, **cfg.predict) -> Detections``; ``model``: the
+    file it was loaded from, for the provenance), else the one ``cfg.detector`` / ``cfg.ckpt``
+    load. Bad input stops with ``SystemExit("count: ...")``.
+    """
+    opts = _options(cfg)
+    flight = read_count_flight(cfg)
+    frames = FrameCache(flight)
+    cam = fit_camera(flight, frames)
+
+    input_long_side = None
+    if detections is not None or cfg.detections:
+        label = "given" if detections is not None else str(cfg.detections)
+        if detections is None:
+            try:
+                detections = read_detections(cfg.detections, flight)
+            except (FlightError, FileNotFoundError) as e:
+                raise SystemExit(f"count: {e}") from None
+        skipped = [n for i, n in enumerate(flight.images) if frames[i] is None]  # unreadable: skipped, named
+        dets, model = dict(detections), None
+    else:
+        label = "model"
+        if detector is None:
+            detector, model = load_detector(cfg)
+        dets, skipped, input_long_side = _run_detector(cfg, detector, frames)
+    keep = np.array([n in dets and n not in skipped for n in flight.images])
+    if not keep.any():
+        raise SystemExit(f"count: no readable frame in {flight.image_dir}")
+    idx = np.flatnonzero(keep)
+    sub = frames.select(idx)
+    used = sub.flight
+    boxes, frame_of_box, scores = flatten([dets[n].boxes for n in used.images], [dets[n].scores for n in used.images])
+
+    candidates = opts["candidates"]
+    atts = attitude_candidates(sub, cam, candidates, bool(cfg.progress))
+
+    # depth: given > sequence.yaml > estimated from the flight; heights: refined by the images
+    depth_arg = cfg.depth_m
+    depth, depth_source, depth_info = used.depth_m, "given" if depth_arg not in (None, "auto") else "sequence.yaml", {}
+    need_depth = depth_arg == "auto" or depth is None
+    need_steps = opts["heights"] == "visual"
+    matches = match_pairs(sub, cfg.depth, need_depth, need_steps, bool(cfg.progress)) if (need_depth or need_steps) else {}
+    reliable = reliable_heights(used)
+    if need_depth:
+        depth, depth_source, depth_info = estimate_depth(matches, used, reliable, atts[candidates[0]], cam,
+                                                         cfg.depth.min_dh_m, cfg.depth.fallback_m)
+    tracks = {c: camera_tracks(matches, used, reliable, atts[c], cam, depth, opts["heights"], opts["lateral"]) for c in candidates}
+
+    params = count_params(cfg.mapping, opts["method"])
+    facade = (float(cfg.facade.width_m), float(cfg.facade.height_m)) if cfg.facade.width_m and cfg.facade.height_m else used.facade_size_m
+    results = {c: count_flight(boxes, frame_of_box, scores, tracks[c][0], atts[c], cam, depth, params, facade, tracks[c][1])
+               for c in candidates}
+    chosen = choose_attitude(results)
+    heights_m, camera_x_m = tracks[chosen]
+
+    summary = summarize(results[chosen], results, chosen, flight, used, frame_of_box, heights_m, camera_x_m, depth,
+                        depth_source, depth_info, opts, label, input_long_side, skipped)
+    return CountReport(
+        summary=summary, provenance=_provenance(cfg, model), result=results[chosen], candidates=results, params=params,
+        flight=used, frame_index=idx, camera=cam, attitude=atts[chosen],
+        centres=np.column_stack([camera_x_m, heights_m, np.full(len(used), depth)]), depth_m=float(depth),
+        detections={n: dets[n] for n in used.images}, frames=sub,
+    )
+
+
+def run_count(cfg: DictConfig) -> dict:
+    """``count.py``: build the report of ``cfg.sequence``, write it to ``cfg.output_dir``, print
+    ``W = .. S = ..``; returns the count.json document."""
+    out_dir = Path(str(cfg.output_dir))
+    report = build_count_report(cfg)
+    sheet = cfg.get("detections_sheet") or {}
+    write_count_report(report, out_dir, detections_sheet=sheet if sheet.get("enabled", False) else None,
+                       panorama=cfg.panorama, progress=bool(cfg.progress))
+    s = report.summary
+    log.info("%s: %s (%d frames, pitch source %s, D = %.2f m %s) -> %s", s["sequence"], report.text, s["frames"],
+             s["pitch_source"], report.depth_m, s["depth_source"], out_dir)
+    print(f"{s['sequence']}: {report.text}, windows per storey {s['windows_per_storey']} -> {out_dir / 'count.json'}")
+    return report.to_json()

@@ -19,7 +19,7 @@ from pathlib import Path
 
 os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 
-from windowcount.config import PROJECT_ROOT  # noqa: E402
+from windowcount.config import CHECKPOINT_DIR, default_root_dir  # noqa: E402
 from windowcount.synthetic.generator import generator_config, generate_flights  # noqa: E402
 from windowcount.pipelines.flight_counting import count_sequence  # noqa: E402
 from windowcount.models.checkpoint import find_shipped_checkpoint  # noqa: E402
@@ -27,7 +27,7 @@ from windowcount.models.checkpoint import find_shipped_checkpoint  # noqa: E402
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default=str(PROJECT_ROOT / "demo_out"))
+    ap.add_argument("--out", default=str(Path(default_root_dir()) / "demo_out"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--storeys", type=int, nargs=2, default=(4, 6), help="storey range of the generated facade")
     a = ap.parse_args(argv)
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"S = {truth['storeys']}, windows per storey {truth['windows_per_storey']}")
 
     results: dict[str, dict] = {}
-    ckpt = find_shipped_checkpoint(PROJECT_ROOT / "checkpoints")
+    ckpt = find_shipped_checkpoint(CHECKPOINT_DIR)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         if ckpt is None:

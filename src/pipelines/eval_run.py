@@ -9,8 +9,9 @@ Pure functions over plain callables, so tests can pass a fake predictor:
 
 Which detections feed which number (per checkpoint):
 
-- Table I (``ap``, ``precision``, ``recall``, ``ap50_coco``): the model's own detections, as
-  ``predict`` returns them (after its decoding threshold).
+- Table I (``ap``, ``precision``, ``recall``, ``ap50_coco``) and the COCO summary (``coco``:
+  AP@[.5:.95], AP50, AP75, AR100 from pycocotools): the model's own detections, as ``predict``
+  returns them (after its decoding threshold).
 - Table II: ``accuracy_model`` = fraction of windows found by those detections (any score);
   ``accuracy_postproc`` = the same for the post-processed detections (model + template
   windows), the pipeline ``count.py`` runs. NaN (``null`` in JSON) without a post-processor.
@@ -27,7 +28,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from windowcount.eval.coco import coco_ap
+from windowcount.eval.coco import CATEGORIES, coco_results, coco_summary
 from windowcount.eval.detection import match_samples, summarize, summarize_groups
 from windowcount.eval.matching import MatchResult
 from windowcount.structures import Detections, FacadeSample
@@ -140,6 +141,7 @@ class RunMetrics:
     detail: dict
     match_model: MatchResult
     match_postproc: MatchResult | None
+    coco: dict = field(default_factory=dict)  # pycocotools summary of All: ap, ap50, ap75, ar100
 
 
 def _nan_if_none(x) -> float:
@@ -187,13 +189,17 @@ def compute_run_metrics(
     s_post = summarize(mp, iou_threshold, score_threshold) if mp is not None else None
     g_model = summarize_groups(mm, groups, iou_threshold, score_threshold)
     g_post = summarize_groups(mp, groups, iou_threshold, score_threshold) if mp is not None else None
-    all_row = _metric_row(s_model, s_post, coco_ap(run.model, samples, iou_threshold))
-    per = {}
+    # one pycocotools run gives the summary and AP at iou_threshold (ap50_coco, as before)
+    coco_all = coco_summary(run.model, samples, iou_threshold)
+    all_row = _metric_row(s_model, s_post, coco_all.pop("ap_iou"))
+    per, coco_per = {}, {}
     for g in g_model:
         idx = np.nonzero(garr == g)[0]
-        ap_c = (coco_ap([run.model[i] for i in idx], [samples[i] for i in idx], iou_threshold)
-                if coco_per_building else float("nan"))
-        per[g] = _metric_row(g_model[g], g_post[g] if g_post is not None else None, ap_c)
+        if coco_per_building:
+            coco_per[g] = coco_summary([run.model[i] for i in idx], [samples[i] for i in idx], iou_threshold)
+        else:
+            coco_per[g] = {k: float("nan") for k in ("ap", "ap50", "ap75", "ar100", "ap_iou")}
+        per[g] = _metric_row(g_model[g], g_post[g] if g_post is not None else None, coco_per[g].pop("ap_iou"))
     detail = {
         "model": s_model,
         "postproc": s_post,
@@ -202,8 +208,9 @@ def compute_run_metrics(
         "sources_model": _source_counts(mm, 0, score_threshold),
         "sources_postproc": _source_counts(mp, 0, score_threshold) if mp is not None else None,
         "seconds_per_image": run.seconds / max(len(samples), 1),
+        "coco_per_building": coco_per,
     }
-    return RunMetrics(all_row, per, detail, mm, mp)
+    return RunMetrics(all_row, per, detail, mm, mp, coco_all)
 
 
 def compute_metrics(
@@ -222,24 +229,47 @@ def compute_metrics(
     }
 
 
-def metrics_document(metrics: Mapping[str, RunMetrics], config: Mapping) -> dict:
+def metrics_document(metrics: Mapping[str, RunMetrics], config: Mapping, provenance: Mapping | None = None) -> dict:
     """The ``metrics.json`` object.
 
-    One checkpoint: ``{"all": {...}, "per_building": {...}, "config": {...}}`` (the issue's form).
-    Several: the same top-level ``all``/``per_building`` for the last checkpoint (``trained``), plus
-    ``{"checkpoints": {name: {"all": ..., "per_building": ...}, ...}}``, names in the order given
-    (``pretrained``, ``trained`` for ``ckpts.*``).
+    One checkpoint: ``{"all": {...}, "per_building": {...}, "coco": {...}, "config": {...}}``
+    (the issue's form, plus the pycocotools summary ``coco``: ap, ap50, ap75, ar100).
+    Several: the same top-level ``all``/``per_building``/``coco`` for the last checkpoint
+    (``trained``), plus ``{"checkpoints": {name: {"all": ..., "per_building": ..., "coco": ...}}}``,
+    names in the order given (``pretrained``, ``trained`` for ``ckpts.*``). Always
+    ``schema_version`` and ``provenance`` (default: the package and ``config``, no model).
     NaN values are written as ``null``.
     """
+    from windowcount.provenance import SCHEMA_VERSION, provenance as make_provenance
+
     if len(metrics) == 1:
         (m,) = metrics.values()
-        doc = {"all": m.all, "per_building": m.per_building, "config": dict(config)}
+        doc = {"all": m.all, "per_building": m.per_building, "coco": m.coco, "config": dict(config)}
     else:
         last = list(metrics.values())[-1]  # top-level keys keep the issue's form: the last ("trained") one
-        doc = {"all": last.all, "per_building": last.per_building,
-               "checkpoints": {k: {"all": m.all, "per_building": m.per_building} for k, m in metrics.items()},
+        doc = {"all": last.all, "per_building": last.per_building, "coco": last.coco,
+               "checkpoints": {k: {"all": m.all, "per_building": m.per_building, "coco": m.coco} for k, m in metrics.items()},
                "config": dict(config)}
+    doc["schema_version"] = SCHEMA_VERSION
+    doc["provenance"] = dict(provenance) if provenance is not None else make_provenance(config=dict(config))
     return json_safe(doc)
+
+
+def predictions_document(result: EvalResult, name: str, provenance: Mapping | None = None, decimals: int = 3) -> dict:
+    """The COCO-results file of checkpoint ``name`` (``predictions_<name>.json``): its model
+    detections (those Table I and ``coco`` score) with the evaluated images (ids 1, 2, ...)."""
+    from windowcount.provenance import SCHEMA_VERSION
+
+    images = [{"id": i + 1, "file_name": str(s.path), "width": int(w), "height": int(h)}
+              for i, (s, (h, w)) in enumerate(zip(result.samples, result.image_shapes))]
+    return json_safe({
+        "schema_version": SCHEMA_VERSION,
+        "provenance": dict(provenance) if provenance is not None else None,
+        "checkpoint": name,
+        "images": images,
+        "categories": CATEGORIES,
+        "annotations": coco_results(result.runs[name].model, decimals=decimals),
+    })
 
 
 def json_safe(x):

@@ -69,6 +69,7 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
     from windowcount.eval.counting import evaluate_sequences
     from windowcount.pipelines.eval_run import compute_metrics, json_safe, metrics_document, run_evaluation
     from windowcount.pipelines.report import atomic_write_text, write_report
+    from windowcount.provenance import SCHEMA_VERSION, provenance
 
     if cfg.get("threads"):
         import torch
@@ -102,8 +103,10 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
         "limit": cfg.get("limit"),
         "sequences": sequences,
     }
+    # the full config and every evaluated model file (name, sha256) behind the numbers
+    prov = provenance(config=cfg, models=dict(ckpts) or None)
     if not ckpts:
-        doc = json_safe({"counting": counting, "config": config_doc})
+        doc = json_safe({"counting": counting, "config": config_doc, "schema_version": SCHEMA_VERSION, "provenance": prov})
         atomic_write_text(out_dir / "metrics.json", json.dumps(doc, indent=2) + "\n")
         print(json.dumps(counting["all"], indent=2))
         return doc
@@ -129,11 +132,11 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
                               str(cfg.group_by), bool(cfg.coco_per_building))
     tables = write_report(out_dir, result, metrics, config_doc, load_image=lambda i: dataset[i].image,
                           iou_threshold=float(cfg.iou_threshold), score_threshold=float(cfg.score_threshold),
-                          iou_type=str(cfg.iou_type), n_worst=int(cfg.n_worst), counting=counting)
+                          iou_type=str(cfg.iou_type), n_worst=int(cfg.n_worst), counting=counting, provenance=prov)
     print(tables["table1.md"])
     print(tables["table2.md"])
     print(f"written to {out_dir}")
-    doc = metrics_document(metrics, config_doc)
+    doc = metrics_document(metrics, config_doc, prov)
     if counting is not None:
         doc["counting"] = json_safe(counting)
     return doc

@@ -6,8 +6,6 @@ overrides, runs the same ``run_count`` a user runs, and returns its ``count.json
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
@@ -17,26 +15,23 @@ from windowcount.config import CONFIG_DIR
 
 
 def gt_detections_csv(flight_dir: str | Path, out_csv: str | Path) -> Path:
-    """Write ``image,x1,y1,x2,y2`` of every window annotated in a synthetic flight's
-    ``annotations.json`` (boxes cut at the image extent): the detector-free input that tests the
-    counting stage on its own."""
+    """Write every window annotated in a synthetic flight's ``annotations.json`` (boxes cut at
+    the image extent; score 1, source ``given``) with the one detections-CSV writer: the
+    detector-free input that tests the counting stage on its own."""
+    from windowcount.detections_csv import write_detections_csv
+    from windowcount.structures import Detections
+
     flight_dir, out_csv = Path(flight_dir), Path(out_csv)
     ann = json.loads((flight_dir / "annotations.json").read_text())
     w, h = ann["image_size"]
-    rows = ["image,x1,y1,x2,y2"]
+    dets = {}
     for fr in ann["frames"]:
-        for win in fr["windows"]:
-            q = np.asarray(win["quad"], dtype=np.float64)
-            x1, y1 = np.maximum(q.min(0), -0.5)
-            x2, y2 = np.minimum(q.max(0), [w - 0.5, h - 0.5])
-            if x2 - x1 > 2 and y2 - y1 > 2:
-                rows.append(f"{fr['image']},{x1:.3f},{y1:.3f},{x2:.3f},{y2:.3f}")
-    out_csv.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out_csv.parent, suffix=".csv")
-    with os.fdopen(fd, "w") as f:
-        f.write("\n".join(rows) + "\n")
-    os.replace(tmp, out_csv)
-    return out_csv
+        quads = np.asarray([win["quad"] for win in fr["windows"]], dtype=np.float64).reshape(-1, 4, 2)
+        lo = np.maximum(quads.min(axis=1), -0.5)
+        hi = np.minimum(quads.max(axis=1), [w - 0.5, h - 0.5])
+        keep = ((hi - lo) > 2).all(axis=1)  # windows (nearly) outside the frame are not seen
+        dets[fr["image"]] = Detections.from_boxes(np.concatenate([lo, hi], axis=1)[keep], source="given")
+    return write_detections_csv(out_csv, dets, decimals=3)
 
 
 def count_sequence(sequence: str | Path, output_root: str | Path | None = None, ckpt: str | None = None,

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from windowcount.eval.detection import pr_curve
-from windowcount.pipelines.eval_run import EvalResult, RunMetrics, json_safe, metrics_document, worst_images
+from windowcount.pipelines.eval_run import EvalResult, RunMetrics, json_safe, metrics_document, predictions_document, worst_images
 from windowcount.atomic_io import atomic_write_bytes, atomic_write_text  # noqa: F401  (re-exported)
 from windowcount.structures import Detections, FacadeSample
 
@@ -70,8 +70,18 @@ def _row_metrics(m: RunMetrics, row: str) -> tuple[dict, dict]:
     return m.per_building[row], m.detail["per_building_model"][row]
 
 
+COCO_COLUMNS = (("ap", "COCO AP"), ("ap50", "COCO AP50"), ("ap75", "COCO AP75"), ("ar100", "COCO AR100"))
+
+
+def _row_coco(m: RunMetrics, row: str) -> dict:
+    coco = m.coco if row == "All" else (m.detail.get("coco_per_building") or {}).get(row, {})
+    return {k: coco.get(k, float("nan")) for k, _ in COCO_COLUMNS}
+
+
 def table1(metrics: Mapping[str, RunMetrics]) -> tuple[list[str], list[list], list[list[str]]]:
-    """Table I: per building and All, windows, then AP, precision, recall per checkpoint.
+    """Table I: per building and All, windows, then AP, precision, recall per checkpoint, then
+    (after every checkpoint's, so the paper's columns keep their places) the pycocotools
+    summary per checkpoint: AP@[.5:.95], AP50, AP75, AR100.
 
     Returns (header, raw rows for CSV, formatted rows for Markdown).
     """
@@ -79,6 +89,8 @@ def table1(metrics: Mapping[str, RunMetrics]) -> tuple[list[str], list[list], li
     header = ["Building", "Images", "Windows"]
     for name in metrics:
         header += [f"{_prefix(name, multi)}AP", f"{_prefix(name, multi)}Precision", f"{_prefix(name, multi)}Recall"]
+    for name in metrics:
+        header += [f"{_prefix(name, multi)}{label}" for _, label in COCO_COLUMNS]
     first = next(iter(metrics.values()))
     raw, fmt = [], []
     for row in table_rows(metrics):
@@ -88,6 +100,10 @@ def table1(metrics: Mapping[str, RunMetrics]) -> tuple[list[str], list[list], li
             vals, _ = _row_metrics(m, row)
             r += [vals["ap"], vals["precision"], vals["recall"]]
             f += [_fmt(vals["ap"], "f"), _fmt(vals["precision"], "f"), _fmt(vals["recall"], "f")]
+        for m in metrics.values():
+            coco = _row_coco(m, row)
+            r += [coco[k] for k, _ in COCO_COLUMNS]
+            f += [_fmt(coco[k], "f") for k, _ in COCO_COLUMNS]
         raw.append(r)
         fmt.append(f)
     return header, raw, fmt
@@ -119,7 +135,8 @@ def format_tables(metrics: Mapping[str, RunMetrics], iou_threshold: float = 0.5,
     """Markdown and CSV text of both tables: keys ``table1.md``, ``table1.csv``, ``table2.md``, ``table2.csv``."""
     h1, r1, f1 = table1(metrics)
     h2, r2, f2 = table2(metrics)
-    note = f"IoU >= {iou_threshold:g} ({iou_type} IoU); precision and recall at score >= {score_threshold:g}."
+    note = (f"IoU >= {iou_threshold:g} ({iou_type} IoU); precision and recall at score >= {score_threshold:g}. "
+            "COCO: pycocotools bbox AP@[.5:.95], AP50, AP75 and AR@[.5:.95] (100 detections per image).")
     return {
         "table1.md": f"**Table I.** AP (all-point), precision and recall. {note}\n\n" + _markdown(h1, f1),
         "table1.csv": _csv(h1, r1),
@@ -256,8 +273,10 @@ def write_report(
     iou_type: str = "quad",
     n_worst: int = 8,
     counting: Mapping | None = None,
+    provenance: Mapping | None = None,
 ) -> dict[str, str]:
-    """Write metrics.json, metrics_detail.json, the tables, pr_curve.png and worst/*.png.
+    """Write metrics.json, metrics_detail.json, the tables, pr_curve.png, worst/*.png and
+    predictions_<checkpoint>.json (COCO results of each checkpoint's model detections).
 
     ``load_image(i)`` returns the RGB image of sample i (overlays are skipped without it). The
     worst images are those of the last checkpoint with the most misses + false positives at the
@@ -265,7 +284,7 @@ def write_report(
     """
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    doc = metrics_document(metrics, config)
+    doc = metrics_document(metrics, config, provenance)
     if counting is not None:
         doc["counting"] = counting  # issue 7: counting metrics over flights, when evaluated
     atomic_write_text(out / "metrics.json", json.dumps(json_safe(doc), indent=2) + "\n")
@@ -274,6 +293,9 @@ def write_report(
     tables = format_tables(metrics, iou_threshold, score_threshold, iou_type)
     for fname, text in tables.items():
         atomic_write_text(out / fname, text)
+    for name in result.runs:
+        pred = predictions_document(result, name, doc["provenance"])
+        atomic_write_text(out / f"predictions_{_safe_name(name)}.json", json.dumps(pred) + "\n")
 
     curves = []
     for name, m in metrics.items():

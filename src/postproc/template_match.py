@@ -142,7 +142,11 @@ def subpixel_offsets(score: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 def storey_groups(boxes: np.ndarray, min_overlap: float = 0.5) -> np.ndarray:
     """(N,) storey label per box: boxes whose row spans overlap by more than ``min_overlap`` of
-    the shorter one are linked, labels are the connected components."""
+    the shorter one are linked, labels are the connected components.
+
+    A different rule from :func:`windowcount.rows.group_rows_by_overlap` (pairwise links and
+    their chains, not a sweep against a growing band), so the two can disagree; the labels only
+    split the template budget and their numbering carries no height order."""
     from scipy.sparse.csgraph import connected_components
 
     b = np.asarray(boxes, np.float64).reshape(-1, 4)

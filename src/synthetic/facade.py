@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from windowcount.rows import group_rows_by_overlap
+
 # -- configuration ---------------------------------------------------------------------------
 
 
@@ -604,27 +606,6 @@ def generate_facade(rng: np.random.Generator, cfg: FacadeConfig, facade_id: str 
 # -- real rectified facades ---------------------------------------------------------------------
 
 
-def group_rows(boxes_m: np.ndarray, overlap: float = 0.5) -> np.ndarray:
-    """Storey index per window: windows whose vertical extents overlap by more than
-    ``overlap`` of the smaller height belong to one row; rows numbered bottom to top."""
-    n = len(boxes_m)
-    if n == 0:
-        return np.zeros(0, np.int64)
-    order = np.argsort((boxes_m[:, 1] + boxes_m[:, 3]) / 2)
-    rows = np.zeros(n, np.int64)
-    row, lo, hi = 0, boxes_m[order[0], 1], boxes_m[order[0], 3]
-    for i in order:
-        y1, y2 = boxes_m[i, 1], boxes_m[i, 3]
-        inter = min(hi, y2) - max(lo, y1)
-        if inter < overlap * min(hi - lo, y2 - y1):
-            row += 1
-            lo, hi = y1, y2
-        else:
-            lo, hi = min(lo, y1), max(hi, y2)
-        rows[i] = row
-    return rows
-
-
 def facade_from_image(image: np.ndarray, boxes_px: np.ndarray, rng: np.random.Generator, cfg: FacadeConfig,
                       window_width_m: float | None = 1.2, storey_height_m: float | None = None,
                       facade_id: str = "", min_window_px: float = 4.0) -> Facade:
@@ -639,7 +620,8 @@ def facade_from_image(image: np.ndarray, boxes_px: np.ndarray, rng: np.random.Ge
     if len(b) == 0:
         raise ValueError(f"{facade_id or 'facade image'}: no window boxes of at least {min_window_px} px")
     h_img, w_img = image.shape[:2]
-    rows = group_rows(np.column_stack([b[:, 0], h_img - b[:, 3], b[:, 2], h_img - b[:, 1]]))
+    # rows in the Y-up frame (image bottom = ground), so that row 0 is the lowest
+    rows = group_rows_by_overlap(np.column_stack([b[:, 0], h_img - b[:, 3], b[:, 2], h_img - b[:, 1]]), 0.5).labels
     if storey_height_m is not None and rows.max() > 0:
         centres = np.array([np.median((b[rows == r, 1] + b[rows == r, 3]) / 2) for r in range(rows.max() + 1)])
         ppm = float(np.median(np.abs(np.diff(centres)))) / storey_height_m

@@ -21,17 +21,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from windowcount.flights.tello_log import TOF_OUT_OF_RANGE_CM
-from windowcount.camera import CameraIntrinsics, CameraPose
+from windowcount.camera import TELLO_CAMERA, CameraIntrinsics, CameraPose
 
 
 @dataclass
 class CameraConfig:
-    width: int = 960
-    height: int = 720
-    fx: float = 920.0
-    fy: float = 920.0
-    cx: float | None = None  # None: image centre
-    cy: float | None = None
+    """The rendered camera, as the generator's config spells it; the Tello's by default."""
+
+    width: int = TELLO_CAMERA.width
+    height: int = TELLO_CAMERA.height
+    fx: float = TELLO_CAMERA.fx
+    fy: float = TELLO_CAMERA.fy
+    cx: float | None = TELLO_CAMERA.cx  # None: image centre
+    cy: float | None = TELLO_CAMERA.cy
 
     def intrinsics(self) -> CameraIntrinsics:
         return CameraIntrinsics(self.width, self.height, self.fx, self.fy, self.cx, self.cy)

@@ -38,7 +38,7 @@ from windowcount.atomic_io import atomic_write_bytes
 from windowcount.camera import CameraIntrinsics, image_to_facade
 
 __all__ = [
-    "CameraConfig", "CmpSourceConfig", "FacadeConfig", "Flight", "FlightConfig", "GeneratorConfig", "RenderConfig",
+    "CameraConfig", "CmpSourceConfig", "FacadeConfig", "FlightConfig", "GeneratorConfig", "RenderConfig", "RenderedFlight",
     "TelemetryNoise", "STRIP_RULE", "build_facade", "generate_facade", "generate_flights", "generator_config",
     "make_flight", "render_flight", "small_config", "write_flight",
 ]
@@ -115,7 +115,10 @@ def small_config(**over) -> GeneratorConfig:
 
 
 @dataclass
-class Flight:
+class RenderedFlight:
+    """A synthetic flight rendered in memory, with its truth (what :func:`write_flight` writes);
+    :class:`windowcount.flights.flight.Flight` is a flight read back from disk."""
+
     flight_id: str
     facade: Facade
     intrinsics: CameraIntrinsics
@@ -208,7 +211,7 @@ def _truth(flight_id: str, facade: Facade, intr: CameraIntrinsics, plan: FlightP
 
 def make_flight(facade: Facade, flight_cfg: FlightConfig, rng: np.random.Generator,
                 render_cfg: RenderConfig | None = None, flight_id: str = "flight", images: bool = True,
-                ) -> tuple[Flight, FrameRenderer]:
+                ) -> tuple[RenderedFlight, FrameRenderer]:
     """:func:`render_flight` that also returns the renderer (to render frames one at a time)."""
     render_cfg = render_cfg or RenderConfig()
     intr = flight_cfg.camera.intrinsics()
@@ -227,12 +230,12 @@ def make_flight(facade: Facade, flight_cfg: FlightConfig, rng: np.random.Generat
         "telemetry": "myfile.txt",
     }
     truth = _truth(flight_id, facade, intr, plan, names, anns, flight_cfg)
-    flight = Flight(flight_id, facade, intr, plan, names, frames, anns, tele, sequence, truth, flight_cfg.mount_pitch_deg)
+    flight = RenderedFlight(flight_id, facade, intr, plan, names, frames, anns, tele, sequence, truth, flight_cfg.mount_pitch_deg)
     return flight, renderer
 
 
 def render_flight(facade: Facade, flight_cfg: FlightConfig, rng: np.random.Generator,
-                  render_cfg: RenderConfig | None = None, flight_id: str = "flight", images: bool = True) -> Flight:
+                  render_cfg: RenderConfig | None = None, flight_id: str = "flight", images: bool = True) -> RenderedFlight:
     """A climb along ``facade``: true poses, Tello log, frames (RGB), annotations and truth."""
     return make_flight(facade, flight_cfg, rng, render_cfg, flight_id, images)[0]
 
@@ -243,7 +246,7 @@ def render_flight(facade: Facade, flight_cfg: FlightConfig, rng: np.random.Gener
 TELEMETRY_COLUMNS = ("image", "time_s", "height_m", "pitch_deg", "roll_deg", "yaw_deg", "tof_cm")
 
 
-def write_flight(flight: Flight, out_dir: str | Path, png_compression: int = 1) -> Path:
+def write_flight(flight: RenderedFlight, out_dir: str | Path, png_compression: int = 1) -> Path:
     """Write a flight folder (every file atomically). Returns the folder."""
     out = Path(out_dir)
     img_dir = out / "images"
@@ -291,20 +294,12 @@ def flight_rngs(seed_words: typing.Sequence[int]) -> tuple[np.random.Generator, 
     return tuple(np.random.default_rng(c) for c in ss.spawn(3))  # type: ignore[return-value]
 
 
-_CMP_CACHE: dict[tuple[str, str], object] = {}
-
-
-def _cmp_dataset(cfg: CmpSourceConfig):
-    from windowcount.datasets.cmp import CmpFacade  # the CMP loader (optional dependency of this path)
-
-    key = (str(cfg.root), cfg.split)
-    if key not in _CMP_CACHE:
-        _CMP_CACHE[key] = CmpFacade(cfg.root, split=cfg.split)
-    return _CMP_CACHE[key]
-
-
-def build_facade(cfg: GeneratorConfig, seed_words: typing.Sequence[int], facade_id: str) -> tuple[Facade, np.random.Generator]:
-    """The facade of one flight (procedural or CMP) and the flight's random stream."""
+def build_facade(cfg: GeneratorConfig, seed_words: typing.Sequence[int], facade_id: str,
+                 cmp_images: typing.Any = None) -> tuple[Facade, np.random.Generator]:
+    """The facade of one flight (procedural or CMP) and the flight's random stream.
+    ``cmp_images`` (``facade=cmp``): the CMP dataset the facades are drawn from (``len``,
+    ``annotations(k)``, ``[k]``), e.g. ``windowcount.datasets.cmp.CmpFacade(root, split)``;
+    given by the caller so the renderer does not depend on the dataset readers."""
     r_layout, r_paint, r_flight = flight_rngs(seed_words)
     if cfg.source == "procedural":
         from windowcount.synthetic.facade import generate_layout, paint_facade
@@ -313,7 +308,9 @@ def build_facade(cfg: GeneratorConfig, seed_words: typing.Sequence[int], facade_
     if cfg.source == "cmp":
         from windowcount.structures import quads_to_boxes
 
-        ds = _cmp_dataset(cfg.cmp)
+        if cmp_images is None:
+            raise ValueError("facade=cmp: give the CMP dataset (cmp_images=CmpFacade(root, split))")
+        ds = cmp_images
         n = len(ds)
         if n == 0:
             raise ValueError(f"facade=cmp: no images in {cfg.cmp.root} (split {cfg.cmp.split})")
@@ -331,7 +328,7 @@ def build_facade(cfg: GeneratorConfig, seed_words: typing.Sequence[int], facade_
 
 
 def generate_flights(cfg: GeneratorConfig, out_dir: str | Path, sequences: int, seed: int, progress: bool = False,
-                     stream: int | None = None) -> list[Path]:
+                     stream: int | None = None, cmp_images: typing.Any = None) -> list[Path]:
     """Write ``sequences`` flights ``out_dir/flight_NNNN``; flight i is seeded by ``(seed, i)``,
     or ``(seed, stream, i)`` when a stream is given (the dataset's splits use their own)."""
     if cfg.source not in ("procedural", "cmp"):
@@ -342,7 +339,7 @@ def generate_flights(cfg: GeneratorConfig, out_dir: str | Path, sequences: int, 
     for i in range(int(sequences)):
         fid = f"flight_{i:04d}"
         words = (seed, i) if stream is None else (seed, stream, i)
-        facade, rng = build_facade(cfg, words, fid if cfg.source == "procedural" else "")
+        facade, rng = build_facade(cfg, words, fid if cfg.source == "procedural" else "", cmp_images)
         flight = render_flight(facade, cfg.flight, rng, cfg.render, flight_id=fid)
         paths.append(write_flight(flight, out / fid, cfg.png_compression))
         if progress:
@@ -350,15 +347,3 @@ def generate_flights(cfg: GeneratorConfig, out_dir: str | Path, sequences: int, 
             print(f"{out / fid}: {len(flight.frames)} frames, {t['windows']} windows, {t['storeys']} storeys "
                   f"({facade.facade_id})", flush=True)
     return paths
-
-
-def generate_from_config(c: typing.Any) -> list[Path]:
-    """The ``synthesize`` task: flights from a composed ``conf/synthetic.yaml``."""
-    from omegaconf import OmegaConf
-
-    if c.out is None:
-        raise SystemExit("synthesize: give the output folder, e.g. out=DIR")
-    d = OmegaConf.to_container(c, resolve=True)
-    gen = generator_config({"facade": d["procedural"], "flight": d["flight"], "render": d["render"],
-                            "cmp": d["cmp"], "source": d["facade"], "png_compression": d["png_compression"]})
-    return generate_flights(gen, d["out"], d["sequences"], d["seed"], progress=True)

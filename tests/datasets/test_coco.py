@@ -2,27 +2,7 @@ import numpy as np
 import pytest
 
 from windowcount.datasets.coco import CocoDataset
-from tests.helpers.dataset_writers import write_image, write_json
-
-
-def coco_doc(n_images=10, w=64, h=48):
-    images = [{"id": k + 1, "file_name": f"imgs/im{k}.png", "width": w, "height": h} for k in range(n_images)]
-    anns = []
-    for im in images:
-        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 7, "bbox": [4, 6, 10, 12], "iscrowd": 0})
-        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 7, "bbox": [30, 5, 20, 20],
-                     "segmentation": [[50, 25, 30, 5, 50, 5, 30, 25]], "iscrowd": 0})
-        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 7, "bbox": [0, 30, 60, 15], "iscrowd": 1,
-                     "segmentation": {"counts": [0, 10], "size": [h, w]}})
-        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 2, "bbox": [1, 1, 2, 2], "iscrowd": 0})
-    cats = [{"id": 2, "name": "door"}, {"id": 7, "name": "Window"}]
-    return {"images": images, "annotations": anns, "categories": cats}
-
-
-def write_coco(root, doc, ann="ann.json"):
-    for im in doc["images"]:
-        write_image(root / im["file_name"], im["width"], im["height"])
-    return write_json(root / ann, doc)
+from tests.helpers.dataset_writers import coco_doc, write_coco, write_json
 
 
 def test_bbox_polygon_and_crowd(tmp_path):

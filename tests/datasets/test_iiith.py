@@ -3,7 +3,7 @@ import pytest
 
 from windowcount.datasets.base import DatasetWarning
 from windowcount.datasets.iiith import IiithWindows, building_id
-from tests.helpers.dataset_writers import labelme_doc, labelme_shape, write_image, write_json
+from tests.helpers.dataset_writers import IIITH_NAMES, labelme_shape, write_iiith
 
 
 @pytest.mark.parametrize(
@@ -16,23 +16,8 @@ def test_building_prefix(name, bid):
     assert building_id(name) == bid
 
 
-def write_iiith(root, names, shapes=None, w=100, h=80):
-    for n in names:
-        write_image(root / "images" / f"{n}.jpg", w, h)
-        sh = shapes if shapes is not None else [
-            labelme_shape([[40, 10], [10, 12], [12, 40], [42, 38]]),          # polygon, scrambled order
-            labelme_shape([[90, 70], [60, 50]], shape_type="rectangle"),      # rectangle, BR then TL
-            labelme_shape([[0, 0], [5, 5]], label="door", shape_type="rectangle"),
-        ]
-        write_json(root / "annotation" / f"{n}.json", labelme_doc(f"{n}.jpg", w, h, sh))
-    return root
-
-
-NAMES = [f"Bakul_{k}" for k in range(4)] + [f"Vindhya {k}" for k in range(3)] + ["NFQ_1", "OBH_1", "Anand Niwas 1"]
-
-
 def test_polygons_and_rectangles_to_corner_order(tmp_path):
-    ds = IiithWindows(write_iiith(tmp_path, NAMES), split="all")
+    ds = IiithWindows(write_iiith(tmp_path, IIITH_NAMES), split="all")
     assert len(ds) == 10
     s = ds.annotations(0)
     np.testing.assert_allclose(s.quads[0], [[10, 12], [40, 10], [42, 38], [12, 40]])
@@ -42,7 +27,7 @@ def test_polygons_and_rectangles_to_corner_order(tmp_path):
 
 
 def test_split_and_building_filter(tmp_path):
-    write_iiith(tmp_path, NAMES)
+    write_iiith(tmp_path, IIITH_NAMES)
     parts = {s: {r.image_path for r in IiithWindows(tmp_path, split=s).records} for s in ("train", "val", "test")}
     assert [len(parts[s]) for s in ("train", "val", "test")] == [7, 1, 2]
     assert not (parts["train"] & parts["val"]) and not (parts["train"] & parts["test"])

@@ -13,9 +13,9 @@ from hydra.utils import instantiate
 from windowcount.config import CONFIG_DIR, PROJECT_ROOT
 from windowcount.datasets.contact_sheet import contact_sheet, pick_indices, write_png_atomic
 from windowcount.datasets.dataset_stats import dataset_stats
-from tests.datasets.test_coco import coco_doc, write_coco
-from tests.datasets.test_iiith import NAMES, write_iiith
-from tests.helpers.dataset_writers import write_cmp_root, write_yolo_root, write_zju_root
+from tests.helpers.dataset_writers import (
+    IIITH_NAMES, coco_doc, write_cmp_root, write_coco, write_iiith, write_yolo_root, write_zju_root,
+)
 
 LOADERS = ["cmp", "spb", "yolo", "zju", "iiith", "coco", "combined", "rectified"]
 
@@ -32,7 +32,7 @@ def fixture_roots(tmp_path_factory):
     write_yolo_root(t / "spb_facades", n=10)
     write_yolo_root(t / "yolo", n=10)
     write_zju_root(t / "zju")
-    write_iiith(t / "iiith", NAMES)
+    write_iiith(t / "iiith", IIITH_NAMES)
     write_coco(t / "coco", coco_doc(), "annotations.json")
     return t
 

@@ -116,3 +116,42 @@ def write_zju_root(root: Path, n_json: int = 6, n_xml: int = 4, n_test: int = 3,
         else:
             write_cmp_xml(root / f"TEST/annotation/t{k:03d}.xml", [cmp_object((0.0, 0.5), (0.0, 0.5))])
     return root
+
+
+def coco_doc(n_images: int = 10, w: int = 64, h: int = 48) -> dict:
+    """A COCO document: per image two windows (one box, one polygon), a crowd window, a door."""
+    images = [{"id": k + 1, "file_name": f"imgs/im{k}.png", "width": w, "height": h} for k in range(n_images)]
+    anns = []
+    for im in images:
+        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 7, "bbox": [4, 6, 10, 12], "iscrowd": 0})
+        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 7, "bbox": [30, 5, 20, 20],
+                     "segmentation": [[50, 25, 30, 5, 50, 5, 30, 25]], "iscrowd": 0})
+        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 7, "bbox": [0, 30, 60, 15], "iscrowd": 1,
+                     "segmentation": {"counts": [0, 10], "size": [h, w]}})
+        anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": 2, "bbox": [1, 1, 2, 2], "iscrowd": 0})
+    cats = [{"id": 2, "name": "door"}, {"id": 7, "name": "Window"}]
+    return {"images": images, "annotations": anns, "categories": cats}
+
+
+def write_coco(root: Path, doc: dict, ann: str = "ann.json") -> Path:
+    for im in doc["images"]:
+        write_image(root / im["file_name"], im["width"], im["height"])
+    return write_json(root / ann, doc)
+
+
+# IIITH image names: every building prefix, with spaces and underscores as in the real files
+IIITH_NAMES = [f"Bakul_{k}" for k in range(4)] + [f"Vindhya {k}" for k in range(3)] + ["NFQ_1", "OBH_1", "Anand Niwas 1"]
+
+
+def write_iiith(root: Path, names: list[str], shapes: list[dict] | None = None, w: int = 100, h: int = 80) -> Path:
+    """ROOT/images/NAME.jpg + ROOT/annotation/NAME.json (LabelMe); by default a scrambled polygon
+    window, a rectangle window given bottom-right first, and a door."""
+    for n in names:
+        write_image(root / "images" / f"{n}.jpg", w, h)
+        sh = shapes if shapes is not None else [
+            labelme_shape([[40, 10], [10, 12], [12, 40], [42, 38]]),          # polygon, scrambled order
+            labelme_shape([[90, 70], [60, 50]], shape_type="rectangle"),      # rectangle, BR then TL
+            labelme_shape([[0, 0], [5, 5]], label="door", shape_type="rectangle"),
+        ]
+        write_json(root / "annotation" / f"{n}.json", labelme_doc(f"{n}.jpg", w, h, sh))
+    return root

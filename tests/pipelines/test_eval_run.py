@@ -64,12 +64,18 @@ def test_report_files(tmp_path):
     metrics = compute_metrics(res)
     tables = write_report(tmp_path, res, metrics, {"note": "test"}, load_image=lambda i: ds[i].image, n_worst=3)
     doc = json.loads((tmp_path / "metrics.json").read_text())
-    assert set(doc) == {"all", "per_building", "checkpoints", "config"}
+    assert set(doc) == {"all", "per_building", "coco", "checkpoints", "config", "schema_version", "provenance"}
     assert list(doc["checkpoints"]) == ["pretrained", "trained"]
+    assert doc["coco"] == doc["checkpoints"]["trained"]["coco"]
     assert doc["all"] == doc["checkpoints"]["trained"]["all"]  # the issue's top-level form: the last one
     for v in doc["checkpoints"].values():
         assert set(v["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
         assert set(v["per_building"]) == {"building_0", "building_1", "building_2"}
+        assert set(v["coco"]) == {"ap", "ap50", "ap75", "ar100"}
+    for name in ("pretrained", "trained"):
+        pred = json.loads((tmp_path / f"predictions_{name}.json").read_text())
+        assert pred["checkpoint"] == name and len(pred["images"]) == len(ds)
+        assert len(pred["annotations"]) == sum(len(d) for d in res.runs[name].model)
     assert doc["checkpoints"]["trained"]["all"]["recall"] > doc["checkpoints"]["pretrained"]["all"]["recall"]
     for f in ("table1.md", "table1.csv", "table2.md", "table2.csv", "pr_curve.png", "metrics_detail.json"):
         assert (tmp_path / f).is_file(), f
@@ -95,7 +101,8 @@ def test_single_checkpoint_document_has_issue_keys():
     ds = TinyFacades(n=3)
     res = run_evaluation({"a": FakeDetector(0.0, 0.0, 0).predict}, None, ds, progress=False)
     doc = metrics_document(compute_metrics(res), {"x": 1})
-    assert set(doc) == {"all", "per_building", "config"}
+    assert set(doc) == {"all", "per_building", "coco", "config", "schema_version", "provenance"}
+    assert doc["provenance"]["config"] == {"x": 1}
     assert doc["all"]["accuracy_postproc"] is None  # NaN -> null
     json.dumps(doc, allow_nan=False)
 
@@ -159,3 +166,55 @@ def test_an_unreadable_image_is_skipped_not_scored_twice():
     with pytest.warns(UserWarning, match="1 unreadable"):
         res = run_evaluation({"m": FakeDetector(0.0, 1.0, 0).predict}, None, WithUnreadable(), progress=False)
     assert [s.path for s in res.samples] == [ds[0].path, ds[2].path, ds[3].path]
+
+
+def shifted(dataset, dx: float):
+    """The exact ground truth moved ``dx`` px to the right, falling scores (no ties)."""
+    idx = {"i": 0}
+
+    def predict(image):
+        from windowcount.structures import Detections
+
+        s = dataset.annotations(idx["i"])
+        idx["i"] += 1
+        q = s.quads[~s.ignore] + np.array([dx, 0.0], np.float32)
+        return Detections(q, np.linspace(0.9, 0.8, len(q)), "model")
+
+    return predict
+
+
+def test_coco_summary_perfect_and_shifted_boxes(tmp_path):
+    from pycocotools.coco import COCO
+    from pycocotools.cocoeval import COCOeval
+
+    from windowcount.eval.coco import coco_ap, coco_ground_truth
+
+    ds = TinyFacades(n=6)
+    res = run_evaluation({"perfect": shifted(ds, 0.0), "shifted": shifted(ds, 3.0)}, None, ds, progress=False)
+    m = compute_metrics(res)
+    assert m["perfect"].coco == pytest.approx({"ap": 1.0, "ap50": 1.0, "ap75": 1.0, "ar100": 1.0})
+    # 20 px wide windows moved 3 px: IoU 17/23 = 0.74, a match at IoU .50-.70 only (5 of 10 thresholds)
+    assert m["shifted"].coco == pytest.approx({"ap": 0.5, "ap50": 1.0, "ap75": 0.0, "ar100": 0.5})
+    # ap50_coco comes from the same pycocotools run and equals the single-threshold number
+    assert m["shifted"].all["ap50_coco"] == pytest.approx(coco_ap(res.runs["shifted"].model, res.samples))
+    assert m["shifted"].detail["coco_per_building"]["building_1"]["ap"] == pytest.approx(0.5)
+    tables = write_report(tmp_path, res, m, {}, n_worst=0)
+    assert "shifted COCO AP75" in tables["table1.md"]
+    row = [r for r in (tmp_path / "table1.csv").read_text().splitlines() if r.startswith("All,")][0]
+    assert row.endswith(",1.0,1.0,1.0,1.0,0.5,1.0,0.0,0.5")
+    # the written predictions file is a COCO results file pycocotools reproduces the AP from
+    pred = json.loads((tmp_path / "predictions_shifted.json").read_text())
+    assert pred["categories"] == [{"id": 1, "name": "window"}]
+    assert pred["images"][0] == {"id": 1, "file_name": ds[0].path, "width": 200, "height": 60}
+    ann = pred["annotations"][0]
+    assert set(ann) == {"image_id", "category_id", "bbox", "score", "segmentation", "source"}
+    assert ann["bbox"] == [11.0, 10.0, 20.0, 30.0] and len(ann["segmentation"][0]) == 8 and ann["source"] == "model"
+    gt = COCO()
+    gt.dataset = coco_ground_truth(res.samples)
+    gt.createIndex()
+    ev = COCOeval(gt, gt.loadRes(pred["annotations"]), iouType="bbox")
+    ev.params.maxDets = [1, 10, 100]
+    ev.evaluate()
+    ev.accumulate()
+    ev.summarize()
+    assert ev.stats[0] == pytest.approx(0.5) and ev.stats[1] == pytest.approx(1.0)

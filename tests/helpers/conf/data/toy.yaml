@@ -1,4 +1,4 @@
-# Test-only dataset (tests/models/toy_data.py); used with hydra.searchpath=[file://tests/models/conf].
+# Test-only dataset (tests/helpers/toy_data.py); used with hydra.searchpath=[file://tests/helpers/conf].
 _target_: tests.helpers.toy_data.ToyFacadeDataset
 root: ""
 split: train

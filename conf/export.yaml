@@ -1,0 +1,21 @@
+# windowcount export ckpt=PATH out=PATH [format=safetensors|onnx]
+# A train.py checkpoint (or a shipped .safetensors) as a shippable model file + its config yaml.
+defaults:
+  - paths: default
+  - _self_
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
+  - override hydra/help: export
+
+task_name: export
+ckpt: ???               # a Lightning .ckpt from train.py, or a .safetensors (+ yaml) to re-export
+out: ???                # output path; the model config NAME.yaml is written beside it
+format: safetensors     # safetensors (float16 state dict) | onnx (the network's graph, float32)
+onnx:
+  long_side: 384        # input size the graph is traced at (height and width stay dynamic)
+  opset: 17
+
+hydra:
+  output_subdir: null   # writes only `out` and its yaml
+  run:
+    dir: .

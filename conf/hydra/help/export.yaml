@@ -1,0 +1,22 @@
+# `windowcount export --help` (and the checkout script's --help): only the keys export uses.
+app_name: windowcount export
+header: |
+  windowcount export: write a checkpoint as a shippable model file
+footer: |
+  Any key can be overridden with key=value (Hydra); --cfg job prints the whole composed config,
+  --hydra-help Hydra's own options.
+template: |
+  ${hydra.help.header}
+  Usage: windowcount export [key=value ...]
+
+  Keys:
+    ckpt=PATH                  a train.py .ckpt or a .safetensors (required; a bare PATH works too)
+    out=PATH                   output file; NAME.yaml (its model config) is written beside it (required)
+    format=safetensors|onnx    float16 safetensors + yaml, or an ONNX graph of the network
+    onnx.long_side=384         ONNX: the input size the graph is traced at (dynamic height/width)
+
+  Examples:
+    windowcount export ckpt=outputs/train/RUN/checkpoints/last.ckpt out=checkpoints/my_model
+    windowcount export ckpt=checkpoints/window_detector.safetensors out=model.onnx format=onnx
+
+  ${hydra.help.footer}

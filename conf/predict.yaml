@@ -1,0 +1,30 @@
+# windowcount predict source=PATH [ckpt=PATH] [postproc=off] [score_threshold=0.4] [output_dir=OUT]
+#   source: an image, a folder of images, a glob ('photos/*.jpg') or a video (.mp4 .avi .mov .mkv).
+#   Writes OUT/images/ (annotated), OUT/predictions.json (COCO results), OUT/detections.csv
+#   (readable by count.py detections=FILE). A bare path works too: windowcount predict PATH.
+defaults:
+  - paths: default
+  - hydra: default
+  - postproc: default        # postproc=off: the detector output as is
+  - _self_
+  - override hydra/help: predict
+
+task_name: predict
+source: ???                 # image file, folder, glob pattern or video file
+ckpt: null                  # detector model file; null: the shipped model in ${paths.checkpoint_dir}
+output_dir: ${hydra:runtime.output_dir}
+
+detector:
+  _target_: windowcount.models.detector.WindowDetector.from_checkpoint
+  _partial_: true
+  # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
+predict:
+  long_side: null           # a fixed input long side (wins over window_px); null: window_px, else the model's size
+  window_px: 40             # adapt the input size per image so its windows are ~40 px wide (as evaluate.py); null: off
+  flip_tta: false
+score_threshold: 0.4        # operating point: the shipped model's best-F1 threshold on the val splits (as count.py)
+
+batch_size: 4               # images per network call (one at a time where window_px adapts the size)
+video_stride: 1             # videos: every Nth frame
+save_images: true           # OUT/images/<name>: windows drawn, coloured by source
+progress: true

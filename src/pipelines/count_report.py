@@ -1,0 +1,162 @@
+"""The result of counting one flight (:class:`CountReport`) and its writer.
+
+``windowcount.pipelines.counting.build_count_report`` builds the report without writing
+anything; :func:`write_count_report` writes ``count.json``, ``unique_windows.csv``,
+``detections.png`` and ``panorama.png`` from it (every file atomically).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from windowcount.atomic_io import atomic_write_bytes
+from windowcount.camera import CameraIntrinsics
+from windowcount.flights.flight import Flight, load_frame
+from windowcount.mapping.counting import CountParams, FlightCount
+from windowcount.provenance import SCHEMA_VERSION
+from windowcount.structures import Detections
+
+__all__ = ["CountReport", "write_count_report", "unique_windows_csv", "render_panorama", "frame_progress"]
+
+
+def frame_progress(it: Iterable, total: int, desc: str, enabled: bool) -> Iterable:
+    """``it`` with a tqdm bar when ``enabled`` (tqdm imported only then)."""
+    if not enabled:
+        return it
+    from tqdm import tqdm
+
+    return tqdm(it, total=total, desc=desc, unit="frame")
+
+
+@dataclass(frozen=True, repr=False, eq=False)  # eq: arrays inside; compared by identity
+class CountReport:
+    """Everything one counting run found, in memory.
+
+    ``summary``: the result keys of ``count.json`` (``to_json()`` adds ``schema_version`` and
+    ``provenance``). ``result``: the count under the chosen attitude; ``candidates``: the count
+    under every attitude tried. ``flight``: the frames used (unreadable ones dropped), with
+    ``frame_index`` their positions in the flight folder. ``attitude`` / ``centres``: the chosen
+    (F, 3) camera attitude and camera centres (lateral, height, depth) in metres, what the
+    panorama needs; ``depth_m``: the facade distance used. ``detections``: the per-frame boxes
+    that were counted, by image name. ``frames``: the decoded frames of ``flight`` (indexable by 0..F-1), kept so the writer
+    does not decode them again.
+    """
+
+    summary: dict[str, Any]
+    provenance: dict[str, Any]
+    result: FlightCount
+    candidates: dict[str, FlightCount]
+    params: CountParams
+    flight: Flight
+    frame_index: np.ndarray
+    camera: CameraIntrinsics
+    attitude: np.ndarray
+    centres: np.ndarray
+    depth_m: float
+    detections: dict[str, Detections]
+    frames: Any = None
+
+    def __repr__(self) -> str:  # the summary is long: the counts and where they came from
+        s = self.summary
+        return (f"CountReport({self.text}, frames={s.get('frames')}, pitch_source={s.get('pitch_source')!r}, "
+                f"depth_m={self.depth_m:.2f}, sequence={s.get('sequence')!r})")
+
+    @property
+    def windows(self) -> int:
+        return self.result.windows
+
+    @property
+    def storeys(self) -> int:
+        return self.result.storeys
+
+    @property
+    def text(self) -> str:
+        """``W = .. S = ..``, as printed and drawn on the panorama."""
+        return f"W = {self.result.windows}  S = {self.result.storeys}"
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``count.json`` document: ``schema_version``, the summary keys, ``provenance``."""
+        return {"schema_version": SCHEMA_VERSION, **self.summary, "provenance": self.provenance}
+
+    def images(self) -> list[np.ndarray | None]:
+        """The frames of ``flight`` in order: the kept decoded ones, else read from disk."""
+        if self.frames is not None:
+            return [self.frames[k] for k in range(len(self.flight))]
+        return [load_frame(self.flight, k) for k in range(len(self.flight))]
+
+
+def unique_windows_csv(res: FlightCount) -> bytes:
+    """``unique_windows.csv``: one row per unique window (id, storey, box and size in metres, frames)."""
+    s = io.StringIO()
+    wr = csv.writer(s)
+    wr.writerow(["id", "storey", "x_left_m", "y_bottom_m", "x_right_m", "y_top_m", "width_m", "height_m", "frames"])
+    for i, b in enumerate(res.unique):
+        wr.writerow([i, int(res.storey_of[i]), *(f"{v:.4f}" for v in b), f"{b[2] - b[0]:.4f}", f"{b[3] - b[1]:.4f}", int(res.support[i])])
+    return s.getvalue().encode("utf-8")
+
+
+def render_panorama(report: CountReport, images: Sequence[np.ndarray | None], px_per_m: float = 40.0,
+                    max_side: int = 6000) -> np.ndarray:
+    """The frames warped onto the facade plane (RGB), unique windows drawn by storey, W/S written."""
+    from windowcount.mapping.panorama import build_panorama, draw_windows
+    from windowcount.mapping.plane import frame_footprints
+
+    cam, centres, att, res = report.camera, report.centres, report.attitude, report.result
+    fp = frame_footprints(cam, centres, att)
+    ok = np.isfinite(fp).all(axis=(1, 2))
+    lo = np.nanmin(fp[ok].reshape(-1, 2), axis=0) if ok.any() else np.zeros(2)
+    hi = np.nanmax(fp[ok].reshape(-1, 2), axis=0) if ok.any() else np.ones(2)
+    lo[1] = max(lo[1], 0.0)  # nothing below the take-off ground
+    extent = np.r_[lo, hi]
+    ppm = min(float(px_per_m), float(max_side) / max(float((hi - lo).max()), 1e-6))
+    pano = build_panorama(list(images), cam, centres, att, extent, ppm, res.shifts if report.params.register else None)
+    return draw_windows(pano, res.unique, res.storey_of, extent, ppm, report.text)
+
+
+def _enabled(opts: Mapping[str, Any] | None) -> bool:
+    return opts is not None and bool(opts.get("enabled", True))
+
+
+def write_count_report(report: CountReport, out_dir: str | Path, images: Sequence[np.ndarray | None] | None = None, *,
+                       detections_sheet: Mapping[str, Any] | None = None, panorama: Mapping[str, Any] | None = None,
+                       progress: bool = False) -> dict[str, Path]:
+    """Write ``out_dir/count.json`` and ``unique_windows.csv``, and, when asked,
+    ``detections.png`` (``detections_sheet``: ``{cols, cell}``) and ``panorama.png``
+    (``panorama``: ``{px_per_m, max_side}``); an options mapping with ``enabled: false`` is off,
+    as the ``detections_sheet:`` / ``panorama:`` nodes of ``conf/count.yaml``. ``images``: the
+    frames of ``report.flight`` (default: the report's own). Returns the paths written by name."""
+    out_dir = Path(out_dir)
+    written = {"count.json": out_dir / "count.json", "unique_windows.csv": out_dir / "unique_windows.csv"}
+    atomic_write_bytes(written["count.json"], json.dumps(report.to_json(), indent=1).encode("utf-8"))
+    atomic_write_bytes(written["unique_windows.csv"], unique_windows_csv(report.result))
+    want_sheet, want_pano = _enabled(detections_sheet), _enabled(panorama)
+    if not (want_sheet or want_pano):
+        return written
+    import cv2
+
+    if images is None:
+        images = report.images()
+    if want_sheet:
+        from windowcount.pipelines.report import detections_sheet as draw_sheet
+
+        names = list(report.flight.images)
+        sheet = draw_sheet(images, [report.detections[n] for n in names], names,
+                           cols=int(detections_sheet.get("cols", 5)), cell=int(detections_sheet.get("cell", 384)))
+        ok_png, buf = cv2.imencode(".png", sheet)
+        if ok_png:
+            written["detections.png"] = out_dir / "detections.png"
+            atomic_write_bytes(written["detections.png"], buf.tobytes())
+    if want_pano:
+        imgs = list(frame_progress(images, len(images), "panorama", progress))
+        pano = render_panorama(report, imgs, float(panorama.get("px_per_m", 40.0)), int(panorama.get("max_side", 6000)))
+        ok_png, buf = cv2.imencode(".png", cv2.cvtColor(pano, cv2.COLOR_RGB2BGR))
+        if ok_png:
+            written["panorama.png"] = out_dir / "panorama.png"
+            atomic_write_bytes(written["panorama.png"], buf.tobytes())
+    return written

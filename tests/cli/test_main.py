@@ -1,0 +1,107 @@
+"""The one command: task dispatch, per-task help, bare paths, run folders, export."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from windowcount.cli.main import SUMMARY, task_argv
+from windowcount.cli.tasks import TASKS
+from windowcount.config import CHECKPOINT_DIR, CONFIG_DIR
+
+ENV = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1"}
+
+
+def wc(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "windowcount", *args], cwd=cwd, env=ENV, capture_output=True, text=True, timeout=300)
+
+
+def test_every_task_has_a_summary_a_config_and_a_help():
+    assert set(TASKS) == set(SUMMARY) == {"train", "evaluate", "count", "predict", "synthesize", "export", "stats", "show"}
+    for task in TASKS:
+        help_file = CONFIG_DIR / "hydra" / "help" / f"{task}.yaml"
+        assert help_file.is_file(), help_file
+        text = help_file.read_text()
+        assert text.count(f"    windowcount {task} ") >= 2, f"{task}: two examples"
+
+
+def test_bare_path_is_the_task_input():
+    assert task_argv("count", ["flights/f1", "mapping=paper", "-m"]) == ["sequence=flights/f1", "mapping=paper", "-m"]
+    assert task_argv("predict", ["photos/"]) == ["source=photos/"]
+    assert task_argv("stats", ["data=cmp"]) == ["data=cmp"]
+    assert task_argv("evaluate", ["~data", "+x=1", "--cfg", "job", "ckpt.safetensors"]) == ["~data", "+x=1", "--cfg", "job", "ckpt=ckpt.safetensors"]
+
+
+def test_usage_and_unknown_task(tmp_path):
+    r = wc(cwd=tmp_path)
+    assert r.returncode == 0 and all(t in r.stdout for t in TASKS)
+    r = wc("detect", cwd=tmp_path)
+    assert r.returncode == 2 and "unknown task 'detect'" in r.stderr
+
+
+def test_task_help_lists_only_its_keys(tmp_path):
+    r = wc("count", "--help", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "sequence=DIR" in r.stdout and "detections=FILE" in r.stdout and "Examples:" in r.stdout
+    assert "data=" not in r.stdout and "trainer" not in r.stdout  # Hydra's generic group list is gone
+    r = wc("stats", "--help", cwd=tmp_path)
+    assert "data=NAME" in r.stdout and "sequence=" not in r.stdout
+    assert list(tmp_path.iterdir()) == []  # help writes nothing
+
+
+def test_output_dir_is_the_run_folder(tmp_path):
+    """With output_dir= given, nothing (no outputs/) appears in the working folder."""
+    cwd, out = tmp_path / "cwd", tmp_path / "out"
+    cwd.mkdir()
+    r = wc("count", "sequence=" + str(tmp_path / "absent"), f"output_dir={out}", cwd=cwd)
+    assert r.returncode != 0 and "absent" in (r.stderr + r.stdout)
+    assert list(cwd.iterdir()) == []
+    assert (out / ".hydra" / "config.yaml").is_file()  # Hydra's record of the run is in the output folder
+
+
+def test_export_safetensors_roundtrip(tmp_path):
+    import numpy as np
+
+    from windowcount.models.detector import WindowDetector
+
+    src = CHECKPOINT_DIR / "window_detector.safetensors"
+    if not src.is_file():
+        pytest.skip("no shipped model")
+    r = wc("export", str(src), f"out={tmp_path / 'm'}", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "m.safetensors"
+    assert out.is_file() and (tmp_path / "m.yaml").is_file()
+    assert oct(out.stat().st_mode & 0o777) in ("0o644", "0o664")  # readable by others, not 0600
+    img = (np.random.default_rng(0).integers(0, 255, (96, 128, 3))).astype(np.uint8)
+    a = WindowDetector.from_checkpoint(src).predict(img, score_threshold=0.0)
+    b = WindowDetector.from_checkpoint(out).predict(img, score_threshold=0.0)
+    assert np.allclose(a.quads, b.quads) and np.allclose(a.scores, b.scores)
+
+
+def test_export_rejects_unknown_format_and_missing_file(tmp_path):
+    r = wc("export", "ckpt=" + str(tmp_path / "none.ckpt"), f"out={tmp_path / 'm'}", cwd=tmp_path)
+    assert r.returncode != 0 and "none.ckpt" in r.stderr
+    src = CHECKPOINT_DIR / "window_detector.safetensors"
+    r = wc("export", f"ckpt={src}", f"out={tmp_path / 'm'}", "format=tflite", cwd=tmp_path)
+    assert r.returncode != 0 and "format must be one of" in r.stderr
+
+
+def test_export_onnx(tmp_path):
+    src = CHECKPOINT_DIR / "window_detector.safetensors"
+    r = wc("export", f"ckpt={src}", f"out={tmp_path / 'm.onnx'}", "format=onnx", "onnx.long_side=128", cwd=tmp_path)
+    try:
+        import onnx
+    except ImportError:
+        assert r.returncode != 0 and "needs the onnx package" in r.stderr
+        return
+    assert r.returncode == 0, r.stderr
+    model = onnx.load(str(tmp_path / "m.onnx"))
+    assert [o.name for o in model.graph.output][:2] == ["heatmaps", "tags"]
+
+
+def test_scripts_are_thin_wrappers():
+    root = Path(__file__).resolve().parents[2]
+    for name in ("train.py", "evaluate.py", "count.py"):
+        text = (root / name).read_text()
+        assert "run_task(" in text and len(text.splitlines()) <= 30, name

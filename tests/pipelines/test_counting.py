@@ -1,0 +1,120 @@
+"""The counting pipeline as a library: the report (built, nothing written) and its writer apart."""
+import csv
+import hashlib
+import json
+import warnings
+
+import numpy as np
+import pytest
+from windowcount.pipelines.count_report import CountReport, write_count_report
+from windowcount.pipelines.counting import build_count_report, run_count
+from windowcount.provenance import SCHEMA_VERSION
+
+from tests.helpers.count_flights import count_cfg, write_small_flight
+
+
+_cfg = count_cfg
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    """A small synthetic flight and a CSV of its ground-truth boxes."""
+    from windowcount.pipelines.flight_counting import gt_detections_csv
+
+    root = tmp_path_factory.mktemp("flight")
+    fl = write_small_flight(root)
+    return fl, gt_detections_csv(fl, root / "gt.csv")
+
+
+def _report(cfg, **kw) -> CountReport:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return build_count_report(cfg, **kw)
+
+
+def _gt_cfg(flight, out, **over):
+    seq, det = flight
+    return _cfg(sequence=seq, detections=det, output_dir=out, **{"mapping.border_px": 0.0, **over})
+
+
+def test_the_report_is_built_without_writing_anything(flight, tmp_path):
+    out = tmp_path / "out"
+    rep = _report(_gt_cfg(flight, out))
+    truth = json.loads((flight[0] / "truth.json").read_text())
+    assert not out.exists()
+    assert (rep.windows, rep.storeys) == (truth["windows"], truth["storeys"])
+    assert rep.summary["windows"] == rep.result.windows and rep.summary["frames"] == len(rep.flight) == len(truth["poses"])
+    assert rep.summary["pitch_source"] in rep.candidates and rep.result is rep.candidates[rep.summary["pitch_source"]]
+    f = len(rep.flight)
+    assert rep.attitude.shape == rep.centres.shape == (f, 3) and rep.depth_m == 7.5
+    assert np.all(rep.centres[:, 2] == 7.5)
+    assert list(rep.detections) == list(rep.flight.images) and len(rep.frame_index) == f
+    assert rep.summary["detections"] == str(flight[1])
+    assert rep.text == f"W = {rep.windows}  S = {rep.storeys}"
+
+
+def test_the_writer_writes_count_json_csv_and_pictures(flight, tmp_path):
+    out = tmp_path / "out"
+    rep = _report(_gt_cfg(flight, out))
+    written = write_count_report(rep, out, detections_sheet={"cols": 4, "cell": 100}, panorama={"px_per_m": 20.0, "max_side": 1500})
+    assert set(written) == {"count.json", "unique_windows.csv", "detections.png", "panorama.png"}
+    assert all(p.is_file() and p.parent == out for p in written.values())
+    doc = json.loads((out / "count.json").read_text())
+    assert doc == json.loads(json.dumps(rep.to_json()))
+    assert doc["schema_version"] == SCHEMA_VERSION and doc["provenance"]["schema_version"] == SCHEMA_VERSION
+    cfg = doc["provenance"]["config"]  # the resolved config
+    assert cfg["sequence"] == str(flight[0]) and cfg["output_dir"] == str(out) and cfg["mapping"]["border_px"] == 0.0
+    assert doc["provenance"]["model"] is None  # boxes were given: no model
+    rows = list(csv.DictReader((out / "unique_windows.csv").open()))
+    assert len(rows) == doc["windows"] == len(doc["unique_windows"])
+    assert not list(out.glob("*.tmp")) and not list(out.glob(".*"))
+
+    only = tmp_path / "only"
+    assert set(write_count_report(rep, only, panorama={"enabled": False})) == {"count.json", "unique_windows.csv"}
+    assert sorted(p.name for p in only.iterdir()) == ["count.json", "unique_windows.csv"]
+
+
+def test_run_count_is_build_plus_write(flight, tmp_path):
+    rep = _report(_gt_cfg(flight, tmp_path / "lib"))
+    out = tmp_path / "cli"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        doc = run_count(_gt_cfg(flight, out, **{"panorama.enabled": False}))
+    assert doc == json.loads((out / "count.json").read_text())
+    assert (doc["windows"], doc["storeys"], doc["windows_per_storey"]) == (rep.windows, rep.storeys, rep.result.windows_per_storey)
+    lib = rep.to_json()
+    assert {k: v for k, v in doc.items() if k != "provenance"} == {k: v for k, v in lib.items() if k != "provenance"}
+    assert sorted(p.name for p in out.iterdir()) == ["count.json", "detections.png", "unique_windows.csv"]
+
+
+def test_given_detections_and_an_injected_detector(flight, tmp_path):
+    from windowcount.flights.flight import read_detections, read_flight
+    from windowcount.structures import Detections
+
+    seq, det_csv = flight
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dets = read_detections(det_csv, read_flight(seq))
+    cfg = _cfg(sequence=seq, output_dir=tmp_path, **{"mapping.border_px": 0.0})
+    given = _report(cfg, detections=dets)
+    from_csv = _report(_gt_cfg(flight, tmp_path))
+    assert given.summary["detections"] == "given" and given.provenance["model"] is None
+    assert given.summary["unique_windows"] == from_csv.summary["unique_windows"]
+
+    class GroundTruthDetector:  # stands in for a model: returns the flight's annotated boxes
+        calls = 0
+
+        def predict(self, image, **_):
+            GroundTruthDetector.calls += 1
+            d = dets[names[GroundTruthDetector.calls - 1]]
+            return Detections.from_boxes(d.boxes, np.ones(len(d)), source="model")
+
+    names = list(read_flight(seq).images)
+    model = tmp_path / "model.safetensors"
+    model.write_bytes(b"weights")
+    rep = _report(_cfg(sequence=seq, output_dir=tmp_path, postproc="off", **{"mapping.border_px": 0.0}),
+                  detector=GroundTruthDetector(), model=model)
+    assert GroundTruthDetector.calls == len(names) and rep.summary["detections"] == "model"
+    assert (rep.windows, rep.storeys) == (from_csv.windows, from_csv.storeys)
+    assert rep.provenance["model"] == {"file": "model.safetensors", "path": str(model),
+                                       "sha256": hashlib.sha256(b"weights").hexdigest()}

@@ -1,0 +1,212 @@
+"""windowcount predict: folders, globs, videos, unreadable inputs, the files written, and the shipped model."""
+import json
+import shutil
+import subprocess
+import sys
+import warnings
+
+import cv2
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf, open_dict
+
+from tests.helpers.fake_detectors import find_rectangles
+from windowcount.config import CONFIG_DIR
+from windowcount.detections_csv import read_detections_csv
+from windowcount.pipelines.predict import PredictWarning, list_inputs, run_predict
+from windowcount.structures import Detections, boxes_to_quads
+
+H, W = 80, 240
+
+
+class FakeBatchDetector:
+    """Finds the white rectangles of the test images (all but the last one of each image, so
+    post-processing has one to add), plus a 0.2-score false positive below the threshold."""
+
+    batches: list[int] = []
+    kwargs: dict = {}
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def predict_batch(self, images, **kwargs):
+        FakeBatchDetector.batches.append(len(images))
+        FakeBatchDetector.kwargs = kwargs
+        out = []
+        for im in images:
+            b = find_rectangles(im)
+            b = b[np.argsort(b[:, 0])][:-1]
+            b = np.concatenate([b, [[1, 1, 9, 9]]]).astype(np.float32)
+            out.append(Detections(boxes_to_quads(b), np.r_[np.full(len(b) - 1, 0.9), 0.2], "model"))
+        return out
+
+
+def facade(k: int) -> np.ndarray:
+    """k white 20 x 30 windows on a dark wall, below the legend corner; RGB."""
+    img = np.full((H, W, 3), 40, np.uint8)
+    for i in range(k):
+        x = 20 + 40 * i
+        cv2.rectangle(img, (x, 40), (x + 19, 69), (255, 255, 255), -1)
+    return img
+
+
+def write_rgb(path, img):
+    assert cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+
+
+@pytest.fixture()
+def folder(tmp_path):
+    d = tmp_path / "frames"
+    d.mkdir()
+    write_rgb(d / "frame_00090.png", facade(3))
+    write_rgb(d / "frame_000100.png", facade(4))
+    write_rgb(d / "frame_00110.png", facade(5))
+    (d / "frame_00120.png").write_bytes(b"not an image")
+    (d / "notes.txt").write_text("ignored")
+    return d
+
+
+def cfg_for(tmp_path, source, *over, postproc=None):
+    ck = tmp_path / "fake.ckpt"
+    ck.write_bytes(b"x")
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("predict", overrides=[f"source={source}", f"output_dir={tmp_path / 'out'}", f"ckpt={ck}",
+                                            "detector._target_=tests.pipelines.test_predict.FakeBatchDetector",
+                                            "progress=false", *over])
+    if postproc is not None:
+        with open_dict(cfg):
+            cfg.postproc = OmegaConf.create(postproc)
+    FakeBatchDetector.batches = []
+    return cfg
+
+
+def test_folder_writes_images_json_and_csv(tmp_path, folder, capsys):
+    cfg = cfg_for(tmp_path, folder, "batch_size=2", "postproc=off", "predict.long_side=320")
+    with pytest.warns(PredictWarning, match=r"frame_00120.png: unreadable image; skipped"):
+        doc = run_predict(cfg)
+    out = tmp_path / "out"
+    assert str(out) in capsys.readouterr().out
+    names = ["frame_00090.png", "frame_000100.png", "frame_00110.png"]  # natural order
+    assert FakeBatchDetector.batches == [2, 1]
+    assert FakeBatchDetector.kwargs == {"long_side": 320, "window_px": 40, "flip_tta": False}
+    # predictions.json: COCO images / categories / results, provenance, the skipped input named
+    on_disk = json.loads((out / "predictions.json").read_text())
+    assert on_disk == json.loads(json.dumps(doc))
+    assert on_disk["schema_version"] >= 1 and on_disk["provenance"]["model"]["file"] == "fake.ckpt"
+    assert [im["file_name"] for im in on_disk["images"]] == names
+    assert on_disk["images"][0] == {"id": 1, "file_name": names[0], "width": W, "height": H}
+    assert on_disk["categories"] == [{"id": 1, "name": "window"}]
+    assert on_disk["skipped"] == ["frame_00120.png"]
+    anns = on_disk["annotations"]
+    assert len(anns) == 2 + 3 + 4  # one window of each image missed, the 0.2 false positive dropped
+    a = anns[0]
+    assert set(a) == {"image_id", "category_id", "bbox", "score", "segmentation", "source"}
+    assert a["image_id"] == 1 and a["bbox"] == [20.0, 40.0, 20.0, 30.0] and a["score"] == 0.9
+    assert a["segmentation"] == [[20.0, 40.0, 40.0, 40.0, 40.0, 70.0, 20.0, 70.0]] and a["source"] == "model"
+    # detections.csv through the one reader and through count.py's flight reader
+    back = read_detections_csv(out / "detections.csv")
+    assert list(back) == names and [len(d) for d in back.values()] == [2, 3, 4]
+    np.testing.assert_allclose(back[names[0]].boxes[0], [20, 40, 40, 70])
+    from windowcount.flights.flight import read_detections, read_flight
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no telemetry: heights from the file names
+        flight = read_flight(folder)
+    given = read_detections(out / "detections.csv", flight)
+    assert {n: len(d) for n, d in given.items()} == {**dict(zip(names, [2, 3, 4])), "frame_00120.png": 0}
+    assert given[names[2]].sources.tolist() == ["model"] * 4
+    # annotated images: same size, the model's windows in red (BGR 0,0,255), a legend panel
+    assert sorted(p.name for p in (out / "images").iterdir()) == sorted(names)
+    ann = cv2.imread(str(out / "images" / names[0]))
+    assert ann.shape == (H, W, 3)
+    b, g, r = (int(v) for v in ann[55, 20])  # the left edge of the first window
+    assert r > 200 and b < 100 and g < 100
+    assert tuple(ann[55, 100]) == (255, 255, 255)  # the third window was not found: no line on its edge
+    assert not list(out.rglob(".*.tmp"))
+
+
+def test_postprocessing_batches_the_network_and_adds_template_windows(tmp_path, folder):
+    cfg = cfg_for(tmp_path, folder, "batch_size=8", "save_images=false",
+                  postproc={"_target_": "tests.helpers.fake_detectors.FakePostprocessor"})
+    with pytest.warns(PredictWarning):
+        doc = run_predict(cfg)
+    assert FakeBatchDetector.batches == [3]
+    assert doc["windows"] == {"total": 12, "by_source": {"model": 9, "template": 3}}
+    back = read_detections_csv(tmp_path / "out" / "detections.csv")
+    assert back["frame_00110.png"].sources.tolist() == ["model"] * 4 + ["template"]
+    assert not (tmp_path / "out" / "images").exists()
+
+
+def test_glob_and_single_image(tmp_path, folder):
+    (folder / "sub").mkdir()
+    write_rgb(folder / "sub" / "frame_00090.png", facade(2))
+    doc = run_predict(cfg_for(tmp_path, f"{folder}/**/frame_00090.png", "save_images=false"))
+    # same file name in two folders: names relative to the common folder keep them apart
+    assert [im["file_name"] for im in doc["images"]] == ["frame_00090.png", "sub/frame_00090.png"]
+    assert doc["skipped"] == []
+    one = run_predict(cfg_for(tmp_path, folder / "frame_00110.png"))
+    assert [im["file_name"] for im in one["images"]] == ["frame_00110.png"]
+    assert (tmp_path / "out" / "images" / "frame_00110.png").is_file()
+
+
+def test_video_frames_with_stride(tmp_path):
+    clip = None
+    for name, fourcc in (("clip.mp4", "mp4v"), ("clip.avi", "MJPG")):
+        wr = cv2.VideoWriter(str(tmp_path / name), cv2.VideoWriter_fourcc(*fourcc), 10, (W, H))
+        if wr.isOpened():
+            for k in range(5):
+                wr.write(cv2.cvtColor(facade(2 + k % 3), cv2.COLOR_RGB2BGR))
+            wr.release()
+            clip = tmp_path / name
+            break
+    if clip is None:
+        pytest.skip("no video codec available to OpenCV")
+    doc = run_predict(cfg_for(tmp_path, clip, "video_stride=2", "postproc=off"))
+    names = [im["file_name"] for im in doc["images"]]
+    assert names == ["clip_000000.png", "clip_000002.png", "clip_000004.png"]
+    assert sorted(p.name for p in (tmp_path / "out" / "images").iterdir()) == names
+    assert [len(d) for d in read_detections_csv(tmp_path / "out" / "detections.csv").values()] == [1, 3, 2]
+
+
+def test_bad_source_and_inputs(tmp_path, folder):
+    with pytest.raises(SystemExit, match="is not an image, a video, a folder or a glob"):
+        run_predict(cfg_for(tmp_path, tmp_path / "nope"))
+    with pytest.raises(SystemExit, match="matches no image"):
+        run_predict(cfg_for(tmp_path, f"{tmp_path}/*.tif"))
+    with pytest.raises(SystemExit, match="checkpoint .*missing.ckpt not found"):
+        run_predict(cfg_for(tmp_path, folder, f"ckpt={tmp_path / 'missing.ckpt'}"))
+    assert [i.name for i in list_inputs(folder)][:3] == ["frame_00090.png", "frame_000100.png", "frame_00110.png"]
+
+
+def test_bare_path_and_help(tmp_path):
+    from windowcount.cli.main import task_argv
+
+    assert task_argv("predict", ["photos/", "postproc=off"]) == ["source=photos/", "postproc=off"]
+    r = subprocess.run([sys.executable, "-m", "windowcount", "predict", "--help"], capture_output=True, text=True,
+                       timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "windowcount predict" in r.stdout and "video_stride=" in r.stdout and "Examples:" in r.stdout
+    assert "sequence=" not in r.stdout  # only predict's keys
+
+
+def test_shipped_model_finds_windows_on_real_facades(tmp_path, shared_data):
+    from windowcount.config import CHECKPOINT_DIR
+    from windowcount.models.checkpoint import find_shipped_checkpoint
+
+    base = shared_data / "cmp_facade" / "base"
+    picks = [base / "cmp_b0001.jpg", base / "cmp_b0342.jpg"]
+    if not all(p.is_file() for p in picks) or find_shipped_checkpoint(CHECKPOINT_DIR) is None:
+        pytest.skip("cmp_facade images or the shipped model not found")
+    src = tmp_path / "cmp"
+    src.mkdir()
+    for p in picks:
+        shutil.copy(p, src / p.name)
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("predict", overrides=[f"source={src}", f"output_dir={tmp_path / 'out'}", "progress=false"])
+    doc = run_predict(cfg)
+    per_image = np.bincount([a["image_id"] for a in doc["annotations"]], minlength=3)[1:]
+    assert per_image[0] >= 20 and per_image[1] >= 3, per_image  # cmp_b0001 shows a few dozen windows
+    assert doc["provenance"]["model"]["sha256"] and all(a["score"] >= 0.4 or a["source"] == "template"
+                                                        for a in doc["annotations"])
+    assert (tmp_path / "out" / "images" / "cmp_b0001.jpg").is_file()

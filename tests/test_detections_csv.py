@@ -1,0 +1,78 @@
+"""The one detections-CSV reader and writer: round trip, the forms read, the errors and warnings."""
+import numpy as np
+import pytest
+
+from windowcount.detections_csv import (
+    DetectionsCSVError, DetectionsCSVWarning, format_detections_csv, parse_legacy, read_detections_csv, read_lines,
+    write_detections_csv,
+)
+from windowcount.structures import Detections, boxes_to_quads
+
+
+def _dets():
+    a = Detections(boxes_to_quads(np.array([[1, 2, 30, 40], [50.25, 5, 70, 45.5]])), np.array([0.91, 0.5]),
+                   np.array(["model", "template"]))
+    b = Detections.from_boxes(np.array([[3, 4, 5, 6]]), np.array([0.4]), source="given")
+    return {"img_2.png": a, "sub/img,10.png": b, "empty.png": Detections()}
+
+
+def test_round_trip_keeps_boxes_scores_sources_and_order(tmp_path):
+    p = write_detections_csv(tmp_path / "d.csv", _dets())
+    text = p.read_text()
+    assert text.splitlines()[0] == "image,x1,y1,x2,y2,score,source"
+    assert '"sub/img,10.png"' in text  # a comma in a name is quoted, not a new field
+    back = read_detections_csv(p)
+    assert list(back) == ["img_2.png", "sub/img,10.png"]  # images without windows have no row
+    for k in back:
+        np.testing.assert_allclose(back[k].quads, _dets()[k].quads, atol=1e-3)
+        np.testing.assert_allclose(back[k].scores, _dets()[k].scores, atol=1e-6)
+        assert back[k].sources.tolist() == _dets()[k].sources.tolist()
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_optional_header_score_and_source_and_corner_order(tmp_path):
+    p = tmp_path / "d.csv"
+    p.write_text("\ufeffa.png,30,40,10,20\na.png,1,2,3,4,0.25\nb.png,1,2,3,4,,model\n\n")
+    d = read_detections_csv(p)
+    np.testing.assert_allclose(d["a.png"].boxes, [[10, 20, 30, 40], [1, 2, 3, 4]])
+    np.testing.assert_allclose(d["a.png"].scores, [1.0, 0.25])
+    assert d["a.png"].sources.tolist() == ["given", "given"]
+    assert d["b.png"].sources.tolist() == ["model"] and d["b.png"].scores[0] == 1.0
+
+
+def test_bad_rows_name_file_line_and_form(tmp_path):
+    p = tmp_path / "bad.csv"
+    p.write_text("image,x1,y1,x2,y2\na.png,1,2,3\n")
+    with pytest.raises(DetectionsCSVError, match=r"bad.csv:2: 4 fields, expected image,x1,y1,x2,y2\[,score\[,source\]\]"):
+        read_detections_csv(p)
+    p.write_text("image,x1,y1,x2,y2\na.png,1,2,3,4\na.png,1,x,3,4\n")
+    with pytest.raises(DetectionsCSVError, match=r"bad.csv:3: non-numeric box"):
+        read_detections_csv(p)
+    with pytest.raises(FileNotFoundError, match="detections file not found"):
+        read_detections_csv(tmp_path / "nope.csv")
+
+
+def test_non_finite_rows_are_dropped_with_a_warning(tmp_path):
+    p = tmp_path / "d.csv"
+    p.write_text("image,x1,y1,x2,y2,score\na.png,nan,2,3,4,1\na.png,1,2,3,4,0.5\n")
+    with pytest.warns(DetectionsCSVWarning, match=r"1 rows with non-finite boxes ignored \(lines \[2\]\)"):
+        d = read_detections_csv(p)
+    assert len(d["a.png"]) == 1
+
+
+def test_legacy_form_is_parsed_but_needs_a_flight(tmp_path):
+    p = tmp_path / "legacy.csv"
+    p.write_text("1,2,30,40,50,60,70,80\nnan,nan,nan,nan\n\n5,6,7,8,nan,nan,nan,nan\n")
+    lines = read_lines(p)
+    parsed = parse_legacy(lines, p)
+    assert parsed.legacy and parsed.n_lines == 4 and parsed.line.tolist() == [1, 1, 4]
+    np.testing.assert_allclose(parsed.boxes[2], [5, 6, 7, 8])
+    with pytest.raises(DetectionsCSVError, match="read_detections"):
+        read_detections_csv(p)
+    (tmp_path / "odd.csv").write_text("1,2,3\n")
+    with pytest.raises(DetectionsCSVError, match="odd.csv:1: 3 values"):
+        parse_legacy(read_lines(tmp_path / "odd.csv"), tmp_path / "odd.csv")
+
+
+def test_empty_mapping_writes_the_header_only():
+    assert format_detections_csv({}) == "image,x1,y1,x2,y2,score,source\n"
