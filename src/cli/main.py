@@ -60,6 +60,8 @@ def run_task(task: str, args: Sequence[str], prog: str | None = None) -> int:
     sys.argv = [prog or f"windowcount {task}", *task_argv(task, args)]
     try:
         TASKS[task]()
+    except BrokenPipeError:  # output piped into e.g. `head`, which stopped reading: not an error
+        sys.stdout = None  # type: ignore[assignment]  (no flush of the closed pipe at exit)
     finally:
         sys.argv = saved
     return 0
