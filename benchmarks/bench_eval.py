@@ -78,7 +78,7 @@ def main() -> None:
                          args.repeat)
         print(f"  evaluate_detections iou_type=quad, 10 IoU thresholds 0.5:0.95: {sec:.3f} s")
         if args.coco:
-            from windowcount.eval.coco import coco_ap
+            from windowcount.eval.coco_metrics import coco_ap
 
             sec, ap50 = timed(lambda: coco_ap(preds, gts), 1)
             print(f"  pycocotools AP50 (bbox, maxDets 10000): {sec:.3f} s; ap50={ap50:.4f}")

@@ -11,7 +11,7 @@ number of frames). `count_defaults_*` add what count.py's default mapping also d
 (conf/mapping/pinhole.yaml): line segments for the `image` pitch candidate and feature matches
 with the previous frame for visual heights; `pitch_source=telemetry heights=telemetry
 lateral=none depth_m=7` skips both. `end_to_end_*`: the library pipeline itself
-(`windowcount.pipelines.counting.build_count_report`, conf/count.yaml's defaults, this detector
+(`windowcount.pipelines.counting_pipeline.build_count_report`, conf/count.yaml's defaults, this detector
 injected), from the flight folder to the report, frame decoding included, nothing written
 (`--no-end-to-end` skips it). Frames come from a synthetic flight generated on the spot (960x720,
 the Tello camera). Prints one JSON line with the medians and frames per second.
@@ -137,7 +137,7 @@ def _end_to_end(flight_dir: Path, detector, a: argparse.Namespace) -> dict:
     from hydra import compose, initialize_config_dir
 
     from windowcount.config import CONFIG_DIR
-    from windowcount.pipelines.counting import build_count_report
+    from windowcount.pipelines.counting_pipeline import build_count_report
 
     over = [f"sequence={flight_dir}", f"output_dir={flight_dir / 'count'}", "progress=false"]
     if a.long_side is not None:

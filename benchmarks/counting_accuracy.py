@@ -11,11 +11,6 @@ log, the distance the nominal one in ``sequence.yaml`` (the true one is off by u
 """
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 import argparse
 import time
 

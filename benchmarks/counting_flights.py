@@ -4,23 +4,20 @@ ground-truth boxes as detections, one run per pitch source: exact-match rates an
     .venv/bin/python -m benchmarks.counting_flights DIR [--sources fixed telemetry image auto]
         [--heights visual telemetry] [--out OUT]
 
-Reports are built in memory (``build_count_report``); ``--out`` also writes each flight's
-count.json and unique_windows.csv there. (Make flights with ``windowcount synthesize out=DIR
+Reports are built in memory (``count_flight_folder``, the boxes passed as a dict, nothing
+written); ``--out`` writes each flight's count.json and unique_windows.csv there. (Make flights with ``windowcount synthesize out=DIR
 sequences=N seed=S``.)
 """
 from __future__ import annotations
 
 import argparse
 import json
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
-from hydra import compose, initialize_config_dir
 
-from windowcount.config import CONFIG_DIR
-from windowcount.pipelines.flight_counting import gt_detections_csv
+from windowcount.pipelines.flight_counting import ground_truth_detections
 
 
 def main() -> None:
@@ -30,41 +27,38 @@ def main() -> None:
     ap.add_argument("--heights", nargs="+", default=["visual"])
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
-    from windowcount.pipelines.counting import build_count_report, write_count_report
+    from windowcount.pipelines.counting_pipeline import count_flight_folder, write_count_report
 
     flights = sorted(p for p in Path(a.root).iterdir() if (p / "truth.json").is_file())
-    tmp = Path(a.out or tempfile.mkdtemp(prefix="count_flights_"))  # the ground-truth CSVs (and outputs with --out)
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        for hs in a.heights:
-            for src in a.sources:
-                rows = []
-                for fd in flights:
-                    det = tmp / f"{fd.name}_gt.csv"
-                    gt_detections_csv(fd, det)
-                    cfg = compose("count", overrides=[
-                        f"sequence={fd}", f"detections={det}", f"output_dir={tmp / hs / src / fd.name}",
-                        f"pitch_source={src}", f"heights={hs}", "progress=false", "panorama.enabled=false",
+    boxes = {fd: ground_truth_detections(fd) for fd in flights}
+    for hs in a.heights:
+        for src in a.sources:
+            rows = []
+            for fd in flights:
+                out = Path(a.out) / hs / src / fd.name if a.out else None
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    report = count_flight_folder(fd, detections=boxes[fd], overrides=[
+                        f"pitch_source={src}", f"heights={hs}", "panorama.enabled=false",
                         "mapping.border_px=0.0", "mapping.auto_candidates=[fixed,telemetry,image]",
+                        *([f"output_dir={out}"] if out else []),
                     ])
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore")
-                        report = build_count_report(cfg)
-                    if a.out:
-                        write_count_report(report, cfg.output_dir)
-                    res = report.summary
-                    t = json.loads((fd / "truth.json").read_text())
-                    rows.append((fd.name, t["windows"], res["windows"], t["storeys"], res["storeys"], res["pitch_source"], res["depth_m"],
-                                 t["depth_m_true_mean"], res["counts_by_pitch_source"]))
-                w_ok = np.mean([r[1] == r[2] for r in rows])
-                s_ok = np.mean([r[3] == r[4] for r in rows])
-                both = np.mean([r[1] == r[2] and r[3] == r[4] for r in rows])
-                print(f"heights={hs} pitch_source={src}: windows exact {w_ok:.2f}, storeys exact {s_ok:.2f}, both {both:.2f} ({len(rows)} flights)")
-                if src == "auto":  # every candidate ran inside auto: their own exact-match rates
-                    for c in rows[0][8]:
-                        ok = np.mean([r[8][c]["windows"] == r[1] and r[8][c]["storeys"] == r[3] for r in rows])
-                        print(f"   candidate {c}: both exact {ok:.2f}")
-                for r in rows:
-                    print(f"   {r[0]}: W {r[1]}->{r[2]}  S {r[3]}->{r[4]}  chose {r[5]}  D {r[6]:.2f} (true {r[7]:.2f})")
+                if out:
+                    write_count_report(report, out)
+                res = report.summary
+                t = json.loads((fd / "truth.json").read_text())
+                rows.append((fd.name, t["windows"], res["windows"], t["storeys"], res["storeys"], res["pitch_source"], res["depth_m"],
+                             t["depth_m_true_mean"], res["counts_by_pitch_source"]))
+            w_ok = np.mean([r[1] == r[2] for r in rows])
+            s_ok = np.mean([r[3] == r[4] for r in rows])
+            both = np.mean([r[1] == r[2] and r[3] == r[4] for r in rows])
+            print(f"heights={hs} pitch_source={src}: windows exact {w_ok:.2f}, storeys exact {s_ok:.2f}, both {both:.2f} ({len(rows)} flights)")
+            if src == "auto":  # every candidate ran inside auto: their own exact-match rates
+                for c in rows[0][8]:
+                    ok = np.mean([r[8][c]["windows"] == r[1] and r[8][c]["storeys"] == r[3] for r in rows])
+                    print(f"   candidate {c}: both exact {ok:.2f}")
+            for r in rows:
+                print(f"   {r[0]}: W {r[1]}->{r[2]}  S {r[3]}->{r[4]}  chose {r[5]}  D {r[6]:.2f} (true {r[7]:.2f})")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,9 @@
 # windowcount predict source=PATH [ckpt=PATH] [postproc=off] [score_threshold=0.4] [output_dir=OUT]
 #   source: an image, a folder of images, a glob ('photos/*.jpg') or a video (.mp4 .avi .mov .mkv).
-#   Writes OUT/images/ (annotated), OUT/predictions.json (COCO results), OUT/detections.csv
-#   (readable by count.py detections=FILE). A bare path works too: windowcount predict PATH.
+#   Writes OUT/images/ (annotated), OUT/predictions.json (COCO results: the bare list
+#   COCO.loadRes reads), OUT/predict.json (the run's record: provenance, the COCO images whose ids
+#   predictions.json uses, skipped inputs, counts), OUT/detections.csv (readable by count.py
+#   detections=FILE). A bare path works too: windowcount predict PATH.
 defaults:
   - paths: default
   - hydra: default
@@ -24,7 +26,9 @@ predict:
   flip_tta: false
 score_threshold: 0.4        # operating point: the shipped model's best-F1 threshold on the val splits (as count.py)
 
-batch_size: 4               # images per network call (one at a time where window_px adapts the size)
+batch_size: 4               # images per network call; with the default window_px: 40 the size adapts per
+                            # image, so images go one at a time: batching applies with predict.long_side=N
+                            # or predict.window_px=null
 video_stride: 1             # videos: every Nth frame
 save_images: true           # OUT/images/<name>: windows drawn, coloured by source
 progress: true

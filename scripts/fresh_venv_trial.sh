@@ -35,8 +35,8 @@ mkdir -p photos && cp "$DATA"/cmp_facade/base/cmp_b000{1,2,3}.jpg photos/
 ls pred
 head -3 pred/detections.csv
 
-step "train experiment=smoke (data from FACADE_DATA_DIR=$DATA)"
-FACADE_DATA_DIR="$DATA" "$WC" train experiment=smoke output_dir=smoke trainer.accelerator=cpu logger=csv
+step "train experiment=smoke (a few generated flights: no dataset needed)"
+"$WC" train experiment=smoke output_dir=smoke logger=csv
 ls smoke smoke/checkpoints
 
 step "nothing written inside site-packages; outputs only in the working folder"

@@ -1,8 +1,8 @@
 """Where things live, and the OmegaConf resolvers every entry point and config-composing test uses.
 
 Two ways to run: from a checkout (``pip install -e .``: configs in ``<repo>/conf``, data beside
-the repo in ``../shared/data``, caches and logs in the repo as before) or installed from a
-wheel (configs and the shipped model files inside the package; data, caches and logs in the
+the repo in ``../shared/data``, caches in the repo as before) or installed from a
+wheel (configs and the shipped model files inside the package; data and caches in the
 user's folders, outputs in the working folder's run folders; nothing written to site-packages).
 """
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from importlib import resources
 from pathlib import Path
+from typing import Sequence
 
 from omegaconf import OmegaConf
 
@@ -49,11 +50,6 @@ def default_cache_dir() -> str:
     return str(PROJECT_ROOT / "data_cache" if PROJECT_ROOT is not None else _user_dir("XDG_CACHE_HOME", ".cache"))
 
 
-def default_log_dir() -> str:
-    """``<repo>/logs`` in a checkout; installed ``logs`` in the working folder."""
-    return str(PROJECT_ROOT / "logs" if PROJECT_ROOT is not None else Path.cwd() / "logs")
-
-
 def default_root_dir() -> str:
     """The checkout's root; installed, the working folder (outputs and demo files go there)."""
     return str(PROJECT_ROOT if PROJECT_ROOT is not None else Path.cwd())
@@ -62,13 +58,13 @@ def default_root_dir() -> str:
 def register_resolvers() -> None:
     """Idempotent: safe to call from every entry point."""
     for name, fn in (("project_root", default_root_dir), ("default_data_dir", default_data_dir),
-                     ("default_cache_dir", default_cache_dir), ("default_log_dir", default_log_dir),
+                     ("default_cache_dir", default_cache_dir),
                      ("shipped_checkpoint_dir", lambda: str(CHECKPOINT_DIR)), ("run_dir", run_dir)):
         if not OmegaConf.has_resolver(name):
             OmegaConf.register_new_resolver(name, fn)
 
 
-def run_dir(task_overrides, default: str) -> str:
+def run_dir(task_overrides: Sequence[str] | None, default: str) -> str:
     """Hydra's run folder: the ``output_dir=`` the user gave, so nothing else (no ``outputs/``) is
     created beside it; else ``default`` (``outputs/<task>/<date>_<time>``)."""
     for o in task_overrides or ():

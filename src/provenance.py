@@ -1,6 +1,6 @@
 """Provenance of a result file: schema version, package version, model file and sha256, config.
 
-Every JSON result (``count.json``, ``metrics.json``, ``predictions.json``) carries one such
+Every JSON result (``count.json``, ``metrics.json``, ``predict.json``) carries one such
 block under ``"provenance"`` so a number can be traced to the code, the model and the settings
 that made it.
 """
@@ -10,7 +10,7 @@ import hashlib
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 SCHEMA_VERSION = 1  # bump when a result file's keys change meaning
 
@@ -38,29 +38,34 @@ def file_sha256(path: str | Path) -> str:
     return _sha256(str(p.resolve()), st.st_size, st.st_mtime_ns)
 
 
-def model_record(path: str | Path | None) -> dict[str, Any] | None:
-    """``{"file", "path", "sha256"}`` of a model file; None when no model was used."""
+def file_record(path: str | Path | None) -> dict[str, Any] | None:
+    """``{"file", "path", "sha256"}`` of a model or input file; None when no file was used."""
     if path is None:
         return None
     p = Path(path)
     return {"file": p.name, "path": str(p), "sha256": file_sha256(p) if p.is_file() else None}
 
 
-def provenance(config: Any = None, models: dict[str, str | Path | None] | str | Path | None = None) -> dict[str, Any]:
+def provenance(config: Any = None, models: dict[str, str | Path | None] | str | Path | None = None,
+               inputs: Mapping[str, str | Path] | None = None) -> dict[str, Any]:
     """The block a result file records. ``config``: a DictConfig or mapping (resolved here);
-    ``models``: one model path, or named paths (e.g. Table I's ``pretrained`` / ``trained``)."""
+    ``models``: one model path, or named paths (e.g. Table I's ``pretrained`` / ``trained``);
+    ``inputs``: named input files the result rests on besides the model (e.g. count's
+    ``detections``), recorded as ``inputs: {name: {file, path, sha256}}`` when given."""
     from omegaconf import DictConfig, OmegaConf
 
     if isinstance(config, DictConfig):
         config = OmegaConf.to_container(config, resolve=True, throw_on_missing=False)
     if isinstance(models, (str, Path)) or models is None:
-        model = model_record(models)
+        model = file_record(models)
         named = None
     else:
-        named = {k: model_record(v) for k, v in models.items()}
+        named = {k: file_record(v) for k, v in models.items()}
         model = next(iter(named.values()), None) if len(named) == 1 else None
     out: dict[str, Any] = {"schema_version": SCHEMA_VERSION, "package": "windowcount", "version": package_version(), "model": model}
     if named is not None and len(named) > 1:
         out["models"] = named
+    if inputs is not None:
+        out["inputs"] = {k: file_record(v) for k, v in inputs.items()}
     out["config"] = config
     return out

@@ -9,6 +9,7 @@ quads (their axis-aligned hull), never stored beside them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -138,3 +139,15 @@ class Detections:
 
     def __len__(self) -> int:
         return len(self.quads)
+
+
+class Detector(Protocol):
+    """What the pipelines (count, predict, evaluate) run on images: windows in one HxWx3 uint8 RGB
+    image, in its pixels. ``windowcount.models.detector.WindowDetector`` is one; tests pass fakes.
+    ``kwargs`` are the task's ``predict:`` config keys (``long_side``, ``flip_tta``, ...).
+
+    Optional (looked up where used): ``predict_batch(images, **kwargs) -> list[Detections]``, one
+    network pass over a batch (predict uses it when present), and ``common_long_side(images,
+    window_px, flip_tta) -> int`` (count's ``predict.window_px``)."""
+
+    def predict(self, image: np.ndarray, **kwargs: Any) -> Detections: ...

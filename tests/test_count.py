@@ -11,7 +11,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from windowcount.config import CONFIG_DIR
-from windowcount.pipelines.counting import run_count
+from windowcount.pipelines.counting_pipeline import run_count
 
 from tests.helpers.count_flights import count_cfg, write_small_flight
 

@@ -1,5 +1,7 @@
 """evaluate.py end to end with a fake detector (no checkpoint, no network) on a tiny dataset."""
+import contextlib
 import hashlib
+import io
 import json
 import os
 from pathlib import Path
@@ -9,6 +11,7 @@ import sys
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf, open_dict
+from pycocotools.coco import COCO
 
 from windowcount.config import CONFIG_DIR, PROJECT_ROOT
 from windowcount.pipelines.evaluation import evaluate_from_config
@@ -47,8 +50,11 @@ def test_single_checkpoint(tmp_path, capsys):
     assert on_disk["provenance"]["model"]["file"] == "model.json"
     assert on_disk["provenance"]["model"]["sha256"] == hashlib.sha256(ck.read_bytes()).hexdigest()
     assert on_disk["provenance"]["config"]["ckpt"] == str(ck)
-    pred = json.loads((out / "predictions_model.json").read_text())
-    assert pred["schema_version"] == on_disk["schema_version"] and len(pred["images"]) == 9
+    with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints as it loads
+        coco = COCO(str(out / "coco_ground_truth.json"))
+        results = coco.loadRes(str(out / "predictions_model.json"))
+    n_results = len(json.loads((out / "predictions_model.json").read_text()))
+    assert len(coco.getImgIds()) == 9 and n_results > 0 and len(results.getAnnIds()) == n_results
     assert set(on_disk["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
     assert on_disk["all"]["accuracy_postproc"] == 1.0
     assert 0 < on_disk["all"]["accuracy_model"] < 1
@@ -126,9 +132,9 @@ def test_coco_ap_of_perfect_and_shifted_boxes(tmp_path, capsys):
     assert json.loads((out / "metrics.json").read_text())["checkpoints"]["shifted"]["coco"] == moved
     assert "perfect COCO AP" in capsys.readouterr().out  # printed in Table I
     pred = json.loads((out / "predictions_perfect.json").read_text())
-    assert pred["provenance"]["models"]["perfect"]["file"] == "perfect.json"
+    assert json.loads((out / "metrics.json").read_text())["provenance"]["models"]["perfect"]["file"] == "perfect.json"
     n_windows = sum(3 + i % 4 for i in range(9))
-    assert len(pred["annotations"]) == n_windows and pred["annotations"][0]["category_id"] == 1
+    assert len(pred) == n_windows and pred[0]["category_id"] == 1
 
 
 def fake_count(folder):

@@ -5,7 +5,7 @@ from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 FLOORS = {  # room -> floor; a room is a package (folder) or a bottom-floor module
-    **dict.fromkeys(["structures", "geometry", "camera", "image_io", "atomic_io", "config", "provenance", "detections_csv", "rows", ""], 0),
+    **dict.fromkeys(["structures", "geometry", "camera", "image_io", "atomic_io", "config", "drawing", "progress", "provenance", "detections_csv", "rows", ""], 0),
     **dict.fromkeys(["codec", "eval", "mapping", "postproc", "flights"], 1),
     "synthetic": 2,
     **dict.fromkeys(["datasets", "models"], 3),
@@ -20,8 +20,21 @@ def _room(parts: list[str]) -> str:
 
 
 def _imports(path: Path):
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+    return _imports_of(path.read_text(), path.relative_to(SRC).with_suffix("").parts)
+
+
+def _imports_of(text: str, rel: tuple[str, ...]):
+    """Absolute module names a file imports (relative imports resolved against its package)."""
+    package = ["windowcount", *rel[:-1]]  # __init__.py's package is its folder too
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.ImportFrom) and node.level > 0:
+            base = package[: len(package) - (node.level - 1)]
+            if node.module:
+                yield ".".join([*base, node.module]), node.lineno
+            else:  # from . import a, b: each name is a module of the package
+                for a in node.names:
+                    yield ".".join([*base, a.name]), node.lineno
+        elif isinstance(node, ast.ImportFrom) and node.module:
             yield node.module, node.lineno
         elif isinstance(node, ast.Import):
             for a in node.names:
@@ -32,6 +45,13 @@ def test_every_room_has_a_floor():
     rooms = {p.stem if p.is_file() else p.name for p in SRC.iterdir() if (p.suffix == ".py" or (p / "__init__.py").is_file())}
     rooms = {"" if r == "__init__" else r for r in rooms}
     assert rooms <= set(FLOORS), sorted(rooms - set(FLOORS))
+
+
+def test_relative_imports_are_resolved():
+    """An upward import written relatively is caught as well."""
+    text = "from ..pipelines import counting\nfrom . import merge\nfrom .plane import x\n"
+    names = [m for m, _ in _imports_of(text, ("mapping", "probe"))]
+    assert names == ["windowcount.pipelines", "windowcount.mapping.merge", "windowcount.mapping.plane"]
 
 
 def test_imports_run_down():

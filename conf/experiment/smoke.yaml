@@ -1,5 +1,8 @@
 # @package _global_
-# Seconds-long end-to-end check of a config: python train.py experiment=smoke data=...
+# Seconds-long end-to-end check of a config: python train.py experiment=smoke [data=...]
+# (default data: synthetic_tiny, a few small generated flights: needs no dataset)
+defaults:
+  - override /data: synthetic_tiny
 task_name: smoke
 trainer:
   max_epochs: 1

@@ -32,6 +32,12 @@ def usage() -> str:
             "\n\nwindowcount TASK --help lists the keys a task uses, with examples.\n")
 
 
+def quote_value(text: str) -> str:
+    """A path as one Hydra override value: quoted, so globs (``[ab]*.jpg``), commas and brackets
+    stay part of the path."""
+    return "'" + text.replace("'", "\\'") + "'"
+
+
 # Hydra flags followed by a value (that value is no input path)
 _VALUE_FLAGS = {"--cfg", "-c", "--package", "-p", "--info", "-i", "--config-path", "-cp", "--config-name", "-cn",
                 "--config-dir", "-cd", "--experimental-rerun"}
@@ -45,7 +51,7 @@ def task_argv(task: str, args: Sequence[str]) -> list[str]:
     for a in args:
         after_flag = bool(out) and out[-1] in _VALUE_FLAGS
         if key and not after_flag and "=" not in a and not a.startswith(("-", "~", "+")):
-            a = f"{key}={a}"
+            a = f"{key}={quote_value(a)}"
         out.append(a)
     return out
 

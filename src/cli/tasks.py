@@ -1,6 +1,7 @@
-"""One Hydra entry point per task of ``windowcount TASK key=value ...``; each only composes its
-config (``conf/<task>.yaml``, shipped in the package) and calls its runner below. The top-level
-``train.py``, ``evaluate.py`` and ``count.py`` of a checkout call these too."""
+"""One Hydra entry point per task of ``windowcount TASK key=value ...``: each composes its config
+(``conf/<task>.yaml``, shipped in the package), checks its required input, and calls its
+runner in ``windowcount.pipelines``. The checkout's ``train.py``, ``evaluate.py`` and
+``count.py`` call these too."""
 from __future__ import annotations
 
 import os
@@ -8,11 +9,18 @@ import os
 os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 
 import hydra  # noqa: E402
-from omegaconf import DictConfig  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 import windowcount  # noqa: E402,F401  (registers the config resolvers)
 
 CONFIG_PATH = "pkg://windowcount.conf"
+
+
+def require(cfg: DictConfig, task: str, *keys: str) -> None:
+    """A clear message (not a traceback) for a required key left out."""
+    for key in keys:
+        if OmegaConf.is_missing(cfg, key):
+            raise SystemExit(f"{task}: give {key}=... (windowcount {task} --help lists the keys)")
 
 
 @hydra.main(config_path=CONFIG_PATH, config_name="train", version_base="1.3")
@@ -33,13 +41,15 @@ def evaluate(cfg: DictConfig) -> None:
 
 @hydra.main(config_path=CONFIG_PATH, config_name="count", version_base="1.3")
 def count(cfg: DictConfig) -> None:
-    from windowcount.pipelines.counting import run_count
+    require(cfg, "count", "sequence")
+    from windowcount.pipelines.counting_pipeline import run_count
 
     run_count(cfg)
 
 
 @hydra.main(config_path=CONFIG_PATH, config_name="predict", version_base="1.3")
 def predict(cfg: DictConfig) -> None:
+    require(cfg, "predict", "source")
     from windowcount.pipelines.predict import run_predict
 
     run_predict(cfg)
@@ -47,21 +57,14 @@ def predict(cfg: DictConfig) -> None:
 
 @hydra.main(config_path=CONFIG_PATH, config_name="synthetic", version_base="1.3")
 def synthesize(cfg: DictConfig) -> None:
-    from omegaconf import OmegaConf
+    from windowcount.pipelines.data_tools import run_synthesize
 
-    from windowcount.datasets.synthetic_frames import cmp_images_for
-    from windowcount.synthetic.generator import generate_flights, generator_config
-
-    if cfg.out is None:
-        raise SystemExit("synthesize: give the output folder, e.g. out=DIR")
-    d = OmegaConf.to_container(cfg, resolve=True)
-    gen = generator_config({"facade": d["procedural"], "flight": d["flight"], "render": d["render"],
-                            "cmp": d["cmp"], "source": d["facade"], "png_compression": d["png_compression"]})
-    generate_flights(gen, d["out"], d["sequences"], d["seed"], progress=True, cmp_images=cmp_images_for(gen))
+    run_synthesize(cfg)
 
 
 @hydra.main(config_path=CONFIG_PATH, config_name="export", version_base="1.3")
 def export(cfg: DictConfig) -> None:
+    require(cfg, "export", "ckpt", "out")
     from windowcount.pipelines.export import export_from_config
 
     export_from_config(cfg)
@@ -69,28 +72,18 @@ def export(cfg: DictConfig) -> None:
 
 @hydra.main(config_path=CONFIG_PATH, config_name="stats", version_base="1.3")
 def stats(cfg: DictConfig) -> None:
-    import json
-
     from hydra.core.hydra_config import HydraConfig
-    from hydra.utils import instantiate
 
-    from windowcount.datasets.dataset_stats import dataset_stats
+    from windowcount.pipelines.data_tools import run_stats
 
-    ds = instantiate(cfg.data)
-    print(json.dumps(dataset_stats(ds, HydraConfig.get().runtime.choices.get("data"))), flush=True)
+    run_stats(cfg, HydraConfig.get().runtime.choices.get("data"))
 
 
 @hydra.main(config_path=CONFIG_PATH, config_name="show", version_base="1.3")
 def show(cfg: DictConfig) -> None:
-    from hydra.utils import instantiate
+    from windowcount.pipelines.data_tools import run_show
 
-    from windowcount.datasets.contact_sheet import contact_sheet, pick_indices, write_png_atomic
-
-    ds = instantiate(cfg.data)
-    if len(ds) == 0:
-        raise SystemExit(f"show: dataset {ds!r} has no images")
-    idx = pick_indices(len(ds), int(cfg.n), bool(cfg.shuffle), int(cfg.seed))
-    print(write_png_atomic(cfg.out, contact_sheet([ds[i] for i in idx], int(cfg.cols), int(cfg.cell))))
+    run_show(cfg)
 
 
 TASKS = {"train": train, "evaluate": evaluate, "count": count, "predict": predict, "synthesize": synthesize,

@@ -5,7 +5,8 @@
 
 Each window is outlined (green; ``ignore`` regions grey) and each corner gets a dot coloured
 by its index in CORNER_ORDER (legend at the bottom): 0 top-left red, 1 top-right yellow,
-2 bottom-right blue, 3 bottom-left magenta. The PNG is written atomically.
+2 bottom-right blue, 3 bottom-left magenta. The sheet is RGB; ``windowcount show`` writes it
+with :func:`windowcount.image_io.write_image_atomic`.
 """
 from __future__ import annotations
 
@@ -15,7 +16,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from windowcount.atomic_io import atomic_write_bytes
 from windowcount.structures import CORNER_ORDER, FacadeSample
 
 CORNER_COLOURS: tuple[tuple[int, int, int], ...] = ((255, 40, 40), (255, 220, 0), (40, 120, 255), (230, 0, 230))
@@ -70,14 +70,6 @@ def contact_sheet(samples: Sequence[FacadeSample], cols: int = 4, cell: int = 40
         _put(sheet, f"{c} {name}", (x + 14, y))
         x += 130
     return sheet
-
-
-def write_png_atomic(path: str | Path, rgb: np.ndarray) -> Path:
-    """Encode to PNG, then write it atomically (a reader never sees half a sheet)."""
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise OSError(f"{path}: PNG encoding failed")
-    return atomic_write_bytes(path, buf.tobytes())
 
 
 def pick_indices(n_items: int, n: int, shuffle: bool = False, seed: int = 0) -> list[int]:

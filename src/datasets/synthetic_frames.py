@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from windowcount.datasets.base import FacadeDataset, Record
+from windowcount.datasets.cmp import CmpFacade
 from windowcount.datasets.splits import check_split, hash_split
 from windowcount.synthetic.generator import GeneratorConfig, generate_flights, generator_config
 
@@ -37,16 +38,14 @@ def _config_key(cfg: GeneratorConfig, seed: int, n: int) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-_CMP_IMAGES: dict[tuple[str, str], object] = {}
+_CMP_IMAGES: dict[tuple[str, str], CmpFacade] = {}
 
 
-def cmp_images_for(cfg: GeneratorConfig):
+def cmp_images_for(cfg: GeneratorConfig) -> CmpFacade | None:
     """The CMP dataset a ``facade=cmp`` generator draws from (read once per root and split);
     None for procedural facades."""
     if cfg.source != "cmp":
         return None
-    from windowcount.datasets.cmp import CmpFacade
-
     key = (str(cfg.cmp.root), cfg.cmp.split)
     if key not in _CMP_IMAGES:
         _CMP_IMAGES[key] = CmpFacade(cfg.cmp.root, split=cfg.cmp.split)

@@ -39,11 +39,21 @@ def _read_safetensors(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
     return cfg, {k: v.float() for k, v in load_file(str(path)).items()}
 
 
+def read_model_file(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:
+    """The model config and the network's float32 state dict of a model file: ``NAME.safetensors``
+    (with ``NAME.yaml`` beside it) or a Lightning ``.ckpt`` of train.py. FileNotFoundError /
+    ValueError name the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path}: file not found")
+    return (_read_safetensors if path.suffix == ".safetensors" else _read_ckpt)(path)
+
+
 def export(checkpoint: str | Path, out: str | Path) -> Path:
     """Write ``out`` (.safetensors, float16) and its config ``out.yaml`` from any checkpoint form."""
     from safetensors.torch import save_file
 
-    cfg, sd = (_read_safetensors if Path(checkpoint).suffix == ".safetensors" else _read_ckpt)(Path(checkpoint))
+    cfg, sd = read_model_file(checkpoint)
     out = Path(out).with_suffix(".safetensors")
     half = {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in sd.items()}
     atomic_write_with(out, lambda tmp: save_file(half, str(tmp)))
@@ -52,25 +62,30 @@ def export(checkpoint: str | Path, out: str | Path) -> Path:
 
 
 SHIPPED_PATTERNS = ("*.safetensors", "*.ckpt", "*.pt", "*.pth")
-def resolve_checkpoint(ckpt: str | Path | None, checkpoint_dir: str | Path, task: str, hint: str = "pass ckpt=PATH") -> Path:
+
+
+def resolve_checkpoint(ckpt: str | Path | None, checkpoint_dir: str | Path | None, hint: str = "pass ckpt=PATH") -> Path:
     """The model file a task uses: ``ckpt`` when given (it must exist), else the shipped model in
-    ``checkpoint_dir``; SystemExit naming the file or the folder otherwise."""
+    ``checkpoint_dir``; FileNotFoundError naming the file or the folder otherwise (``hint``: what
+    the user can do instead, ending the folder's message)."""
     if ckpt:
         p = Path(str(ckpt)).expanduser()
         if not p.is_file():
-            raise SystemExit(f"{task}: checkpoint {p} not found (ckpt=PATH)")
+            raise FileNotFoundError(f"checkpoint {p} not found (ckpt=PATH)")
         return p
-    d = Path(str(checkpoint_dir))
-    found = find_shipped_checkpoint(d)
+    found = find_shipped_checkpoint(checkpoint_dir)
     if found is None:  # (the shipped model is NAME.safetensors + NAME.yaml; it wins over training checkpoints)
-        raise SystemExit(f"{task}: no detector model in {d}; {hint}")
+        raise FileNotFoundError(f"no detector model in {checkpoint_dir}; {hint}")
     return found
 
 
-def find_shipped_checkpoint(directory: str | Path) -> Path | None:
-    """The default model of count.py, evaluate.py and the demo: the first file (sorted) of the
-    first pattern that matches, so a shipped ``NAME.safetensors`` wins over training checkpoints."""
-    d = Path(directory)
+def find_shipped_checkpoint(directory: str | Path | None) -> Path | None:
+    """The default model of count, predict, evaluate and the demo: the first file (sorted) of the
+    first pattern that matches, so a shipped ``NAME.safetensors`` wins over training checkpoints.
+    None when ``directory`` is None, not a folder or holds no model file."""
+    if directory is None:
+        return None
+    d = Path(str(directory))
     if not d.is_dir():
         return None
     for pattern in SHIPPED_PATTERNS:

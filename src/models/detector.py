@@ -17,7 +17,7 @@ import torch
 
 from windowcount.codec.letterbox import apply_letterbox, make_letterbox, to_rgb3
 from windowcount.codec.window_codec import CodecConfig, decode
-from windowcount.models.checkpoint import _read_ckpt, _read_safetensors
+from windowcount.models.checkpoint import read_model_file
 from windowcount.models.network import WindowNet, predict_maps
 from windowcount.structures import Detections
 
@@ -53,10 +53,7 @@ class WindowDetector:
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", codec: dict | None = None) -> "WindowDetector":
         """Load a ``.ckpt`` or ``.safetensors`` (+ its yaml); ``codec`` overrides decoding keys."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"checkpoint {path}: file not found")
-        cfg, sd = (_read_safetensors if path.suffix == ".safetensors" else _read_ckpt)(path)
+        cfg, sd = read_model_file(path)
         return cls.from_config(cfg, sd, device, codec)
 
     @property

@@ -1,6 +1,6 @@
 """The result of counting one flight (:class:`CountReport`) and its writer.
 
-``windowcount.pipelines.counting.build_count_report`` builds the report without writing
+``windowcount.pipelines.counting_pipeline.build_count_report`` builds the report without writing
 anything; :func:`write_count_report` writes ``count.json``, ``unique_windows.csv``,
 ``detections.png`` and ``panorama.png`` from it (every file atomically).
 """
@@ -11,27 +11,21 @@ import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from windowcount.atomic_io import atomic_write_bytes
 from windowcount.camera import CameraIntrinsics
+from windowcount.drawing import detections_sheet as draw_sheet  # the parameter below has the plain name
 from windowcount.flights.flight import Flight, load_frame
+from windowcount.image_io import write_image_atomic
 from windowcount.mapping.counting import CountParams, FlightCount
+from windowcount.progress import progress_bar
 from windowcount.provenance import SCHEMA_VERSION
 from windowcount.structures import Detections
 
-__all__ = ["CountReport", "write_count_report", "unique_windows_csv", "render_panorama", "frame_progress"]
-
-
-def frame_progress(it: Iterable, total: int, desc: str, enabled: bool) -> Iterable:
-    """``it`` with a tqdm bar when ``enabled`` (tqdm imported only then)."""
-    if not enabled:
-        return it
-    from tqdm import tqdm
-
-    return tqdm(it, total=total, desc=desc, unit="frame")
+__all__ = ["CountReport", "write_count_report", "unique_windows_csv", "render_panorama"]
 
 
 @dataclass(frozen=True, repr=False, eq=False)  # eq: arrays inside; compared by identity
@@ -138,25 +132,15 @@ def write_count_report(report: CountReport, out_dir: str | Path, images: Sequenc
     want_sheet, want_pano = _enabled(detections_sheet), _enabled(panorama)
     if not (want_sheet or want_pano):
         return written
-    import cv2
-
     if images is None:
         images = report.images()
     if want_sheet:
-        from windowcount.pipelines.report import detections_sheet as draw_sheet
-
         names = list(report.flight.images)
         sheet = draw_sheet(images, [report.detections[n] for n in names], names,
                            cols=int(detections_sheet.get("cols", 5)), cell=int(detections_sheet.get("cell", 384)))
-        ok_png, buf = cv2.imencode(".png", sheet)
-        if ok_png:
-            written["detections.png"] = out_dir / "detections.png"
-            atomic_write_bytes(written["detections.png"], buf.tobytes())
+        written["detections.png"] = write_image_atomic(out_dir / "detections.png", sheet, order="bgr")
     if want_pano:
-        imgs = list(frame_progress(images, len(images), "panorama", progress))
+        imgs = list(progress_bar(images, len(images), "panorama", progress, unit="frame"))
         pano = render_panorama(report, imgs, float(panorama.get("px_per_m", 40.0)), int(panorama.get("max_side", 6000)))
-        ok_png, buf = cv2.imencode(".png", cv2.cvtColor(pano, cv2.COLOR_RGB2BGR))
-        if ok_png:
-            written["panorama.png"] = out_dir / "panorama.png"
-            atomic_write_bytes(written["panorama.png"], buf.tobytes())
+        written["panorama.png"] = write_image_atomic(out_dir / "panorama.png", pano, order="rgb")
     return written

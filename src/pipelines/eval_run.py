@@ -24,11 +24,11 @@ import sys
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from windowcount.eval.coco import CATEGORIES, coco_results, coco_summary
+from windowcount.eval.coco_metrics import coco_summary
 from windowcount.eval.detection import match_samples, summarize, summarize_groups
 from windowcount.eval.matching import MatchResult
 from windowcount.structures import Detections, FacadeSample
@@ -255,24 +255,7 @@ def metrics_document(metrics: Mapping[str, RunMetrics], config: Mapping, provena
     return json_safe(doc)
 
 
-def predictions_document(result: EvalResult, name: str, provenance: Mapping | None = None, decimals: int = 3) -> dict:
-    """The COCO-results file of checkpoint ``name`` (``predictions_<name>.json``): its model
-    detections (those Table I and ``coco`` score) with the evaluated images (ids 1, 2, ...)."""
-    from windowcount.provenance import SCHEMA_VERSION
-
-    images = [{"id": i + 1, "file_name": str(s.path), "width": int(w), "height": int(h)}
-              for i, (s, (h, w)) in enumerate(zip(result.samples, result.image_shapes))]
-    return json_safe({
-        "schema_version": SCHEMA_VERSION,
-        "provenance": dict(provenance) if provenance is not None else None,
-        "checkpoint": name,
-        "images": images,
-        "categories": CATEGORIES,
-        "annotations": coco_results(result.runs[name].model, decimals=decimals),
-    })
-
-
-def json_safe(x):
+def json_safe(x: Any) -> Any:
     """Replace NaN/inf by None and numpy scalars by Python numbers, recursively."""
     if isinstance(x, Mapping):
         return {str(k): json_safe(v) for k, v in x.items()}

@@ -8,14 +8,18 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Callable, Mapping, Sequence
 
+import numpy as np
 from omegaconf import DictConfig, ListConfig, OmegaConf
+
+from windowcount.structures import Detections, Detector
 
 log = logging.getLogger(__name__)
 
 
-def resolve_checkpoints(ckpt, ckpts, default_ckpt=None) -> dict[str, str]:
+def resolve_checkpoints(ckpt: str | Path | Sequence[str | Path] | None, ckpts: Mapping[str, str | Path | None] | None,
+                        default_ckpt: str | Path | None = None) -> dict[str, str]:
     """Name -> path of the checkpoints to evaluate, in order.
 
     ``ckpts`` (a mapping, e.g. ``{pretrained: A, trained: B}``) keeps its names; ``ckpt`` (a path
@@ -48,27 +52,30 @@ def resolve_checkpoints(ckpt, ckpts, default_ckpt=None) -> dict[str, str]:
     return named
 
 
-
-
-def find_default_checkpoint(default_ckpt, checkpoint_dir) -> str | None:
-    """``default_ckpt`` as a path; ``auto``: the first model file (sorted, as count.py) in ``checkpoint_dir``."""
-    if default_ckpt is None:
-        return None
-    if str(default_ckpt) != "auto":
-        return str(default_ckpt)
+def find_default_checkpoint(default_ckpt: str | Path | None, checkpoint_dir: str | Path | None) -> str | None:
+    """``default_ckpt`` (``default_ckpt: auto|PATH|null``) when neither ckpt nor ckpts is given:
+    a path as it is (resolve_checkpoints checks it), ``auto`` the shipped model of
+    ``checkpoint_dir`` that count and predict use too (None when it holds none), null None."""
+    if default_ckpt is None or str(default_ckpt) != "auto":
+        return None if default_ckpt is None else str(default_ckpt)
     from windowcount.models.checkpoint import find_shipped_checkpoint
 
-    found = find_shipped_checkpoint(checkpoint_dir) if checkpoint_dir is not None else None
-    return str(found) if found is not None else None
+    found = find_shipped_checkpoint(checkpoint_dir)
+    return None if found is None else str(found)
+
+
+def _predictor(detector: Detector, predict_kwargs: Mapping[str, Any]) -> Callable[[np.ndarray], Detections]:
+    return lambda image: detector.predict(image, **predict_kwargs)
 
 
 def evaluate_from_config(cfg: DictConfig) -> dict:
     """Run the evaluation described by ``conf/evaluate.yaml``; returns the metrics.json object."""
     from hydra.utils import instantiate
 
-    from windowcount.eval.counting import evaluate_sequences
+    from windowcount.atomic_io import atomic_write_text
+    from windowcount.eval.counting_metrics import evaluate_sequences
+    from windowcount.pipelines.eval_report import write_report
     from windowcount.pipelines.eval_run import compute_metrics, json_safe, metrics_document, run_evaluation
-    from windowcount.pipelines.report import atomic_write_text, write_report
     from windowcount.provenance import SCHEMA_VERSION, provenance
 
     if cfg.get("threads"):
@@ -118,8 +125,7 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
     predict_kwargs = OmegaConf.to_container(cfg.predict, resolve=True)
     predictors = {}
     for name, path in ckpts.items():
-        det = factory(path)
-        predictors[name] = (lambda d: (lambda image: d.predict(image, **predict_kwargs)))(det)
+        predictors[name] = _predictor(factory(path), predict_kwargs)
     postproc_fn = instantiate(cfg.postproc) if cfg.get("postproc") is not None else None
     if postproc_fn is not None:
         # the post-processor works on the system's output at its operating point (as count.py

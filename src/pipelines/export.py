@@ -10,33 +10,26 @@ FORMATS = ("safetensors", "onnx")
 def export_onnx(checkpoint: str | Path, out: str | Path, long_side: int = 384, opset: int = 17) -> Path:
     """The network (heatmaps, tags, offsets; float32) as ONNX with dynamic batch, height and width,
     and its model config ``out.yaml`` beside it (the codec decodes what the graph outputs)."""
-    import tempfile
-
     import torch
     import yaml
 
-    from windowcount.atomic_io import atomic_write_text
-    from windowcount.models.checkpoint import _read_ckpt, _read_safetensors
+    from windowcount.atomic_io import atomic_write_text, atomic_write_with
+    from windowcount.models.checkpoint import read_model_file
     from windowcount.models.network import WindowNet
 
     try:
         import onnx  # noqa: F401  (torch's exporter needs it)
     except ImportError as e:
         raise SystemExit("export: format=onnx needs the onnx package (pip install onnx)") from e
-    src = Path(checkpoint)
-    cfg, sd = (_read_safetensors if src.suffix == ".safetensors" else _read_ckpt)(src)
+    cfg, sd = read_model_file(checkpoint)
     net = WindowNet(backbone=cfg["backbone"], head=cfg["head"]).eval()
     net.load_state_dict(sd)
     out = Path(out).with_suffix(".onnx")
-    out.parent.mkdir(parents=True, exist_ok=True)
     x = torch.zeros(1, 3, long_side, long_side)
     names = ["heatmaps", "tags"] + (["offsets"] if cfg["head"].get("offsets") else [])
     axes = {n: {0: "batch", 2: "h", 3: "w"} for n in ["image", *names]}
-    with tempfile.TemporaryDirectory(dir=out.parent) as tmp:  # then one rename: no half-written file
-        path = Path(tmp) / out.name
-        torch.onnx.export(net, (x,), str(path), input_names=["image"], output_names=names, dynamic_axes=axes,
-                          opset_version=opset, dynamo=False)
-        path.replace(out)
+    atomic_write_with(out, lambda path: torch.onnx.export(net, (x,), str(path), input_names=["image"], output_names=names,
+                                                          dynamic_axes=axes, opset_version=opset, dynamo=False))
     atomic_write_text(out.with_suffix(".yaml"), yaml.safe_dump(cfg, sort_keys=False))
     return out
 

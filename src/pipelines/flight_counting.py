@@ -11,18 +11,14 @@ from typing import Sequence
 
 import numpy as np
 
-from windowcount.config import CONFIG_DIR
+from windowcount.structures import Detections
 
 
-def gt_detections_csv(flight_dir: str | Path, out_csv: str | Path) -> Path:
-    """Write every window annotated in a synthetic flight's ``annotations.json`` (boxes cut at
-    the image extent; score 1, source ``given``) with the one detections-CSV writer: the
-    detector-free input that tests the counting stage on its own."""
-    from windowcount.detections_csv import write_detections_csv
-    from windowcount.structures import Detections
-
-    flight_dir, out_csv = Path(flight_dir), Path(out_csv)
-    ann = json.loads((flight_dir / "annotations.json").read_text())
+def ground_truth_detections(flight_dir: str | Path) -> dict[str, Detections]:
+    """Every window annotated in a synthetic flight's ``annotations.json``, per image (boxes cut
+    at the image extent; score 1, source ``given``): the detector-free input that tests the
+    counting stage on its own."""
+    ann = json.loads((Path(flight_dir) / "annotations.json").read_text())
     w, h = ann["image_size"]
     dets = {}
     for fr in ann["frames"]:
@@ -31,7 +27,15 @@ def gt_detections_csv(flight_dir: str | Path, out_csv: str | Path) -> Path:
         hi = np.minimum(quads.max(axis=1), [w - 0.5, h - 0.5])
         keep = ((hi - lo) > 2).all(axis=1)  # windows (nearly) outside the frame are not seen
         dets[fr["image"]] = Detections.from_boxes(np.concatenate([lo, hi], axis=1)[keep], source="given")
-    return write_detections_csv(out_csv, dets, decimals=3)
+    return dets
+
+
+def gt_detections_csv(flight_dir: str | Path, out_csv: str | Path) -> Path:
+    """:func:`ground_truth_detections` written with the one detections-CSV writer (count.py's
+    ``detections=FILE``)."""
+    from windowcount.detections_csv import write_detections_csv
+
+    return write_detections_csv(out_csv, ground_truth_detections(flight_dir), decimals=3)
 
 
 def count_sequence(sequence: str | Path, output_root: str | Path | None = None, ckpt: str | None = None,
@@ -42,8 +46,7 @@ def count_sequence(sequence: str | Path, output_root: str | Path | None = None, 
     ``"ground_truth"`` uses the flight's annotated boxes (synthetic flights), which measures
     the mapping and counting stage alone; any other string is a file name inside the folder.
     """
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from windowcount.pipelines.counting_pipeline import compose_count, run_count
 
     seq = Path(sequence)
     out = Path(output_root) / seq.name if output_root else seq / "count_eval"
@@ -54,11 +57,4 @@ def count_sequence(sequence: str | Path, output_root: str | Path | None = None, 
         args.append(f"detections={gt_detections_csv(seq, out / 'ground_truth_boxes.csv')}")
     elif detections:
         args.append(f"detections={seq / detections}")
-    if GlobalHydra.instance().is_initialized():  # inside evaluate.py's own Hydra app (same conf/)
-        cfg = compose("count", overrides=args)
-    else:
-        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-            cfg = compose("count", overrides=args)
-    from windowcount.pipelines.counting import run_count
-
-    return run_count(cfg)
+    return run_count(compose_count(args))

@@ -8,9 +8,12 @@ Writes into OUT (default the run folder outputs/predict/<date>_<time>):
 
 - ``images/<name>``: each image with its windows drawn as polygons, coloured by source (model,
   template matching), and a legend;
-- ``predictions.json``: ``schema_version``, ``provenance``, COCO ``images`` / ``categories`` and
-  ``annotations`` in the COCO results form (bbox, score, the quad as ``segmentation``, source),
-  ``skipped`` (unreadable inputs, named);
+- ``predictions.json``: a COCO results file, the bare list ``COCO.loadRes`` reads: one
+  ``{image_id, category_id, bbox [x, y, w, h], score, segmentation (the quad), source}`` a window;
+- ``predict.json``: the run's record: ``schema_version``, ``provenance``, the COCO ``images``
+  (the ids of predictions.json) and ``categories``, ``skipped`` (unreadable inputs, named),
+  ``windows`` (total and per source) and ``files`` (what was written), so
+  ``COCO("predict.json").loadRes("predictions.json")`` works;
 - ``detections.csv``: ``image,x1,y1,x2,y2,score,source``, the form ``count.py detections=FILE``
   reads (:mod:`windowcount.detections_csv`).
 
@@ -27,15 +30,17 @@ import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import cv2
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from windowcount.atomic_io import atomic_write_bytes, atomic_write_text
-from windowcount.image_io import IMAGE_EXTS, read_rgb
-from windowcount.structures import Detections
+from windowcount.atomic_io import atomic_write_text
+from windowcount.drawing import draw_detections
+from windowcount.image_io import IMAGE_EXTS, read_rgb, write_image_atomic
+from windowcount.progress import progress_bar
+from windowcount.structures import Detections, Detector
 
 log = logging.getLogger("predict")
 
@@ -134,60 +139,41 @@ def _count_frames(items: Sequence[InputFile], video_stride: int) -> int:
     return n
 
 
-# ----------------------------------------------------------------------------- drawing
-def draw_predictions(image_rgb: np.ndarray, det: Detections) -> np.ndarray:
-    """BGR copy of the image with the windows' quads as polygons, one colour per source, and a
-    legend (source: count) in the top-left corner; sizes scale with the image."""
-    from windowcount.pipelines.report import SOURCE_COLOURS
-
-    img = cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2BGR)
-    h, w = img.shape[:2]
-    t = max(1, int(round(max(h, w) / 600)))
-    sources = det.sources.astype(str)
-    for src in np.unique(sources):  # one polylines call per source
-        polys = list(np.round(det.quads[sources == src]).astype(np.int32))
-        cv2.polylines(img, polys, True, SOURCE_COLOURS.get(src, (255, 255, 0)), t, cv2.LINE_AA)
-    names = ["model", "template"] + sorted(set(sources.tolist()) - {"model", "template"})
-    items = [(f"{s}: {int(np.sum(sources == s))}", SOURCE_COLOURS.get(s, (255, 255, 0))) for s in names]
-    font, fs = cv2.FONT_HERSHEY_SIMPLEX, max(0.35, max(h, w) / 1600)
-    th = max(1, int(round(fs * 2)))
-    size = [cv2.getTextSize(text, font, fs, th)[0] for text, _ in items]
-    lh = max(s[1] for s in size) + int(8 * fs) + 4
-    sw = lh - 4  # colour swatch side
-    bw = min(w, 8 + sw + 6 + max(s[0] for s in size) + 8)
-    bh = min(h, 6 + lh * len(items))
-    box = img[:bh, :bw]
-    box[:] = (0.35 * box + 0.65 * 255).astype(np.uint8)  # a light panel keeps the text legible on any facade
-    for k, (text, col) in enumerate(items):
-        y = 4 + k * lh
-        cv2.rectangle(img, (8, y + 2), (8 + sw, y + sw), col, -1)
-        cv2.putText(img, text, (8 + sw + 6, y + sw), font, fs, (0, 0, 0), th, cv2.LINE_AA)
-    return img
-
-
+# ----------------------------------------------------------------------------- outputs
 def annotated_name(name: str) -> str:
     """The file under images/ of input ``name``: the same name when PNG or JPEG, else + .png."""
     return name if Path(name).suffix.lower() in _WRITABLE else f"{name}.png"
 
 
-def _encode(img_bgr: np.ndarray, name: str) -> bytes:
-    ext = Path(name).suffix.lower()
-    params = [cv2.IMWRITE_JPEG_QUALITY, 92] if ext in (".jpg", ".jpeg") else []
-    ok, buf = cv2.imencode(ext, img_bgr, params)
-    if not ok:
-        raise RuntimeError(f"predict: could not encode {name}")
-    return buf.tobytes()
+def predict_record(*, provenance: dict[str, Any], source: str, out_dir: Path, names: Sequence[str],
+                   shapes: Sequence[tuple[int, int]], detections: Sequence[Detections], skipped: Sequence[str],
+                   images_saved: bool) -> dict:
+    """``predict.json``: the run's record; its ``images`` carry the ids of predictions.json
+    (1, 2, ... in the order of ``names``, as :func:`windowcount.eval.coco_metrics.coco_results_text`)."""
+    from windowcount.eval.coco_metrics import CATEGORIES, coco_images
+    from windowcount.provenance import SCHEMA_VERSION
+
+    by_source: dict[str, int] = {}
+    for d in detections:
+        for s, n in zip(*np.unique(d.sources, return_counts=True)):
+            by_source[str(s)] = by_source.get(str(s), 0) + int(n)
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "provenance": provenance,
+        "source": source,
+        "output_dir": str(out_dir),
+        "images": coco_images(names, shapes),
+        "categories": CATEGORIES,
+        "skipped": list(skipped),
+        "windows": {"total": int(sum(len(d) for d in detections)), "by_source": by_source},
+        "files": {"predictions": "predictions.json", "detections": "detections.csv",
+                  "images": "images/" if images_saved else None},
+    }
 
 
 # ----------------------------------------------------------------------------- detection
-def _find_checkpoint(cfg: DictConfig) -> Path:
-    from windowcount.models.checkpoint import resolve_checkpoint
-
-    return resolve_checkpoint(cfg.get("ckpt"), cfg.paths.checkpoint_dir, "predict")
-
-
-def _run_network(detector, images: list[np.ndarray], kwargs: dict) -> list[Detections]:
-    if hasattr(detector, "predict_batch"):
+def _run_network(detector: Detector, images: list[np.ndarray], kwargs: dict) -> list[Detections]:
+    if hasattr(detector, "predict_batch"):  # the optional batch method of windowcount.structures.Detector
         out = list(detector.predict_batch(images, **kwargs))
     else:
         out = [detector.predict(im, **kwargs) for im in images]
@@ -197,32 +183,46 @@ def _run_network(detector, images: list[np.ndarray], kwargs: dict) -> list[Detec
     return out
 
 
-def _progress(it, total: int | None, enabled: bool):
-    if not enabled:
-        return it
-    from tqdm import tqdm
+def batched_detections(frames: Iterator[tuple[str, np.ndarray | None, str]],
+                       run_network: Callable[[list[np.ndarray]], list[Detections]],
+                       batch_size: int) -> Iterator[tuple[str, np.ndarray | None, Detections | None, str]]:
+    """``frames`` (name, image or None, why not) again, each readable one with its detections:
+    given out only once its batch of ``batch_size`` has been through ``run_network`` (so a
+    progress bar over this counts inference done); unreadable ones (None) at once."""
+    batch: list[tuple[str, np.ndarray]] = []
+    for name, img, why in frames:
+        if img is None:
+            yield name, None, None, why
+            continue
+        batch.append((name, img))
+        if len(batch) == batch_size:
+            yield from _with_detections(batch, run_network)
+            batch = []
+    if batch:
+        yield from _with_detections(batch, run_network)
 
-    return tqdm(it, total=total, desc="predicting", unit="image")
+
+def _with_detections(batch: list[tuple[str, np.ndarray]], run_network: Callable[[list[np.ndarray]], list[Detections]]
+                     ) -> Iterator[tuple[str, np.ndarray, Detections, str]]:
+    for (name, img), d in zip(batch, run_network([im for _, im in batch])):
+        yield name, img, d, ""
 
 
 def run_predict(cfg: DictConfig) -> dict:
-    """Detect windows in ``cfg.source`` and write the files above; returns predictions.json's dict."""
+    """Detect windows in ``cfg.source`` and write the files above; returns predict.json's dict."""
     import hydra
 
     from windowcount.detections_csv import write_detections_csv
-    from windowcount.eval.coco import CATEGORIES, coco_results
-    from windowcount.provenance import SCHEMA_VERSION, provenance
+    from windowcount.eval.coco_metrics import coco_results_text
+    from windowcount.pipelines.detector_loading import load_detector
+    from windowcount.provenance import provenance
 
     out_dir = Path(str(cfg.output_dir))
     try:
         items = list_inputs(str(cfg.source))
     except FileNotFoundError as e:
         raise SystemExit(str(e)) from None
-    ckpt = _find_checkpoint(cfg)
-    try:
-        detector = hydra.utils.instantiate(cfg.detector)(str(ckpt))
-    except Exception as e:  # the detector module or the model file is not usable
-        raise SystemExit(f"predict: the detector could not be loaded from {ckpt} ({type(e).__name__}: {e})") from e
+    detector, ckpt = load_detector(cfg, "predict")
     post = hydra.utils.instantiate(cfg.postproc) if cfg.get("postproc") is not None else None
     if post is not None and getattr(post, "enabled", True) is False:
         post = None  # postproc=off: nothing to call per image
@@ -236,53 +236,33 @@ def run_predict(cfg: DictConfig) -> dict:
     shapes: list[tuple[int, int]] = []
     dets: list[Detections] = []
     skipped: list[str] = []
-
-    def flush(batch: list[tuple[str, np.ndarray]]) -> None:
-        # the network sees the whole batch; thresholding and template matching are per image
-        for (name, img), d in zip(batch, _run_network(detector, [im for _, im in batch], kwargs)):
-            d = d.select(d.scores >= thr)
-            if post is not None:
-                d = post(img, d)
-            names.append(name)
-            shapes.append(img.shape[:2])
-            dets.append(d)
-            if save:
-                an = annotated_name(name)
-                atomic_write_bytes(out_dir / "images" / an, _encode(draw_predictions(img, d), an))
-
-    total = _count_frames(items, int(cfg.video_stride)) if cfg.progress else None
-    batch: list[tuple[str, np.ndarray]] = []
-    for name, img, why in _progress(iter_frames(items, int(cfg.video_stride)), total, bool(cfg.progress)):
+    stride = int(cfg.video_stride)
+    total = _count_frames(items, stride) if cfg.progress else None
+    results = batched_detections(iter_frames(items, stride), lambda ims: _run_network(detector, ims, kwargs),
+                                 batch_size)
+    # the bar advances once an image has been through the network, its post-processing and its writing
+    for name, img, d, why in progress_bar(results, total, "predicting", bool(cfg.progress), unit="image"):
         if img is None:
             warnings.warn(f"predict: {name}: {why}; skipped", PredictWarning, stacklevel=2)
             skipped.append(name)
             continue
-        batch.append((name, img))
-        if len(batch) == batch_size:
-            flush(batch)
-            batch = []
-    if batch:
-        flush(batch)
+        # the network saw the whole batch; thresholding and template matching are per image
+        d = d.select(d.scores >= thr)
+        if post is not None:
+            d = post(img, d)
+        names.append(name)
+        shapes.append(img.shape[:2])
+        dets.append(d)
+        if save:
+            write_image_atomic(out_dir / "images" / annotated_name(name), draw_detections(img, d), order="bgr")
 
-    by_source: dict[str, int] = {}
-    for d in dets:
-        for s, n in zip(*np.unique(d.sources, return_counts=True)):
-            by_source[str(s)] = by_source.get(str(s), 0) + int(n)
-    doc = {
-        "schema_version": SCHEMA_VERSION,
-        "provenance": provenance(config=cfg, models=ckpt),
-        "source": str(cfg.source),
-        "output_dir": str(out_dir),
-        "images": [{"id": i + 1, "file_name": n, "width": int(s[1]), "height": int(s[0])}
-                   for i, (n, s) in enumerate(zip(names, shapes))],
-        "categories": CATEGORIES,
-        "annotations": coco_results(dets, decimals=3),
-        "skipped": skipped,
-        "windows": {"total": int(sum(len(d) for d in dets)), "by_source": by_source},
-    }
-    atomic_write_text(out_dir / "predictions.json", json.dumps(doc) + "\n")
+    record = predict_record(provenance=provenance(config=cfg, models=ckpt), source=str(cfg.source), out_dir=out_dir, names=names,
+                            shapes=shapes, detections=dets, skipped=skipped, images_saved=save)
+    atomic_write_text(out_dir / "predictions.json", coco_results_text(dets))
     write_detections_csv(out_dir / "detections.csv", dict(zip(names, dets)))
-    log.info("%s: %d images, %d windows, %d skipped -> %s", cfg.source, len(names), doc["windows"]["total"], len(skipped), out_dir)
+    atomic_write_text(out_dir / "predict.json", json.dumps(record, indent=1) + "\n")
+    n_windows, by_source = record["windows"]["total"], record["windows"]["by_source"]
+    log.info("%s: %d images, %d windows, %d skipped -> %s", cfg.source, len(names), n_windows, len(skipped), out_dir)
     extra = f", {len(skipped)} skipped" if skipped else ""
-    print(f"predict: {len(names)} images, {doc['windows']['total']} windows {by_source}{extra} -> {out_dir}")
-    return doc
+    print(f"predict: {len(names)} images, {n_windows} windows {by_source}{extra} -> {out_dir}")
+    return record

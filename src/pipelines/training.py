@@ -30,12 +30,12 @@ def load_network_weights(model: L.LightningModule, path: str, strict: bool = Tru
     completely, or it is an error."""
     from pathlib import Path
 
-    from windowcount.models.checkpoint import _read_ckpt, _read_safetensors
+    from windowcount.models.checkpoint import read_model_file
 
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"init_from: {p} does not exist")
-    _, state = (_read_safetensors if p.suffix == ".safetensors" else _read_ckpt)(p)
+    _, state = read_model_file(p)
     if not strict:
         own = model.net.state_dict()
         matching = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}

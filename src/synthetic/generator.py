@@ -26,7 +26,6 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 import yaml
 
@@ -36,6 +35,7 @@ from windowcount.synthetic.render import FrameRenderer, RenderConfig, frame_anno
 from windowcount.flights.tello_log import format_log_line
 from windowcount.atomic_io import atomic_write_bytes
 from windowcount.camera import CameraIntrinsics, image_to_facade
+from windowcount.image_io import write_image_atomic
 
 __all__ = [
     "CameraConfig", "CmpSourceConfig", "FacadeConfig", "FlightConfig", "GeneratorConfig", "RenderConfig", "RenderedFlight",
@@ -261,10 +261,7 @@ def write_flight(flight: RenderedFlight, out_dir: str | Path, png_compression: i
         if old.name not in keep:
             old.unlink()
     for name, img in zip(flight.image_names, flight.frames):
-        ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)])
-        if not ok:
-            raise OSError(f"{img_dir / name}: PNG encoding failed")
-        atomic_write_bytes(img_dir / name, buf.tobytes())
+        write_image_atomic(img_dir / name, img, order="rgb", png_compression=int(png_compression))
     log = "".join(format_log_line(nm, st) + "\n" for nm, st in zip(flight.image_names, flight.plan.states))
     atomic_write_bytes(img_dir / "myfile.txt", log.encode("utf-8"))
     s = io.StringIO()

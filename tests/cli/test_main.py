@@ -27,10 +27,25 @@ def test_every_task_has_a_summary_a_config_and_a_help():
 
 
 def test_bare_path_is_the_task_input():
-    assert task_argv("count", ["flights/f1", "mapping=paper", "-m"]) == ["sequence=flights/f1", "mapping=paper", "-m"]
-    assert task_argv("predict", ["photos/"]) == ["source=photos/"]
+    assert task_argv("count", ["flights/f1", "mapping=paper", "-m"]) == ["sequence='flights/f1'", "mapping=paper", "-m"]
+    assert task_argv("predict", ["photos/"]) == ["source='photos/'"]
     assert task_argv("stats", ["data=cmp"]) == ["data=cmp"]
-    assert task_argv("evaluate", ["~data", "+x=1", "--cfg", "job", "ckpt.safetensors"]) == ["~data", "+x=1", "--cfg", "job", "ckpt=ckpt.safetensors"]
+    assert task_argv("evaluate", ["~data", "+x=1", "--cfg", "job", "m.safetensors"]) == ["~data", "+x=1", "--cfg", "job", "ckpt='m.safetensors'"]
+
+
+def test_bare_paths_with_hydra_syntax_survive_the_parser():
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    for path in ["photos/[ab]*.jpg", "a,b (1)/x's.png", "/tmp/two words/f.mp4"]:
+        (arg,) = task_argv("predict", [path])
+        assert parser.parse_override(arg).value() == path
+
+
+def test_missing_input_is_named_not_a_traceback(tmp_path):
+    for task, key in (("count", "sequence"), ("predict", "source"), ("export", "ckpt")):
+        r = wc(task, cwd=tmp_path)
+        assert r.returncode != 0 and f"give {key}=" in r.stderr and "Traceback" not in r.stderr, (task, r.stderr[-500:])
 
 
 def test_usage_and_unknown_task(tmp_path):

@@ -5,13 +5,12 @@ import subprocess
 import sys
 
 import cv2
-import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from windowcount.config import CONFIG_DIR, PROJECT_ROOT
-from windowcount.datasets.contact_sheet import contact_sheet, pick_indices, write_png_atomic
+from windowcount.datasets.contact_sheet import contact_sheet, pick_indices
 from windowcount.datasets.dataset_stats import dataset_stats
 from tests.helpers.dataset_writers import (
     IIITH_NAMES, coco_doc, write_cmp_root, write_coco, write_iiith, write_yolo_root, write_zju_root,
@@ -127,13 +126,6 @@ def test_contact_sheet_draws_corner_colours(fixture_roots):
     assert tuple(sheet[int(round(y)) + HEADER, int(round(x))]) == CORNER_COLOURS[2]
     assert pick_indices(10, 4) == [0, 3, 6, 9] and pick_indices(3, 8) == [0, 1, 2]
     assert len(pick_indices(100, 5, shuffle=True, seed=1)) == 5
-
-
-def test_write_png_atomic_replaces(tmp_path):
-    p = tmp_path / "a.png"
-    write_png_atomic(p, np.zeros((4, 5, 3), np.uint8))
-    write_png_atomic(p, np.full((6, 7, 3), 255, np.uint8))
-    assert cv2.imread(str(p)).shape == (6, 7, 3) and [q.name for q in tmp_path.iterdir()] == ["a.png"]
 
 
 def test_shared_stats_numbers(shared_data):

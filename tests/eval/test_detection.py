@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from windowcount.eval.coco import coco_ap
+from windowcount.eval.coco_metrics import coco_ap
 from windowcount.eval.detection import (
     best_f1,
     average_precision,

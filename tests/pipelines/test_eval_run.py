@@ -1,3 +1,5 @@
+import contextlib
+import io
 import json
 import math
 
@@ -6,7 +8,7 @@ import numpy as np
 import pytest
 
 from windowcount.pipelines.eval_run import compute_metrics, metrics_document, run_evaluation, worst_images
-from windowcount.pipelines.report import format_tables, write_report
+from windowcount.pipelines.eval_report import format_tables, write_report
 from windowcount.pipelines.evaluation import resolve_checkpoints
 from tests.helpers.fake_detectors import FakeDetector, FakePostprocessor, TinyFacades
 
@@ -72,10 +74,12 @@ def test_report_files(tmp_path):
         assert set(v["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
         assert set(v["per_building"]) == {"building_0", "building_1", "building_2"}
         assert set(v["coco"]) == {"ap", "ap50", "ap75", "ar100"}
+    gt = json.loads((tmp_path / "coco_ground_truth.json").read_text())
+    assert [im["file_name"] for im in gt["images"]] == [ds[i].path for i in range(len(ds))]
+    assert len(gt["annotations"]) == sum(len(ds.annotations(i)) for i in range(len(ds)))
     for name in ("pretrained", "trained"):
         pred = json.loads((tmp_path / f"predictions_{name}.json").read_text())
-        assert pred["checkpoint"] == name and len(pred["images"]) == len(ds)
-        assert len(pred["annotations"]) == sum(len(d) for d in res.runs[name].model)
+        assert isinstance(pred, list) and len(pred) == sum(len(d) for d in res.runs[name].model)
     assert doc["checkpoints"]["trained"]["all"]["recall"] > doc["checkpoints"]["pretrained"]["all"]["recall"]
     for f in ("table1.md", "table1.csv", "table2.md", "table2.csv", "pr_curve.png", "metrics_detail.json"):
         assert (tmp_path / f).is_file(), f
@@ -187,7 +191,7 @@ def test_coco_summary_perfect_and_shifted_boxes(tmp_path):
     from pycocotools.coco import COCO
     from pycocotools.cocoeval import COCOeval
 
-    from windowcount.eval.coco import coco_ap, coco_ground_truth
+    from windowcount.eval.coco_metrics import coco_ap, coco_ground_truth
 
     ds = TinyFacades(n=6)
     res = run_evaluation({"perfect": shifted(ds, 0.0), "shifted": shifted(ds, 3.0)}, None, ds, progress=False)
@@ -202,17 +206,20 @@ def test_coco_summary_perfect_and_shifted_boxes(tmp_path):
     assert "shifted COCO AP75" in tables["table1.md"]
     row = [r for r in (tmp_path / "table1.csv").read_text().splitlines() if r.startswith("All,")][0]
     assert row.endswith(",1.0,1.0,1.0,1.0,0.5,1.0,0.0,0.5")
-    # the written predictions file is a COCO results file pycocotools reproduces the AP from
+    # the written files are a COCO ground truth and COCO results files pycocotools reads as they
+    # are and reproduces the AP from
     pred = json.loads((tmp_path / "predictions_shifted.json").read_text())
-    assert pred["categories"] == [{"id": 1, "name": "window"}]
-    assert pred["images"][0] == {"id": 1, "file_name": ds[0].path, "width": 200, "height": 60}
-    ann = pred["annotations"][0]
+    ann = pred[0]
     assert set(ann) == {"image_id", "category_id", "bbox", "score", "segmentation", "source"}
     assert ann["bbox"] == [11.0, 10.0, 20.0, 30.0] and len(ann["segmentation"][0]) == 8 and ann["source"] == "model"
-    gt = COCO()
-    gt.dataset = coco_ground_truth(res.samples)
-    gt.createIndex()
-    ev = COCOeval(gt, gt.loadRes(pred["annotations"]), iouType="bbox")
+    gt_doc = json.loads((tmp_path / "coco_ground_truth.json").read_text())
+    assert gt_doc == json.loads(json.dumps(coco_ground_truth(res.samples, res.image_shapes)))
+    assert gt_doc["images"][0] == {"id": 1, "file_name": ds[0].path, "width": 200, "height": 60}
+    assert gt_doc["categories"] == [{"id": 1, "name": "window"}]
+    with contextlib.redirect_stdout(io.StringIO()):
+        gt = COCO(str(tmp_path / "coco_ground_truth.json"))
+        dt = gt.loadRes(str(tmp_path / "predictions_shifted.json"))
+    ev = COCOeval(gt, dt, iouType="bbox")
     ev.params.maxDets = [1, 10, 100]
     ev.evaluate()
     ev.accumulate()

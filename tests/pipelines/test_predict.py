@@ -1,4 +1,7 @@
 """windowcount predict: folders, globs, videos, unreadable inputs, the files written, and the shipped model."""
+import contextlib
+import hashlib
+import io
 import json
 import shutil
 import subprocess
@@ -10,10 +13,12 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf, open_dict
+from pycocotools.coco import COCO
 
 from tests.helpers.fake_detectors import find_rectangles
 from windowcount.config import CONFIG_DIR
 from windowcount.detections_csv import read_detections_csv
+from windowcount.pipelines import predict as predict_module
 from windowcount.pipelines.predict import PredictWarning, list_inputs, run_predict
 from windowcount.structures import Detections, boxes_to_quads
 
@@ -90,20 +95,34 @@ def test_folder_writes_images_json_and_csv(tmp_path, folder, capsys):
     names = ["frame_00090.png", "frame_000100.png", "frame_00110.png"]  # natural order
     assert FakeBatchDetector.batches == [2, 1]
     assert FakeBatchDetector.kwargs == {"long_side": 320, "window_px": 40, "flip_tta": False}
-    # predictions.json: COCO images / categories / results, provenance, the skipped input named
-    on_disk = json.loads((out / "predictions.json").read_text())
-    assert on_disk == json.loads(json.dumps(doc))
-    assert on_disk["schema_version"] >= 1 and on_disk["provenance"]["model"]["file"] == "fake.ckpt"
-    assert [im["file_name"] for im in on_disk["images"]] == names
-    assert on_disk["images"][0] == {"id": 1, "file_name": names[0], "width": W, "height": H}
-    assert on_disk["categories"] == [{"id": 1, "name": "window"}]
-    assert on_disk["skipped"] == ["frame_00120.png"]
-    anns = on_disk["annotations"]
-    assert len(anns) == 2 + 3 + 4  # one window of each image missed, the 0.2 false positive dropped
+    # predict.json: the run's record, with provenance, the COCO images and the skipped input named
+    record = json.loads((out / "predict.json").read_text())
+    assert record == json.loads(json.dumps(doc))
+    assert record["schema_version"] >= 1 and record["provenance"]["model"]["file"] == "fake.ckpt"
+    assert record["provenance"]["model"]["sha256"] == hashlib.sha256(b"x").hexdigest()
+    assert [im["file_name"] for im in record["images"]] == names
+    assert record["images"][0] == {"id": 1, "file_name": names[0], "width": W, "height": H}
+    assert record["categories"] == [{"id": 1, "name": "window"}]
+    assert record["skipped"] == ["frame_00120.png"]
+    assert record["windows"] == {"total": 9, "by_source": {"model": 9}}
+    assert record["files"] == {"predictions": "predictions.json", "detections": "detections.csv", "images": "images/"}
+    # predictions.json: a bare COCO results list, one window each
+    anns = json.loads((out / "predictions.json").read_text())
+    assert isinstance(anns, list) and len(anns) == 2 + 3 + 4  # one window of each image missed, 0.2 one dropped
     a = anns[0]
     assert set(a) == {"image_id", "category_id", "bbox", "score", "segmentation", "source"}
     assert a["image_id"] == 1 and a["bbox"] == [20.0, 40.0, 20.0, 30.0] and a["score"] == 0.9
     assert a["segmentation"] == [[20.0, 40.0, 40.0, 40.0, 40.0, 70.0, 20.0, 70.0]] and a["source"] == "model"
+    # pycocotools reads it as it is, against predict.json's images (or a ground truth of them)
+    with contextlib.redirect_stdout(io.StringIO()):
+        res = COCO(str(out / "predict.json")).loadRes(str(out / "predictions.json"))
+        gt = COCO()
+        gt.dataset = {"images": record["images"], "categories": record["categories"], "annotations": [
+            {"id": 1, "image_id": 3, "category_id": 1, "bbox": [180, 40, 20, 30], "area": 600, "iscrowd": 0}]}
+        gt.createIndex()
+        res_gt = gt.loadRes(str(out / "predictions.json"))
+    assert [len(res.getAnnIds(imgIds=[i])) for i in (1, 2, 3)] == [2, 3, 4]
+    assert len(res_gt.getAnnIds()) == 9 and res_gt.loadAnns(res_gt.getAnnIds(imgIds=[3]))[0]["area"] == 600.0
     # detections.csv through the one reader and through count.py's flight reader
     back = read_detections_csv(out / "detections.csv")
     assert list(back) == names and [len(d) for d in back.values()] == [2, 3, 4]
@@ -136,6 +155,30 @@ def test_postprocessing_batches_the_network_and_adds_template_windows(tmp_path, 
     back = read_detections_csv(tmp_path / "out" / "detections.csv")
     assert back["frame_00110.png"].sources.tolist() == ["model"] * 4 + ["template"]
     assert not (tmp_path / "out" / "images").exists()
+
+
+def test_progress_counts_images_through_the_network(tmp_path, folder, monkeypatch):
+    """The bar advances per image once its batch has been inferred, and reaches its total."""
+    seen = []
+
+    def recording_bar(it, total, desc, enabled, unit="it"):
+        assert enabled and desc == "predicting" and unit == "image"
+        for k, item in enumerate(it):
+            yield item
+            # the caller is done with item k: it and every readable item before it were inferred
+            readable = sum(1 for _, img, _, _ in seen + [item] if img is not None)
+            assert sum(FakeBatchDetector.batches) >= readable
+            seen.append(item)
+        seen.append(("end", total, None, None))
+
+    monkeypatch.setattr(predict_module, "progress_bar", recording_bar)
+    with pytest.warns(PredictWarning):
+        run_predict(cfg_for(tmp_path, folder, "batch_size=2", "progress=true", "save_images=false"))
+    assert FakeBatchDetector.batches == [2, 1]
+    order = [name for name, *_ in seen[:-1]]
+    # the unreadable file is counted when read; the third image only after the last batch ran
+    assert order == ["frame_00090.png", "frame_000100.png", "frame_00120.png", "frame_00110.png"]
+    assert seen[-1][:2] == ("end", 4) and len(seen) - 1 == 4  # all four inputs counted, as announced
 
 
 def test_glob_and_single_image(tmp_path, folder):
@@ -182,7 +225,7 @@ def test_bad_source_and_inputs(tmp_path, folder):
 def test_bare_path_and_help(tmp_path):
     from windowcount.cli.main import task_argv
 
-    assert task_argv("predict", ["photos/", "postproc=off"]) == ["source=photos/", "postproc=off"]
+    assert task_argv("predict", ["photos/", "postproc=off"]) == ["source='photos/'", "postproc=off"]
     r = subprocess.run([sys.executable, "-m", "windowcount", "predict", "--help"], capture_output=True, text=True,
                        timeout=120, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -205,8 +248,8 @@ def test_shipped_model_finds_windows_on_real_facades(tmp_path, shared_data):
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("predict", overrides=[f"source={src}", f"output_dir={tmp_path / 'out'}", "progress=false"])
     doc = run_predict(cfg)
-    per_image = np.bincount([a["image_id"] for a in doc["annotations"]], minlength=3)[1:]
+    anns = json.loads((tmp_path / "out" / "predictions.json").read_text())
+    per_image = np.bincount([a["image_id"] for a in anns], minlength=3)[1:]
     assert per_image[0] >= 20 and per_image[1] >= 3, per_image  # cmp_b0001 shows a few dozen windows
-    assert doc["provenance"]["model"]["sha256"] and all(a["score"] >= 0.4 or a["source"] == "template"
-                                                        for a in doc["annotations"])
+    assert doc["provenance"]["model"]["sha256"] and all(a["score"] >= 0.4 or a["source"] == "template" for a in anns)
     assert (tmp_path / "out" / "images" / "cmp_b0001.jpg").is_file()

@@ -1,4 +1,4 @@
-# `windowcount count --help` (and the checkout script's --help): only the keys count uses.
+# `windowcount count --help` (and `python count.py --help` in a checkout): only the keys count uses.
 app_name: windowcount count
 header: |
   windowcount count: count windows and storeys of one UAV flight folder; writes count.json, unique_windows.csv, panorama.png, detections.png

@@ -1,4 +1,4 @@
-# `windowcount evaluate --help` (and the checkout script's --help): only the keys evaluate uses.
+# `windowcount evaluate --help` (and `python evaluate.py --help` in a checkout): only the keys evaluate uses.
 app_name: windowcount evaluate
 header: |
   windowcount evaluate: Table I (AP, P, R per building) and Table II (accuracy before/after post-processing), COCO AP; writes metrics.json, tables, PR curve, overlays
@@ -23,6 +23,6 @@ template: |
 
   Examples:
     windowcount evaluate data=cmp
-    windowcount evaluate ckpts.pretrained=checkpoints/pretrained/source_fpn.safetensors ckpts.trained=checkpoints/window_detector.safetensors data=spb
+    windowcount evaluate ckpts.pretrained=PRETRAINED.safetensors ckpts.trained=TRAINED.safetensors data=spb predict.long_side=640
 
   ${hydra.help.footer}

@@ -1,4 +1,4 @@
-# `windowcount export --help` (and the checkout script's --help): only the keys export uses.
+# `windowcount export --help`: only the keys export uses.
 app_name: windowcount export
 header: |
   windowcount export: write a checkpoint as a shippable model file
@@ -17,6 +17,6 @@ template: |
 
   Examples:
     windowcount export ckpt=outputs/train/RUN/checkpoints/last.ckpt out=checkpoints/my_model
-    windowcount export ckpt=checkpoints/window_detector.safetensors out=model.onnx format=onnx
+    windowcount export ckpt=MODEL.safetensors out=model.onnx format=onnx
 
   ${hydra.help.footer}

@@ -1,7 +1,7 @@
 # `windowcount predict --help`: only the keys predict uses.
 app_name: windowcount predict
 header: |
-  windowcount predict: detect windows in an image, a folder, a glob or a video; writes images/ (annotated), predictions.json (COCO results), detections.csv
+  windowcount predict: detect windows in an image, a folder, a glob or a video; writes images/ (annotated), predictions.json (COCO results), predict.json (the run's record), detections.csv
 footer: |
   Any key can be overridden with key=value (Hydra); --cfg job prints the whole composed config,
   --hydra-help Hydra's own options.
@@ -18,7 +18,8 @@ template: |
     predict.long_side=640      fixed network input long side (wins over window_px)
     predict.window_px=40       adapt the input size per image so windows are ~40 px (null: the model's size)
     predict.flip_tta=true      average with the horizontally flipped image
-    batch_size=4               images per network call
+    batch_size=4               images per network call; only with predict.long_side=N or predict.window_px=null
+                               (the default window_px=40 sizes each image apart: one image a call)
     video_stride=5             videos: every 5th frame
     save_images=false          no annotated images (JSON and CSV only)
     progress=false             no progress bar

@@ -1,4 +1,4 @@
-# `windowcount show --help` (and the checkout script's --help): only the keys show uses.
+# `windowcount show --help`: only the keys show uses.
 app_name: windowcount show
 header: |
   windowcount show: a contact sheet of a dataset's images with their windows (corners coloured)

@@ -1,4 +1,4 @@
-# `windowcount stats --help` (and the checkout script's --help): only the keys stats uses.
+# `windowcount stats --help`: only the keys stats uses.
 app_name: windowcount stats
 header: |
   windowcount stats: print one JSON line of dataset statistics (annotations only)

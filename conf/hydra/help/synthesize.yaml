@@ -1,4 +1,4 @@
-# `windowcount synthesize --help` (and the checkout script's --help): only the keys synthesize uses.
+# `windowcount synthesize --help`: only the keys synthesize uses.
 app_name: windowcount synthesize
 header: |
   windowcount synthesize: render synthetic UAV flights with exact ground truth (same seed, same bytes)

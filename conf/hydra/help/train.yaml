@@ -1,4 +1,4 @@
-# `windowcount train --help` (and the checkout script's --help): only the keys train uses.
+# `windowcount train --help` (and `python train.py --help` in a checkout): only the keys train uses.
 app_name: windowcount train
 header: |
   windowcount train: train the window detector (Lightning); checkpoints and TensorBoard logs in the run folder

@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 from windowcount.pipelines.count_report import CountReport, write_count_report
-from windowcount.pipelines.counting import build_count_report, run_count
+from windowcount.pipelines.counting_pipeline import build_count_report, run_count
 from windowcount.provenance import SCHEMA_VERSION
 
 from tests.helpers.count_flights import count_cfg, write_small_flight
@@ -118,3 +118,32 @@ def test_given_detections_and_an_injected_detector(flight, tmp_path):
     assert (rep.windows, rep.storeys) == (from_csv.windows, from_csv.storeys)
     assert rep.provenance["model"] == {"file": "model.safetensors", "path": str(model),
                                        "sha256": hashlib.sha256(b"weights").hexdigest()}
+
+
+def test_the_provenance_records_the_given_boxes_file(flight, tmp_path):
+    seq, det_csv = flight
+    rep = _report(_gt_cfg(flight, tmp_path / "out"))
+    assert rep.provenance["inputs"] == {"detections": {"file": det_csv.name, "path": str(det_csv),
+                                                       "sha256": hashlib.sha256(det_csv.read_bytes()).hexdigest()}}
+
+
+def test_count_flight_folder_takes_boxes_in_memory_or_a_file(flight, tmp_path, monkeypatch):
+    from windowcount.pipelines.counting_pipeline import count_flight_folder
+    from windowcount.pipelines.flight_counting import ground_truth_detections
+
+    seq, det_csv = flight
+    monkeypatch.chdir(tmp_path)  # nothing is written, not even Hydra's outputs/
+    over = ["mapping.border_px=0.0"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        in_memory = count_flight_folder(seq, detections=ground_truth_detections(seq), overrides=over)
+        from_file = count_flight_folder(seq, detections=det_csv, overrides=over)
+    reference = _report(_gt_cfg(flight, tmp_path / "ref"))
+    assert list(tmp_path.iterdir()) == []
+    assert in_memory.summary["detections"] == "given" and "inputs" not in in_memory.provenance
+    assert from_file.provenance["inputs"]["detections"]["path"] == str(det_csv)
+    assert in_memory.provenance["config"]["output_dir"] is None  # resolved outside a Hydra app
+    assert from_file.summary["unique_windows"] == reference.summary["unique_windows"]
+    assert (in_memory.windows, in_memory.storeys) == (reference.windows, reference.storeys)
+    box_m = [[w["box_m"] for w in r.summary["unique_windows"]] for r in (in_memory, reference)]
+    assert np.allclose(*box_m, atol=1e-3)  # the CSV keeps 3 decimals of a pixel

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from windowcount.eval.counting import counting_metrics, evaluate_sequences, load_counts, normalize_counts
+from windowcount.eval.counting_metrics import counting_metrics, evaluate_sequences, load_counts, normalize_counts
 
 
 def test_per_flight_errors_and_rates():

@@ -1,4 +1,5 @@
-"""Evaluation outputs: Tables I and II (Markdown, CSV), metrics.json, PR-curve PNG, overlays.
+"""Evaluation outputs: Tables I and II (Markdown, CSV), metrics.json, the COCO files
+(``coco_ground_truth.json``, ``predictions_<checkpoint>.json``), PR-curve PNG, worst-image overlays.
 
 Every file is written atomically (temporary file in the same folder, then ``os.replace``), so
 an interrupted run never leaves a half-written table. Drawing uses OpenCV only.
@@ -9,7 +10,6 @@ import csv
 import io
 import json
 import math
-import os
 import re
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
@@ -17,15 +17,14 @@ from typing import Callable, Mapping, Sequence
 import cv2
 import numpy as np
 
+from windowcount.atomic_io import atomic_write_text
+from windowcount.drawing import draw_overlay
+from windowcount.eval.coco_metrics import coco_ground_truth, coco_results_text
 from windowcount.eval.detection import pr_curve
-from windowcount.pipelines.eval_run import EvalResult, RunMetrics, json_safe, metrics_document, predictions_document, worst_images
-from windowcount.atomic_io import atomic_write_bytes, atomic_write_text  # noqa: F401  (re-exported)
-from windowcount.structures import Detections, FacadeSample
+from windowcount.image_io import write_image_atomic
+from windowcount.pipelines.eval_run import EvalResult, RunMetrics, json_safe, metrics_document, worst_images
 
-# BGR colours for OpenCV.
-GT_COLOUR = (0, 200, 0)
-IGNORE_COLOUR = (160, 160, 160)
-SOURCE_COLOURS = {"model": (0, 0, 255), "template": (0, 165, 255), "given": (255, 0, 255)}
+# BGR colours of the checkpoints' PR curves
 RUN_COLOURS = [(200, 80, 0), (0, 0, 220), (0, 150, 0), (160, 0, 160), (0, 140, 200), (90, 90, 90)]
 
 
@@ -146,7 +145,7 @@ def format_tables(metrics: Mapping[str, RunMetrics], iou_threshold: float = 0.5,
     }
 
 
-# --- drawing -----------------------------------------------------------------------------------
+# --- PR curves ---------------------------------------------------------------------------------
 
 def draw_pr_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray, float, tuple[float, float] | None]],
                    size: tuple[int, int] = (720, 540)) -> np.ndarray:
@@ -188,76 +187,6 @@ def draw_pr_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray, float, tu
     return img
 
 
-def draw_overlay(image_rgb: np.ndarray, gt: FacadeSample, dets: Detections, title: str = "",
-                 min_side: int = 640) -> np.ndarray:
-    """Ground truth (green, ignored grey) and detections coloured by source, on a BGR copy.
-
-    Images whose long side is under ``min_side`` are enlarged by an integer factor so that the
-    lines and the legend stay readable. A legend bar (wrapped to the width) sits on top.
-    """
-    img = cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2BGR) if image_rgb.size else \
-        np.full((256, 256, 3), 255, np.uint8)
-    k = max(1, int(math.ceil(min_side / max(img.shape[:2]))))
-    if k > 1:
-        img = cv2.resize(img, (img.shape[1] * k, img.shape[0] * k), interpolation=cv2.INTER_NEAREST)
-    t = max(1, int(round(max(img.shape[:2]) / 500)))
-    for q, ig in zip(gt.quads, gt.ignore):
-        cv2.polylines(img, [np.round(q * k).astype(np.int32)], True, IGNORE_COLOUR if ig else GT_COLOUR, t + 1,
-                      cv2.LINE_AA)
-    for q, src in zip(dets.quads, dets.sources):
-        col = SOURCE_COLOURS.get(str(src), (255, 255, 0))
-        cv2.polylines(img, [np.round(q * k).astype(np.int32)], True, col, t, cv2.LINE_AA)
-    gt_items = [("ground truth", GT_COLOUR), ("ignored", IGNORE_COLOUR)] if len(gt) else []
-    items = ([(title, (0, 0, 0))] if title else []) + gt_items + \
-        [(s, SOURCE_COLOURS.get(s, (255, 255, 0))) for s in sorted(set(dets.sources.tolist()))]
-    font, fs, w = cv2.FONT_HERSHEY_SIMPLEX, 0.5, img.shape[1]
-    lines, x = [[]], 5
-    for text, col in items:
-        tw = cv2.getTextSize(text, font, fs, 1)[0][0]
-        if x + tw > w - 5 and lines[-1]:
-            lines.append([])
-            x = 5
-        lines[-1].append((text, col, x))
-        x += tw + 12
-    bar = np.full((24 * len(lines) + 4, w, 3), 255, np.uint8)
-    for row, line in enumerate(lines):
-        for text, col, x in line:
-            cv2.putText(bar, text, (x, 19 + 24 * row), font, fs, col, 1, cv2.LINE_AA)
-    return np.concatenate([bar, img], axis=0)
-
-
-def detections_sheet(images: Sequence[np.ndarray | None], detections: Sequence[Detections], names: Sequence[str],
-                     cols: int = 5, cell: int = 384) -> np.ndarray:
-    """Contact sheet (BGR) of frames with their detections coloured by source (no ground truth):
-    how a user checks per-frame detections of a flight. Unreadable frames (None) are grey tiles."""
-    cols = max(1, min(cols, len(images)))
-    tiles = []
-    for img, det, name in zip(images, detections, names):
-        if img is None:
-            tile = np.full((cell * 3 // 4, cell, 3), 128, np.uint8)
-        else:
-            empty = FacadeSample(np.zeros((0, 0, 0), np.uint8), np.zeros((0, 4, 2)), name, "", "")
-            n_t = int(np.sum(det.sources == "template"))
-            tile = draw_overlay(img, empty, det, title=f"{name}: {len(det)} ({n_t} template)", min_side=0)
-            tile = cv2.resize(tile, (cell, max(1, round(tile.shape[0] * cell / tile.shape[1]))), interpolation=cv2.INTER_AREA)
-        tiles.append(tile)
-    row_h = [max(t.shape[0] for t in tiles[r: r + cols]) for r in range(0, len(tiles), cols)]
-    sheet = np.full((sum(row_h), cols * cell, 3), 30, np.uint8)
-    y = 0
-    for r, h in enumerate(row_h):
-        for c, tile in enumerate(tiles[r * cols: (r + 1) * cols]):
-            sheet[y: y + tile.shape[0], c * cell: c * cell + tile.shape[1]] = tile
-        y += h
-    return sheet
-
-
-def _png(img: np.ndarray) -> bytes:
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:
-        raise RuntimeError("PNG encoding failed")
-    return buf.tobytes()
-
-
 def _safe_name(s: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", s)[:80] or "image"
 
@@ -275,8 +204,10 @@ def write_report(
     counting: Mapping | None = None,
     provenance: Mapping | None = None,
 ) -> dict[str, str]:
-    """Write metrics.json, metrics_detail.json, the tables, pr_curve.png, worst/*.png and
-    predictions_<checkpoint>.json (COCO results of each checkpoint's model detections).
+    """Write metrics.json, metrics_detail.json, the tables, pr_curve.png, worst/*.png,
+    coco_ground_truth.json (the evaluated images, ids 1, 2, ..., and their windows) and
+    predictions_<checkpoint>.json (the COCO results of each checkpoint's model detections on
+    those image ids: ``COCO("coco_ground_truth.json").loadRes("predictions_<checkpoint>.json")``).
 
     ``load_image(i)`` returns the RGB image of sample i (overlays are skipped without it). The
     worst images are those of the last checkpoint with the most misses + false positives at the
@@ -293,9 +224,10 @@ def write_report(
     tables = format_tables(metrics, iou_threshold, score_threshold, iou_type)
     for fname, text in tables.items():
         atomic_write_text(out / fname, text)
-    for name in result.runs:
-        pred = predictions_document(result, name, doc["provenance"])
-        atomic_write_text(out / f"predictions_{_safe_name(name)}.json", json.dumps(pred) + "\n")
+    gt = coco_ground_truth(result.samples, result.image_shapes)
+    atomic_write_text(out / "coco_ground_truth.json", json.dumps(gt) + "\n")
+    for name, run in result.runs.items():
+        atomic_write_text(out / f"predictions_{_safe_name(name)}.json", coco_results_text(run.model))
 
     curves = []
     for name, m in metrics.items():
@@ -310,7 +242,7 @@ def write_report(
                 prec = np.zeros(0)
             label = f"{name} {tag}" if len(metrics) > 1 else tag
             curves.append((label, rec, prec, summ["ap"], (summ["recall"], summ["precision"])))
-    atomic_write_bytes(out / "pr_curve.png", _png(draw_pr_curves(curves)))
+    write_image_atomic(out / "pr_curve.png", draw_pr_curves(curves), order="bgr")
 
     if load_image is not None and n_worst > 0 and metrics:
         last_name = list(metrics)[-1]
@@ -323,5 +255,5 @@ def write_report(
             shown = dets[i].select(dets[i].scores >= score_threshold)
             title = f"#{rank + 1} {Path(s.path).name}"
             img = draw_overlay(load_image(i), s, shown, title)
-            atomic_write_bytes(out / "worst" / f"{rank + 1:02d}_{_safe_name(Path(s.path).stem)}.png", _png(img))
+            write_image_atomic(out / "worst" / f"{rank + 1:02d}_{_safe_name(Path(s.path).stem)}.png", img, order="bgr")
     return tables

@@ -1,4 +1,5 @@
-"""pycocotools on our records: the COCO-results form of detections, COCO AP50 (the cross-check of
+"""pycocotools on our records: the COCO-results form of detections (and the one writer of a
+COCO results file, :func:`coco_results_text`), COCO AP50 (the cross-check of
 our own AP) and the COCO summary (AP@[.5:.95], AP50, AP75, AR100).
 
 pycocotools caps detections per image at ``maxDets`` (100 by default, fewer than the windows of
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 from typing import Sequence
 
 import numpy as np
@@ -53,15 +55,31 @@ def coco_results(
     return out
 
 
+def coco_results_text(predictions: Sequence[Detections], image_ids: Sequence[int] | None = None,
+                      decimals: int | None = 3) -> str:
+    """The text of a COCO results file: the bare JSON list of :func:`coco_results`, one result a
+    line, which ``COCO.loadRes(path)`` reads against a ground truth (or ``images`` list) holding
+    the same image ids. Predict's ``predictions.json`` and evaluate's ``predictions_<model>.json``."""
+    rows = [json.dumps(r) for r in coco_results(predictions, image_ids, decimals)]
+    return "[\n" + ",\n".join(rows) + "\n]\n" if rows else "[]\n"
+
+
+def coco_images(file_names: Sequence[str], image_shapes: Sequence[tuple[int, int]] | None = None) -> list[dict]:
+    """COCO ``images`` entries, ids 1, 2, ... in order; ``image_shapes``: (height, width) per image, when known."""
+    images = []
+    for i, name in enumerate(file_names):
+        im = {"id": i + 1, "file_name": str(name)}
+        if image_shapes is not None:
+            im["width"], im["height"] = int(image_shapes[i][1]), int(image_shapes[i][0])
+        images.append(im)
+    return images
+
+
 def coco_ground_truth(ground_truths: Sequence[FacadeSample], image_shapes: Sequence[tuple[int, int]] | None = None) -> dict:
     """COCO ground truth of the samples (image ids 1, 2, ...): boxes of the quads, ignored
     windows as ``iscrowd: 1``. ``image_shapes``: (height, width) per image, when known."""
-    images, anns = [], []
+    images, anns = coco_images([g.path for g in ground_truths], image_shapes), []
     for i, g in enumerate(ground_truths):
-        im = {"id": i + 1, "file_name": str(g.path)}
-        if image_shapes is not None:
-            im["height"], im["width"] = int(image_shapes[i][0]), int(image_shapes[i][1])
-        images.append(im)
         for b, ig in zip(_bbox_xywh(g.quads).tolist(), g.ignore.tolist()):
             anns.append({"id": len(anns) + 1, "image_id": i + 1, "category_id": 1, "bbox": b,
                          "area": b[2] * b[3], "iscrowd": int(bool(ig))})

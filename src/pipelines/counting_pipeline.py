@@ -8,13 +8,15 @@ attitude candidates, depth, camera heights, counting under each attitude, choosi
 summary) and writes nothing; ``windowcount.pipelines.count_report.write_count_report`` writes
 OUT/count.json, OUT/unique_windows.csv, OUT/detections.png and OUT/panorama.png
 (docs/counting.md); :func:`run_count` (``count.py``) is the two, plus a printed line.
+:func:`count_flight_folder` is the library call: a folder (+ detector or boxes) -> the report,
+composing the config itself.
 """
 from __future__ import annotations
 
 import logging
 import warnings
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import hydra
 import numpy as np
@@ -25,17 +27,20 @@ from windowcount.camera import CameraIntrinsics
 from windowcount.flights.flight import Flight, FlightError, load_frame, read_detections, read_flight
 from windowcount.mapping.counting import CountParams, FlightCount, count_flight, flatten
 from windowcount.mapping.plane import PITCH_SOURCES, camera_attitude
-from windowcount.pipelines.count_report import CountReport, frame_progress, write_count_report
+from windowcount.pipelines.count_report import CountReport, write_count_report
+from windowcount.pipelines.detector_loading import load_detector
+from windowcount.progress import progress_bar
 from windowcount.provenance import provenance
-from windowcount.structures import Detections
+from windowcount.structures import Detections, Detector
 
-__all__ = ["CountReport", "FrameCache", "build_count_report", "run_count", "read_count_flight", "load_detector",
-           "detect_frames", "attitude_candidates", "estimate_depth", "camera_tracks", "count_params",
+__all__ = ["CountReport", "FrameCache", "build_count_report", "run_count", "count_flight_folder", "compose_count",
+           "read_count_flight", "detect_frames", "attitude_candidates", "estimate_depth", "camera_tracks", "count_params",
            "choose_attitude", "write_count_report"]
 
 log = logging.getLogger("count")
 
 UNIQUE_WINDOW_BOX_FORMAT = "[x_left, y_bottom, x_right, y_top] metres on the facade plane (X right, Y up from take-off)"
+DETECTIONS_INSTEAD = "detections=FILE (a CSV of per-frame boxes, see docs/counting.md)"  # what count takes without a model
 
 
 class FrameCache:
@@ -54,7 +59,7 @@ class FrameCache:
         return len(self.flight)
 
     def all(self, progress: bool, desc: str = "reading frames") -> list[np.ndarray | None]:
-        return [self[i] for i in frame_progress(range(len(self.flight)), len(self.flight), desc, progress)]
+        return [self[i] for i in progress_bar(range(len(self.flight)), len(self.flight), desc, progress, unit="frame")]
 
     def select(self, idx: np.ndarray) -> "FrameCache":
         """The cache of ``flight.select(idx)``, sharing the frames decoded so far."""
@@ -110,27 +115,7 @@ def fit_camera(flight: Flight, frames: FrameCache) -> CameraIntrinsics:
 
 
 # ----------------------------------------------------------------------------- detections
-def find_checkpoint(cfg: DictConfig) -> Path:
-    """``cfg.ckpt``, else the shipped model in ``cfg.paths.checkpoint_dir``."""
-    from windowcount.models.checkpoint import resolve_checkpoint
-
-    return resolve_checkpoint(cfg.ckpt, cfg.paths.checkpoint_dir, "count", "no detections given either; pass ckpt=PATH "
-                              "or detections=FILE (a CSV of per-frame boxes, see docs/counting.md)")
-
-
-def load_detector(cfg: DictConfig) -> tuple[Any, Path]:
-    """``cfg.detector`` (a ``_partial_`` factory PATH -> detector) applied to the checkpoint."""
-    ckpt = find_checkpoint(cfg)
-    try:
-        factory = hydra.utils.instantiate(cfg.detector)
-        detector = factory(str(ckpt))
-    except Exception as e:  # the detector module or checkpoint is not usable
-        raise SystemExit(f"count: the detector could not be loaded from {ckpt} ({type(e).__name__}: {e}); "
-                         "pass detections=FILE") from e
-    return detector, ckpt
-
-
-def _flight_long_side(detector, frames: FrameCache, predict: dict) -> int | None:
+def _flight_long_side(detector: Detector, frames: FrameCache, predict: dict) -> int | None:
     """predict.window_px: one input size for the whole flight, at which its windows come out
     window_px wide (measured by the detector on a few evenly spaced frames: a frame alone often
     shows too few windows). None when an explicit long_side / scale is given or window_px is off."""
@@ -141,8 +126,8 @@ def _flight_long_side(detector, frames: FrameCache, predict: dict) -> int | None
     return detector.common_long_side(readable, float(wpx), bool(predict.get("flip_tta", False)))
 
 
-def detect_frames(detector, frames: FrameCache, predict: Mapping[str, Any], score_threshold: float, postproc=None,
-                  progress: bool = False) -> tuple[dict[str, Detections], list[str], int | None]:
+def detect_frames(detector: Detector, frames: FrameCache, predict: Mapping[str, Any], score_threshold: float,
+                  postproc: Callable[[np.ndarray, Detections], Detections] | None = None, progress: bool = False) -> tuple[dict[str, Detections], list[str], int | None]:
     """Every readable frame's windows (scores >= ``score_threshold``, then ``postproc``), the
     unreadable frames' names, and the input long side used (None: the model's own)."""
     flight = frames.flight
@@ -151,7 +136,7 @@ def detect_frames(detector, frames: FrameCache, predict: Mapping[str, Any], scor
     if side is not None:
         predict["long_side"] = side
     out, skipped = {}, []
-    for i in frame_progress(range(len(flight)), len(flight), "detecting", progress):
+    for i in progress_bar(range(len(flight)), len(flight), "detecting", progress, unit="frame"):
         img = frames[i]
         name = flight.images[i]
         if img is None:
@@ -165,7 +150,7 @@ def detect_frames(detector, frames: FrameCache, predict: Mapping[str, Any], scor
     return out, skipped, predict.get("long_side")
 
 
-def _run_detector(cfg: DictConfig, detector, frames: FrameCache):
+def _run_detector(cfg: DictConfig, detector: Detector, frames: FrameCache) -> tuple[dict[str, Detections], list[str], int | None]:
     post = hydra.utils.instantiate(cfg.postproc) if "postproc" in cfg and cfg.postproc is not None else None
     predict = OmegaConf.to_container(cfg.predict, resolve=True) or {}
     return detect_frames(detector, frames, predict, float(cfg.score_threshold), post, bool(cfg.progress))
@@ -177,7 +162,7 @@ def _image_attitude(frames: FrameCache, cam: CameraIntrinsics, progress: bool) -
 
     n = len(frames)
     est = np.full((n, 3), np.nan)
-    for i in frame_progress(range(n), n, "attitude from lines", progress):
+    for i in progress_bar(range(n), n, "attitude from lines", progress, unit="frame"):
         img = frames[i]
         if img is not None:
             est[i] = estimate_attitude(line_segments(img), cam)
@@ -205,7 +190,7 @@ def match_pairs(frames: FrameCache, depth_opts: Mapping[str, Any], need_depth: b
     if need_steps:
         pairs |= {(k, k + 1) for k in range(len(flight) - 1)}
     out = {}
-    for a, b in frame_progress(sorted(pairs), len(pairs), "matching frames", progress):
+    for a, b in progress_bar(sorted(pairs), len(pairs), "matching frames", progress, unit="frame"):
         if frames[a] is not None and frames[b] is not None:
             out[(a, b)] = match_features(frames[a], frames[b])
     return out
@@ -317,15 +302,15 @@ def summarize(res: FlightCount, results: Mapping[str, FlightCount], chosen: str,
     }
 
 
-def _provenance(cfg: DictConfig, model: str | Path | None) -> dict[str, Any]:
+def _provenance(cfg: DictConfig, model: str | Path | None, inputs: Mapping[str, str | Path] | None) -> dict[str, Any]:
     try:
-        return provenance(config=cfg, models=model)
+        return provenance(config=cfg, models=model, inputs=inputs)
     except OmegaConfBaseException:  # e.g. output_dir=${hydra:...} outside a Hydra app: the config as written
-        return provenance(config=OmegaConf.to_container(cfg, resolve=False), models=model)
+        return provenance(config=OmegaConf.to_container(cfg, resolve=False), models=model, inputs=inputs)
 
 
 # ----------------------------------------------------------------------------- the pipeline
-def build_count_report(cfg: DictConfig, *, detector=None, model: str | Path | None = None,
+def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, model: str | Path | None = None,
                        detections: Mapping[str, Detections] | None = None) -> CountReport:
     """Count the windows and storeys of the flight folder ``cfg.sequence``; writes nothing.
 
@@ -339,7 +324,7 @@ def build_count_report(cfg: DictConfig, *, detector=None, model: str | Path | No
     frames = FrameCache(flight)
     cam = fit_camera(flight, frames)
 
-    input_long_side = None
+    input_long_side, inputs = None, None
     if detections is not None or cfg.detections:
         label = "given" if detections is not None else str(cfg.detections)
         if detections is None:
@@ -347,12 +332,13 @@ def build_count_report(cfg: DictConfig, *, detector=None, model: str | Path | No
                 detections = read_detections(cfg.detections, flight)
             except (FlightError, FileNotFoundError) as e:
                 raise SystemExit(f"count: {e}") from None
+            inputs = {"detections": Path(str(cfg.detections)).expanduser()}  # traced like a model file
         skipped = [n for i, n in enumerate(flight.images) if frames[i] is None]  # unreadable: skipped, named
         dets, model = dict(detections), None
     else:
         label = "model"
         if detector is None:
-            detector, model = load_detector(cfg)
+            detector, model = load_detector(cfg, "count", alternative=DETECTIONS_INSTEAD)
         dets, skipped, input_long_side = _run_detector(cfg, detector, frames)
     keep = np.array([n in dets and n not in skipped for n in flight.images])
     if not keep.any():
@@ -387,11 +373,43 @@ def build_count_report(cfg: DictConfig, *, detector=None, model: str | Path | No
     summary = summarize(results[chosen], results, chosen, flight, used, frame_of_box, heights_m, camera_x_m, depth,
                         depth_source, depth_info, opts, label, input_long_side, skipped)
     return CountReport(
-        summary=summary, provenance=_provenance(cfg, model), result=results[chosen], candidates=results, params=params,
+        summary=summary, provenance=_provenance(cfg, model, inputs), result=results[chosen], candidates=results, params=params,
         flight=used, frame_index=idx, camera=cam, attitude=atts[chosen],
         centres=np.column_stack([camera_x_m, heights_m, np.full(len(used), depth)]), depth_m=float(depth),
         detections={n: dets[n] for n in used.images}, frames=sub,
     )
+
+
+def compose_count(overrides: Sequence[str] = ()) -> DictConfig:
+    """``conf/count.yaml`` with Hydra ``overrides``: composed by the Hydra app that is running
+    (e.g. inside evaluate.py, same conf/), else from ``windowcount.config.CONFIG_DIR``."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from windowcount.config import CONFIG_DIR
+
+    if GlobalHydra.instance().is_initialized():
+        return compose("count", overrides=list(overrides))
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        return compose("count", overrides=list(overrides))
+
+
+def count_flight_folder(sequence: str | Path, *, detector: Detector | None = None,
+                        detections: str | Path | Mapping[str, Detections] | None = None,
+                        overrides: Sequence[str] = ()) -> CountReport:
+    """The :class:`CountReport` of one flight folder with count.py's settings (``overrides``:
+    its ``key=value`` options, e.g. ``pitch_source=telemetry``); writes nothing.
+
+    The boxes: ``detections`` (image name -> :class:`Detections`, or a CSV file as
+    ``detections=FILE``), else ``detector``, else the model count.py loads (``ckpt=``)."""
+    # output_dir=null: nothing is written (and the provenance's config resolves outside a Hydra app)
+    args = [f"sequence={sequence}", "output_dir=null", "progress=false", *overrides]
+    given = None
+    if isinstance(detections, (str, Path)):
+        args.append(f"detections={detections}")
+    elif detections is not None:
+        given = detections
+    return build_count_report(compose_count(args), detector=detector, detections=given)
 
 
 def run_count(cfg: DictConfig) -> dict:

@@ -1,0 +1,123 @@
+"""Windows drawn on images (OpenCV, BGR out): detections coloured by source, with or without the
+ground truth, a legend, and the contact sheet of a flight's frames.
+
+Used by predict's annotated images, count's ``detections.png`` and evaluate's worst images, so
+one source has one colour everywhere.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from windowcount.structures import Detections, FacadeSample
+
+# BGR colours for OpenCV.
+GT_COLOUR = (0, 200, 0)
+IGNORE_COLOUR = (160, 160, 160)
+SOURCE_COLOURS = {"model": (0, 0, 255), "template": (0, 165, 255), "given": (255, 0, 255)}
+OTHER_SOURCE_COLOUR = (255, 255, 0)  # a source not named above
+
+
+def source_colour(source: str) -> tuple[int, int, int]:
+    return SOURCE_COLOURS.get(str(source), OTHER_SOURCE_COLOUR)
+
+
+def _rgb_to_bgr(image_rgb: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2BGR)
+
+
+def _polylines_by_source(img: np.ndarray, quads: np.ndarray, sources: np.ndarray, thickness: int) -> None:
+    """Draw ``quads`` (already in ``img``'s pixels) onto ``img``, one polylines call per source."""
+    sources = np.asarray(sources).astype(str)
+    for src in np.unique(sources):
+        polys = list(np.round(quads[sources == src]).astype(np.int32))
+        cv2.polylines(img, polys, True, source_colour(src), thickness, cv2.LINE_AA)
+
+
+def draw_detections(image_rgb: np.ndarray, det: Detections) -> np.ndarray:
+    """BGR copy of the image, same size, with the windows' quads as polygons coloured by source
+    and a legend (source: count, model and template always listed) on a light panel in the
+    top-left corner; line and text sizes scale with the image."""
+    img = _rgb_to_bgr(image_rgb)
+    h, w = img.shape[:2]
+    sources = det.sources.astype(str)
+    _polylines_by_source(img, det.quads, sources, max(1, int(round(max(h, w) / 600))))
+    names = ["model", "template"] + sorted(set(sources.tolist()) - {"model", "template"})
+    items = [(f"{s}: {int(np.sum(sources == s))}", source_colour(s)) for s in names]
+    font, fs = cv2.FONT_HERSHEY_SIMPLEX, max(0.35, max(h, w) / 1600)
+    th = max(1, int(round(fs * 2)))
+    size = [cv2.getTextSize(text, font, fs, th)[0] for text, _ in items]
+    lh = max(s[1] for s in size) + int(8 * fs) + 4
+    sw = lh - 4  # colour swatch side
+    bw = min(w, 8 + sw + 6 + max(s[0] for s in size) + 8)
+    bh = min(h, 6 + lh * len(items))
+    box = img[:bh, :bw]
+    box[:] = (0.35 * box + 0.65 * 255).astype(np.uint8)  # a light panel keeps the text legible on any facade
+    for k, (text, col) in enumerate(items):
+        y = 4 + k * lh
+        cv2.rectangle(img, (8, y + 2), (8 + sw, y + sw), col, -1)
+        cv2.putText(img, text, (8 + sw + 6, y + sw), font, fs, (0, 0, 0), th, cv2.LINE_AA)
+    return img
+
+
+def draw_overlay(image_rgb: np.ndarray, gt: FacadeSample, dets: Detections, title: str = "",
+                 min_side: int = 640) -> np.ndarray:
+    """Ground truth (green, ignored grey) and detections coloured by source, on a BGR copy.
+
+    Images whose long side is under ``min_side`` are enlarged by an integer factor so that the
+    lines and the legend stay readable. A legend bar (wrapped to the width) sits on top.
+    """
+    img = _rgb_to_bgr(image_rgb) if image_rgb.size else np.full((256, 256, 3), 255, np.uint8)
+    k = max(1, int(math.ceil(min_side / max(img.shape[:2]))))
+    if k > 1:
+        img = cv2.resize(img, (img.shape[1] * k, img.shape[0] * k), interpolation=cv2.INTER_NEAREST)
+    t = max(1, int(round(max(img.shape[:2]) / 500)))
+    for q, ig in zip(gt.quads, gt.ignore):
+        cv2.polylines(img, [np.round(q * k).astype(np.int32)], True, IGNORE_COLOUR if ig else GT_COLOUR, t + 1,
+                      cv2.LINE_AA)
+    _polylines_by_source(img, dets.quads * k, dets.sources, t)
+    gt_items = [("ground truth", GT_COLOUR), ("ignored", IGNORE_COLOUR)] if len(gt) else []
+    items = ([(title, (0, 0, 0))] if title else []) + gt_items + \
+        [(s, source_colour(s)) for s in sorted(set(dets.sources.tolist()))]
+    font, fs, w = cv2.FONT_HERSHEY_SIMPLEX, 0.5, img.shape[1]
+    lines, x = [[]], 5
+    for text, col in items:
+        tw = cv2.getTextSize(text, font, fs, 1)[0][0]
+        if x + tw > w - 5 and lines[-1]:
+            lines.append([])
+            x = 5
+        lines[-1].append((text, col, x))
+        x += tw + 12
+    bar = np.full((24 * len(lines) + 4, w, 3), 255, np.uint8)
+    for row, line in enumerate(lines):
+        for text, col, x in line:
+            cv2.putText(bar, text, (x, 19 + 24 * row), font, fs, col, 1, cv2.LINE_AA)
+    return np.concatenate([bar, img], axis=0)
+
+
+def detections_sheet(images: Sequence[np.ndarray | None], detections: Sequence[Detections], names: Sequence[str],
+                     cols: int = 5, cell: int = 384) -> np.ndarray:
+    """Contact sheet (BGR) of frames with their detections coloured by source (no ground truth):
+    how a user checks per-frame detections of a flight. Unreadable frames (None) are grey tiles."""
+    cols = max(1, min(cols, len(images)))
+    tiles = []
+    for img, det, name in zip(images, detections, names):
+        if img is None:
+            tile = np.full((cell * 3 // 4, cell, 3), 128, np.uint8)
+        else:
+            empty = FacadeSample(np.zeros((0, 0, 0), np.uint8), np.zeros((0, 4, 2)), name, "", "")
+            n_t = int(np.sum(det.sources == "template"))
+            tile = draw_overlay(img, empty, det, title=f"{name}: {len(det)} ({n_t} template)", min_side=0)
+            tile = cv2.resize(tile, (cell, max(1, round(tile.shape[0] * cell / tile.shape[1]))), interpolation=cv2.INTER_AREA)
+        tiles.append(tile)
+    row_h = [max(t.shape[0] for t in tiles[r: r + cols]) for r in range(0, len(tiles), cols)]
+    sheet = np.full((sum(row_h), cols * cell, 3), 30, np.uint8)
+    y = 0
+    for r, h in enumerate(row_h):
+        for c, tile in enumerate(tiles[r * cols: (r + 1) * cols]):
+            sheet[y: y + tile.shape[0], c * cell: c * cell + tile.shape[1]] = tile
+        y += h
+    return sheet
