@@ -16,8 +16,9 @@ defaults:
 
 task_name: train
 seed: 42
-# Resume a run exactly (weights, optimizer, scheduler, epoch/step counters): a Lightning .ckpt,
-# e.g. outputs/train/<date>_<time>/checkpoints/last.ckpt
+# Resume a run (weights, optimizer, scheduler, epoch/step counters, best-checkpoint tracking): a
+# Lightning .ckpt, e.g. outputs/train/<date>_<time>/checkpoints/last.ckpt, written after every
+# epoch and when SIGTERM / Ctrl+C stops the run. The data order is not restored: docs/detector.md.
 ckpt_path: null
 # Fine-tune: initialise the network's weights from a checkpoint (.ckpt or shipped .safetensors)
 # with a fresh optimizer and schedule (the paper's "pre-trained" -> "after training").

@@ -6,10 +6,19 @@ from typing import Any
 
 import hydra
 import lightning as L
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig, OmegaConf
 
 from windowcount.config import register_resolvers
 from windowcount.datasets.datamodule import FacadeDataModule
+from windowcount.pipelines.checkpointing import (
+    LIGHTNING_CKPT_KEYWORDS,
+    AtomicCheckpointIO,
+    LastCheckpoint,
+    check_resume_checkpoint,
+    find_callback,
+)
 
 log = logging.getLogger(__name__)
 
@@ -66,17 +75,40 @@ def build(cfg: DictConfig) -> tuple[FacadeDataModule, L.LightningModule, L.Train
         load_network_weights(model, cfg.init_from, bool(cfg.get("init_strict", True)))
     callbacks = _instantiate_group(cfg.get("callbacks"))
     loggers = _instantiate_group(cfg.get("logger"))
-    trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
+    extra: dict[str, Any] = {}
+    if not cfg.trainer.get("plugins"):  # checkpoints written atomically beside their final name
+        extra["plugins"] = [AtomicCheckpointIO()]
+    trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False, **extra)
     return datamodule, model, trainer
 
 
 def train(cfg: DictConfig) -> dict[str, float]:
-    """Fit (resuming from ``cfg.ckpt_path`` when set); returns the final callback metrics."""
+    """Fit (resuming from ``cfg.ckpt_path`` when set); returns the final callback metrics.
+
+    A bad ``ckpt_path`` and a run stopped by SIGTERM / Ctrl+C end with ``SystemExit("train: ...")``
+    (a message naming the file, a non-zero exit status), not a traceback."""
+    ckpt_path = cfg.get("ckpt_path")
+    if ckpt_path and str(ckpt_path) not in LIGHTNING_CKPT_KEYWORDS:
+        try:  # before building anything: a 0-byte or truncated file would fail deep in Lightning
+            ckpt_path = str(check_resume_checkpoint(ckpt_path))
+        except (FileNotFoundError, ValueError) as e:
+            raise SystemExit(f"train: {e}") from None
     datamodule, model, trainer = build(cfg)
     log.info("model %s: %.2f M parameters", cfg.model.get("name"), sum(p.numel() for p in model.parameters()) / 1e6)
-    trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    try:
+        trainer.fit(model, datamodule=datamodule, ckpt_path=ckpt_path)
+    except SIGTERMException:  # Lightning's exit code would be 0, as if the run had finished
+        raise SystemExit(f"train: {_stopped_message(trainer)}") from None
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
-    ckpt = getattr(trainer, "checkpoint_callback", None)
+    ckpt = find_callback(trainer, ModelCheckpoint)
     if ckpt is not None and ckpt.best_model_path:
         log.info("best checkpoint: %s (%s=%s)", ckpt.best_model_path, ckpt.monitor, ckpt.best_model_score)
     return metrics
+
+
+def _stopped_message(trainer: L.Trainer) -> str:
+    where = f"stopped by a signal at epoch {trainer.current_epoch}, global step {trainer.global_step}"
+    last = find_callback(trainer, LastCheckpoint)
+    if last is None or last.saved_step is None:
+        return f"{where}; no last.ckpt was written (callbacks.last_checkpoint is off or no step was done)"
+    return f"{where}; {last.path} holds global step {last.saved_step}: resume with ckpt_path={last.path}"
