@@ -13,11 +13,11 @@ task_name: count
 sequence: ???               # flight folder (images/ + telemetry, see docs/counting.md)
 detections: null            # CSV of per-frame boxes: skips the detector
 ckpt: null                  # detector checkpoint; null: the shipped model in ${paths.checkpoint_dir}
-output_dir: ${hydra:runtime.output_dir}
+output_dir: ${hydra:runtime.output_dir}   # checked writable first; a rerun removes the earlier count.json, unique_windows.csv, *.png
 
 method: null                # null: mapping.method
 pitch_source: null          # null: mapping.pitch_source
-depth_m: null               # metres; null: sequence.yaml, else auto; auto: estimated from the flight
+depth_m: null               # metres (0 < D <= 100); null: sequence.yaml, else auto; auto: estimated from the flight
 telemetry: null             # telemetry file (overrides sequence.yaml / auto-detection)
 frame_times: null           # CSV image,time_s for raw Tello state logs with timestamps
 camera: {width: null, height: null, fx: null, fy: null, cx: null, cy: null}   # null: sequence.yaml, else windowcount.camera.TELLO_CAMERA (960x720, f=920)

@@ -7,9 +7,10 @@ Form written (header row, one window per row, boxes in the image's pixels)::
 
 Read: the header is optional, ``score`` (default 1) and ``source`` (default ``given``) too, and
 corners may come in any order (``x1 > x2`` is swapped). Rows with non-finite boxes are dropped
-with a warning naming their lines. The earlier system's headerless form (one row per line of
-a flight's telemetry log, groups of ``x1,y1,x2,y2`` padded with ``nan``) is recognised by a
-numeric first field; it names no image, so only a flight can map it
+with a warning naming their lines; a score outside [0, 1] (or NaN) is an error naming its
+line. The earlier system's headerless form (one row per line of a flight's telemetry log,
+groups of ``x1,y1,x2,y2`` padded with ``nan``) is recognised by a numeric first field; it
+names no image, so only a flight can map it
 (:func:`windowcount.flights.flight.read_detections`).
 """
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 
 from windowcount.atomic_io import atomic_write_text
 from windowcount.structures import Detections, boxes_to_quads
+from windowcount.text_io import read_text
 
 __all__ = [
     "HEADER",
@@ -37,6 +39,7 @@ __all__ = [
     "parse_plain",
     "parse_legacy",
     "to_detections",
+    "check_for_frames",
     "read_detections_csv",
     "format_detections_csv",
     "write_detections_csv",
@@ -81,8 +84,9 @@ def read_lines(path: str | Path) -> list[str]:
     path = Path(str(path)).expanduser()
     if not path.is_file():
         raise FileNotFoundError(f"detections file not found: {path}")
-    with path.open(newline="", encoding="utf-8-sig") as f:  # -sig: a spreadsheet's BOM is no header
-        lines = [ln.rstrip("\r\n") for ln in f]
+    # UTF-8 (a spreadsheet's BOM is no header), size-capped, errors naming the file and line
+    text = read_text(path, expected=f"a detections CSV {FORM}", error=DetectionsCSVError)
+    lines = [ln.rstrip("\r") for ln in text.split("\n")]
     while lines and not lines[-1].strip():
         lines.pop()
     return lines
@@ -132,7 +136,13 @@ def parse_plain(lines: Sequence[str], path: str | Path = "<detections>") -> CsvB
         sources.append(row[6].strip() if len(row) > 6 and row[6].strip() else DEFAULT_SOURCE)
     if not images:
         return replace(_empty(path, False, len(lines)), non_finite_lines=non_finite)
-    return CsvBoxes(path, False, images, np.asarray(line_no, np.int64), _ordered(vals), np.asarray(scores, np.float64),
+    sc = np.asarray(scores, np.float64)
+    bad = np.flatnonzero(~((sc >= 0) & (sc <= 1)))  # NaN fails both comparisons
+    if len(bad):  # a score of 5 or -3 is no confidence: the column is something else
+        more = f" (and {len(bad) - 1} more rows)" if len(bad) > 1 else ""
+        raise DetectionsCSVError(f"{path}:{line_no[bad[0]]}: score {sc[bad[0]]:g} is not in [0, 1]{more}; the score "
+                                 f"is the detection's confidence, expected {FORM}")
+    return CsvBoxes(path, False, images, np.asarray(line_no, np.int64), _ordered(vals), sc,
                     np.asarray(sources), len(lines), non_finite)
 
 
@@ -184,6 +194,36 @@ def to_detections(keys: Sequence[str], parsed: CsvBoxes, names: Sequence[str] | 
         idx = span.get(n, np.zeros(0, np.int64))
         out[n] = Detections(quads[idx], scores[idx], sources[idx] if len(idx) else np.zeros(0, "<U8"))
     return out
+
+
+def check_for_frames(parsed: CsvBoxes, frames: Sequence[str]) -> list[str]:
+    """``parsed`` as the boxes of a flight with images ``frames``: an empty file, one without a
+    window, or one naming none of the frames is an error (it would count W 0); windows of images
+    the flight lacks are a warning (how many, an example). Plain names match by file name."""
+    path = parsed.path
+    if parsed.n_lines == 0:
+        raise DetectionsCSVError(f"{path}: empty file; expected rows {FORM} (or the earlier system's one row "
+                                 "of x1,y1,x2,y2 groups per telemetry log line)")
+    if not len(parsed.boxes):
+        if parsed.legacy:
+            raise DetectionsCSVError(f"{path}: no window in any of its {parsed.n_lines} rows (all blank or nan)")
+        dropped = f", {len(parsed.non_finite_lines)} rows with non-finite boxes" if parsed.non_finite_lines else ""
+        raise DetectionsCSVError(f"{path}: no windows (header only{dropped}); expected rows {FORM}")
+    if parsed.legacy:  # rows are log lines, not names: read_detections checks their count
+        return []
+    written = list(dict.fromkeys(parsed.images))  # first appearance order
+    names = np.array([Path(n).name for n in written], dtype=object)
+    unknown = ~np.isin(names, np.asarray(list(frames), dtype=object))
+    if unknown.all():
+        raise DetectionsCSVError(f"{path}: none of its {len(names)} images is a frame of the flight (e.g. {written[0]!r}; "
+                                 f"the flight's first is {frames[0]!r}); expected the flight's image file names")
+    if not unknown.any():
+        return []
+    bad = set(np.asarray(written, dtype=object)[unknown].tolist())
+    n_win = sum(n in bad for n in parsed.images)
+    example = written[int(np.flatnonzero(unknown)[0])]
+    return [f"{path}: {int(unknown.sum())} of its {len(names)} images are not frames of the flight "
+            f"(e.g. {example!r}); their {n_win} windows ignored"]
 
 
 def read_detections_csv(path: str | Path) -> dict[str, Detections]:

@@ -159,15 +159,53 @@ def test_missing_flight_is_a_clear_error(tmp_path):
         run_count(_cfg(sequence=tmp_path / "nope", detections="x.csv", output_dir=tmp_path))
 
 
-def test_real_flight_with_the_earlier_csv(shared_data, tmp_path):
+def _bakul_count(shared_data, tmp_path, flight: int, csv: bool = True, **over):
     seq = shared_data / "iiith_bakul_uav" / "sample_seq_data"
+    if csv:
+        over["detections"] = seq / f"coordinatesFromPostProcessing-{flight}_new-shufflenet.csv"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = run_count(_cfg(sequence=seq / "002_new", detections=seq / "coordinatesFromPostProcessing-2_new-shufflenet.csv",
-                             output_dir=tmp_path, heights="telemetry", **{"panorama.enabled": False, "mapping.pitch_source": "fixed"}))
+        return run_count(_cfg(sequence=seq / f"00{flight}_new", output_dir=tmp_path,
+                              **{"panorama.enabled": False, "detections_sheet.enabled": False, **over}))
+
+
+def test_real_flight_with_the_earlier_csv(shared_data, tmp_path):
+    """Flight 002 with the earlier system's boxes, logged heights, fixed pitch: deterministic (no
+    model), so the result is pinned: 4 windows, one per storey, over 4 storeys about 3 m high."""
+    res = _bakul_count(shared_data, tmp_path, 2, heights="telemetry", **{"mapping.pitch_source": "fixed"})
     assert KEYS <= set(res) and res["frames"] == 26
-    assert res["windows"] >= 3 and res["storeys"] >= 3
-    assert all(2.3 < h < 4.0 for h in res["storey_heights_m"])
+    assert (res["windows"], res["storeys"]) == (4, 4) and res["windows_per_storey"] == [1, 1, 1, 1]
+    assert res["pitch_source"] == "fixed" and res["heights"] == "telemetry"
+    assert res["storey_heights_m"] == pytest.approx([3.2385, 2.5836, 2.8104], abs=0.02)
+    assert res["window_to_facade_ratio"] == pytest.approx(0.0548, abs=0.002)
+
+
+# count.py's defaults (pitch source auto, visual heights) on the earlier system's boxes: what it
+# gives today (flight: frames, W, S, windows per storey, pitch source chosen, window/facade ratio)
+BAKUL_CSV = {1: (29, 6, 3, [2, 2, 2], "image", 0.0744), 2: (26, 4, 4, [1, 1, 1, 1], "image", 0.0489),
+             3: (20, 8, 4, [2, 2, 2, 2], "telemetry", 0.1109)}
+
+
+@pytest.mark.parametrize("flight", sorted(BAKUL_CSV))
+def test_real_flights_with_the_earlier_csv_at_the_defaults(shared_data, tmp_path, flight):
+    frames, w, s, per_storey, source, ratio = BAKUL_CSV[flight]
+    res = _bakul_count(shared_data, tmp_path, flight)
+    assert res["frames"] == frames and res["frames_skipped"] == []
+    assert (res["windows"], res["storeys"]) == (w, s) and res["windows_per_storey"] == per_storey
+    assert res["pitch_source"] == source
+    assert res["window_to_facade_ratio"] == pytest.approx(ratio, abs=0.003)
+    assert all(2.5 < h < 3.6 for h in res["storey_heights_m"])  # Bakul's storeys are about 3 m
+
+
+def test_real_flight_with_the_shipped_model(shared_data, tmp_path):
+    """Flight 003 through the shipped detector + post-processing at count.py's defaults: W 9 / S 4
+    today (the CSV of the earlier system gives 8 / 4). The network's float arithmetic may differ
+    by CPU, so one window of slack; the storeys are exact."""
+    res = _bakul_count(shared_data, tmp_path, 3, csv=False)
+    assert res["detections"] == "model" and res["frames"] == 20
+    assert res["storeys"] == 4 and abs(res["windows"] - 9) <= 1, (res["windows"], res["storeys"])
+    assert len(res["windows_per_storey"]) == 4 and min(res["windows_per_storey"]) >= 2
+    assert all(2.5 < h < 3.6 for h in res["storey_heights_m"])
 
 
 def test_evaluate_counting_metrics_through_the_count_pipeline(small_flight, tmp_path):
@@ -203,3 +241,37 @@ def test_detections_sheet_shows_every_frame(small_flight, tmp_path):
     assert sheet.shape[1] == 400 and sheet.shape[0] >= rows * 75
     # windows are drawn in the "given" colour: the sheet is not just the frames
     assert (np.abs(sheet.astype(int) - sheet.mean(axis=2, keepdims=True)).max(axis=2) > 60).any()
+
+
+def test_an_unwritable_output_dir_is_an_error_before_any_work(small_flight, tmp_path, monkeypatch):
+    import windowcount.pipelines.counting_pipeline as cp
+
+    def no_work(*a, **k):
+        raise AssertionError("the work started before output_dir was checked")
+
+    monkeypatch.setattr(cp, "build_count_report", no_work)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    with pytest.raises(SystemExit, match=rf"output_dir {blocker / 'out'}.*not writable"):
+        run_count(_cfg(sequence=small_flight, detections=_gt_csv(small_flight, tmp_path / "gt.csv"),
+                       output_dir=blocker / "out"))
+
+
+def test_a_rerun_clears_the_previous_run_files_and_says_so(small_flight, tmp_path, caplog):
+    det = _gt_csv(small_flight, tmp_path / "gt.csv")
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("count.json", "panorama.png", "detections.png", "unique_windows.csv"):
+        (out / name).write_text("from an older run")
+    (out / "mine.txt").write_text("not count.py's")
+    with warnings.catch_warnings(), caplog.at_level("INFO", logger="count"):
+        warnings.simplefilter("ignore")
+        run_count(_cfg(sequence=small_flight, detections=det, output_dir=out,
+                       **{"panorama.enabled": False, "detections_sheet.enabled": False}))
+    assert sorted(p.name for p in out.iterdir()) == ["count.json", "mine.txt", "unique_windows.csv"]
+    assert "removed" in caplog.text and "panorama.png" in caplog.text
+    assert json.loads((out / "count.json").read_text())["windows"] > 0
+    # a rerun that fails leaves no count.json that looks like its own
+    with pytest.raises(SystemExit, match="depth_m"):
+        run_count(_cfg(sequence=small_flight, detections=det, output_dir=out, depth_m=-1))
+    assert not (out / "count.json").exists() and (out / "mine.txt").exists()

@@ -76,3 +76,31 @@ def test_legacy_form_is_parsed_but_needs_a_flight(tmp_path):
 
 def test_empty_mapping_writes_the_header_only():
     assert format_detections_csv({}) == "image,x1,y1,x2,y2,score,source\n"
+
+
+@pytest.mark.parametrize("score", ["5", "-3", "nan", "1.0001", "inf"])
+def test_scores_outside_0_1_or_nan_name_the_line(tmp_path, score):
+    p = tmp_path / "s.csv"
+    p.write_text(f"image,x1,y1,x2,y2,score\na.png,1,2,3,4,0.5\na.png,1,2,3,4,{score}\n")
+    with pytest.raises(DetectionsCSVError, match=rf"s.csv:3: score {score}.*\[0, 1\]"):
+        read_detections_csv(p)
+    p.write_text("a.png,1,2,3,4,0\na.png,1,2,3,4,1\n")  # the bounds themselves are scores
+    assert read_detections_csv(p)["a.png"].scores.tolist() == [0.0, 1.0]
+
+
+def test_a_file_for_a_flight_needs_windows_of_its_frames(tmp_path):
+    from windowcount.detections_csv import check_for_frames, parse_plain
+
+    frames = ["f1.png", "f2.png", "f3.png"]
+    for text, match in [("", "empty"), ("image,x1,y1,x2,y2\n", "header only"),
+                        ("image,x1,y1,x2,y2\nx/z1.png,1,2,3,4\nz2.png,1,2,3,4\n", r"none of its 2 images.*z1.png")]:
+        p = tmp_path / "d.csv"
+        p.write_text(text)
+        with pytest.raises(DetectionsCSVError, match=rf"d.csv: .*{match}"):
+            check_for_frames(parse_plain(read_lines(p), p), frames)
+    p.write_text("image,x1,y1,x2,y2\nf1.png,1,2,3,4\nz2.png,1,2,3,4\nz3.png,1,2,3,4\nz3.png,5,6,7,8\n")
+    (w,) = check_for_frames(parse_plain(read_lines(p), p), frames)
+    assert "2 of its 3 images" in w and "3 windows" in w and "z2.png" in w
+    p.write_text("nan,nan,nan,nan\n\n")
+    with pytest.raises(DetectionsCSVError, match="no window"):
+        check_for_frames(parse_legacy(read_lines(p), p), frames)

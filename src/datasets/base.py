@@ -18,10 +18,17 @@ import numpy as np
 from torch.utils.data import Dataset
 
 from windowcount.datasets.splits import check_split
-from windowcount.image_io import IMAGE_EXTS, image_size, read_rgb  # noqa: F401  (the datasets' names for them)
+from windowcount.image_io import (  # noqa: F401  (the datasets' names for them)
+    IMAGE_EXTS, ImageTooLarge, TruncatedImage, decode_rgb, image_size, read_rgb,
+)
 from windowcount.structures import FacadeSample
 
 BAD_IMAGE_POLICIES = ("warn", "error")
+# Windows of (near) zero area (a click without a drag, a box with w = 0): "warn" keeps them with a
+# counted warning (the published CMP count of 12,222 includes one 0x0 point), "skip" drops them,
+# "error" raises naming the file and the entry.
+ZERO_AREA_POLICIES = ("warn", "skip", "error")
+ZERO_AREA_PX2 = 1e-3  # |area| below this many square pixels counts as zero
 # Corners at most this fraction of the image width/height outside the image are clipped onto
 # it (annotation tools let a click land a pixel or two past the border); farther is an error.
 DEFAULT_CLIP_TOLERANCE = 0.02
@@ -41,6 +48,23 @@ class Record:
     quads: np.ndarray  # (N, 4, 2) float32
     ignore: np.ndarray  # (N,) bool
     size: tuple[int, int]  # (height, width) of the image file
+
+
+def number_array(value: object) -> np.ndarray | None:
+    """float64 array of a JSON number or (nested, rectangular) list of numbers; None when an item
+    is not a number: strings ("12") or booleans, which numpy would silently convert, a ragged
+    list, or an integer too large for a float."""
+    def numbers(v: object) -> bool:
+        if isinstance(v, (list, tuple)):
+            return all(numbers(x) for x in v)
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if not numbers(value):
+        return None
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (ValueError, OverflowError):
+        return None
 
 
 def require_dir(path: str | Path, what: str) -> Path:
@@ -136,13 +160,25 @@ def check_quads(
     return q
 
 
+def zero_area_mask(quads: np.ndarray) -> np.ndarray:
+    """(N,) True where a quad's shoelace area is below :data:`ZERO_AREA_PX2`."""
+    q = np.asarray(quads, np.float64).reshape(-1, 4, 2)
+    r = np.roll(q, -1, axis=1)
+    area = 0.5 * (q[..., 0] * r[..., 1] - r[..., 0] * q[..., 1]).sum(axis=1)
+    return np.abs(area) < ZERO_AREA_PX2
+
+
 class FacadeDataset(Dataset):
     """Base of every window dataset: ``Dataset(root, split, ...)`` -> :class:`FacadeSample`.
 
     ``on_bad_image``: what to do with an image that exists but cannot be read. ``"warn"``
     (default, for training on large sets): skip it with a DatasetWarning naming the file and
-    the running count (``skipped_images``); ``"error"``: raise. A missing image file is always
-    an error.
+    the running count (``skipped_images``); ``"error"``: raise. Unreadable covers a header that
+    does not parse, a pixel count over :func:`windowcount.image_io.max_image_pixels` and a file
+    cut off before its end marker (all found at construction, from the header and the file's
+    end). A missing image file is always an error.
+
+    ``zero_area_windows``: see :data:`ZERO_AREA_POLICIES`.
     """
 
     default_source = "facade"
@@ -154,6 +190,7 @@ class FacadeDataset(Dataset):
         source: str | None = None,
         on_bad_image: str = "warn",
         clip_tolerance: float = DEFAULT_CLIP_TOLERANCE,
+        zero_area_windows: str = "warn",
     ) -> None:
         name = type(self).__name__
         self.root = require_dir(root, name)
@@ -162,6 +199,9 @@ class FacadeDataset(Dataset):
         if on_bad_image not in BAD_IMAGE_POLICIES:
             raise ValueError(f"{name}: on_bad_image must be one of {BAD_IMAGE_POLICIES}, got {on_bad_image!r}")
         self.on_bad_image = on_bad_image
+        if zero_area_windows not in ZERO_AREA_POLICIES:
+            raise ValueError(f"{name}: zero_area_windows must be one of {ZERO_AREA_POLICIES}, got {zero_area_windows!r}")
+        self.zero_area_windows = zero_area_windows
         self.clip_tolerance = float(clip_tolerance)
         self.problems = ProblemLog(f"{self.source} ({self.root}, split={self.split})")
         # Unreadable images skipped (at construction, or in __getitem__ of this process).
@@ -180,10 +220,12 @@ class FacadeDataset(Dataset):
             raise FileNotFoundError(f"{path}: image file is missing")
         try:
             return image_size(path)
-        except OSError:
+        except OSError as e:
             if self.on_bad_image == "error":
                 raise
-            self.problems.note("unreadable images skipped", path)
+            kind = ("images over the pixel limit skipped" if isinstance(e, ImageTooLarge)
+                    else "truncated images skipped" if isinstance(e, TruncatedImage) else "unreadable images skipped")
+            self.problems.note(kind, path)
             self.skipped_images.append(str(path))
             return None
 
@@ -191,6 +233,17 @@ class FacadeDataset(Dataset):
                 ignore: np.ndarray | None, entries: Sequence[object], size: tuple[int, int]) -> Record:
         quads = check_quads(quads, size, ann_path, entries, self.clip_tolerance, self.problems)
         ign = np.zeros(len(quads), bool) if ignore is None else np.asarray(ignore, bool).reshape(-1)
+        zero = zero_area_mask(quads)  # after clipping: a box clipped onto the border can collapse
+        if zero.any():
+            k = int(np.flatnonzero(zero)[0])
+            if self.zero_area_windows == "error":
+                raise ValueError(f"{ann_path}: entry {entries[k]}: window of zero area {np.round(quads[k], 1).tolist()}; "
+                                 f"expected a box or quad with positive width and height")
+            verb = "skipped" if self.zero_area_windows == "skip" else "kept (zero_area_windows=skip drops them)"
+            for j in np.flatnonzero(zero):
+                self.problems.note(f"zero-area windows {verb}", f"{ann_path} {entries[j]}")
+            if self.zero_area_windows == "skip":
+                quads, ign = quads[~zero], ign[~zero]
         return Record(str(image_path), str(ann_path), facade_id, quads, ign, size)
 
     # -- Dataset interface ---------------------------------------------------------------------
@@ -214,19 +267,22 @@ class FacadeDataset(Dataset):
         i %= n
         for step in range(n):
             rec = self.records[(i + step) % n]
-            img = read_rgb(rec.image_path)
-            if img is not None:
+            try:
+                img = decode_rgb(rec.image_path)
+            except OSError as e:  # the message names the file and why (too large, truncated, ...)
+                if self.on_bad_image == "error":
+                    raise
+                why = str(e)
+            else:
                 if img.shape[:2] != tuple(rec.size):
                     raise ValueError(
                         f"{rec.image_path}: decoded size {img.shape[1]}x{img.shape[0]} differs from the "
                         f"header size {rec.size[1]}x{rec.size[0]} the annotations were checked against"
                     )
                 return self._sample(rec, img)
-            if self.on_bad_image == "error":
-                raise OSError(f"{rec.image_path}: image cannot be decoded")
             self.skipped_images.append(rec.image_path)
             warnings.warn(
-                f"{self.source}: {rec.image_path}: image cannot be decoded, skipped "
+                f"{self.source}: {why}, skipped "
                 f"({len(self.skipped_images)} skipped so far); using the next image instead",
                 DatasetWarning,
                 stacklevel=2,

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from windowcount.datasets.base import IMAGE_EXTS, FacadeDataset, Record, find_image, index_images
-from windowcount.datasets.cmp_xml import read_cmp_xml
+from windowcount.datasets.cmp_xml import EmptyAnnotationFile, read_cmp_xml
 from windowcount.datasets.splits import hash_split
 from windowcount.structures import boxes_to_quads
 
@@ -32,7 +32,11 @@ def read_cmp_folder(
         size = ds._image_size_or_skip(img)
         if size is None:
             continue
-        boxes, entries = read_cmp_xml(xml, labels, transposed)
+        try:
+            boxes, entries = read_cmp_xml(xml, labels, transposed)
+        except EmptyAnnotationFile:  # its image would teach "no windows here": leave both out, say so
+            ds.problems.note("empty annotation files (image not loaded)", xml)
+            continue
         h, w = size
         quads = boxes_to_quads(boxes * np.array([w, h, w, h], np.float32))
         out.append(ds._record(img, xml, xml.stem, quads, None,

@@ -16,10 +16,17 @@ from pathlib import Path
 
 import numpy as np
 
+from windowcount.text_io import read_text
+
 EXPECTED_FORM = (
     "a sequence of <object><points><x>..</x><x>..</x><y>..</y><y>..</y></points>"
     "<labelname>NAME</labelname></object> with coordinates in [0, 1]"
 )
+
+
+class EmptyAnnotationFile(ValueError):
+    """A 0-byte or blank annotation file (an interrupted copy, most likely; CMP files always hold
+    at least the facade object)."""
 
 
 def read_cmp_xml(
@@ -31,10 +38,9 @@ def read_cmp_xml(
     of each box's ``<object>`` in the file (for error messages).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="strict")
-    except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not UTF-8 text at byte {e.start}; expected {EXPECTED_FORM}") from e
+    text = read_text(path, expected=EXPECTED_FORM, max_bytes=None, error=ValueError)
+    if not text.strip():  # a 0-byte file would otherwise read as an image without windows
+        raise EmptyAnnotationFile(f"{path}: empty file; expected {EXPECTED_FORM}")
     try:
         # Wrap in one root element (the format has none); on the same line so positions hold.
         root = ET.fromstring("<cmp_root>" + text + "</cmp_root>")

@@ -15,15 +15,17 @@ and train/val/test are the seeded 70/10/20 split of its images by ``file_name``.
 from __future__ import annotations
 
 import json
+import re
 from collections import defaultdict
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import numpy as np
 
-from windowcount.datasets.base import FacadeDataset, Record
+from windowcount.datasets.base import FacadeDataset, Record, number_array
 from windowcount.datasets.splits import hash_split
 from windowcount.structures import boxes_to_quads, order_corners
+from windowcount.text_io import read_text
 
 EXPECTED_FORM = (
     'a COCO object {"images": [{"id", "file_name", "width", "height"}], "annotations": '
@@ -33,13 +35,41 @@ EXPECTED_FORM = (
 
 
 def _load_json(path: Path) -> dict[str, Any]:
+    text = read_text(path, expected=EXPECTED_FORM, max_bytes=None, error=ValueError)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(text)
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: malformed JSON at line {e.lineno}, column {e.colno} ({e.msg}); expected {EXPECTED_FORM}") from e
+    except RecursionError:  # "[[[[..." nested deeper than the parser's stack
+        raise ValueError(f"{path}: JSON nested too deeply; expected {EXPECTED_FORM}") from None
+    except ValueError as e:  # e.g. an integer of more than 4300 digits
+        raise ValueError(f"{path}: unreadable JSON ({e}); expected {EXPECTED_FORM}") from None
     if not isinstance(doc, dict) or not all(isinstance(doc.get(k), list) for k in ("images", "annotations", "categories")):
         raise ValueError(f"{path}: needs 'images', 'annotations' and 'categories' lists; expected {EXPECTED_FORM}")
     return doc
+
+
+def _is_id(value: object) -> bool:
+    """A usable COCO id: a number or a string (a list or an object cannot key the images)."""
+    return isinstance(value, (int, float, str)) and not isinstance(value, bool)
+
+
+# ../x.jpg, /abs/x.jpg, C:\\x.jpg, \\\\server\\x.jpg: outside the dataset root
+_WINDOWS_ABSOLUTE = re.compile(r"^(?:[A-Za-z]:)?[\\/]|^[A-Za-z]:")
+
+
+def image_file_name(path: Path, k: int, name: str) -> str:
+    """``images[k].file_name``, checked to stay inside the root; ValueError naming it otherwise."""
+    if not name.strip():
+        raise ValueError(f"{path}: images[{k}]: file_name is empty; expected a path relative to the dataset root")
+    if "\0" in name:
+        raise ValueError(f"{path}: images[{k}]: file_name {name!r} contains a NUL character; expected a path "
+                         "relative to the dataset root")
+    parts = PurePosixPath(name.replace("\\", "/")).parts
+    if _WINDOWS_ABSOLUTE.match(name) or ".." in parts:
+        raise ValueError(f"{path}: images[{k}]: file_name {name!r} is not inside the root; expected a path "
+                         "relative to the dataset root, without '..' or a leading '/' or drive")
+    return name
 
 
 def annotation_quad(path: Path, ann: dict[str, Any]) -> np.ndarray:
@@ -47,21 +77,23 @@ def annotation_quad(path: Path, ann: dict[str, Any]) -> np.ndarray:
     aid = ann.get("id", "?")
     seg = ann.get("segmentation")
     if isinstance(seg, list) and len(seg) == 1 and isinstance(seg[0], list) and len(seg[0]) == 8:
-        try:
-            return order_corners(np.asarray(seg[0], np.float32).reshape(4, 2))[0]
-        except (TypeError, ValueError):
-            raise ValueError(f"{path}: annotation id {aid}: segmentation is not 8 numbers: {seg!r:.80}") from None
+        pts = number_array(seg[0])
+        if pts is None:
+            raise ValueError(f"{path}: annotation id {aid}: segmentation is not 8 numbers: {seg!r:.80}")
+        with np.errstate(over="ignore"):  # beyond float32: inf, refused by check_quads naming the entry
+            return order_corners(pts.astype(np.float32).reshape(4, 2))[0]
     bbox = ann.get("bbox")
-    try:
-        x, y, w, h = (float(v) for v in bbox)
-    except (TypeError, ValueError):
+    box = number_array(bbox) if isinstance(bbox, list) else None  # a string would be read per character
+    if box is None or box.shape != (4,):
         raise ValueError(
-            f"{path}: annotation id {aid}: needs 'bbox': [x, y, w, h] (or a single 4-point polygon "
+            f"{path}: annotation id {aid}: needs 'bbox': [x, y, w, h] (4 numbers; or a single 4-point polygon "
             f"'segmentation'), got bbox={bbox!r:.80}"
-        ) from None
+        )
+    x, y, w, h = (float(v) for v in box)
     if w < 0 or h < 0:
         raise ValueError(f"{path}: annotation id {aid}: negative bbox width/height {bbox}")
-    return boxes_to_quads(np.array([x, y, x + w, y + h], np.float32))[0]
+    with np.errstate(over="ignore"):  # beyond float32: inf, refused by check_quads naming the entry
+        return boxes_to_quads(np.array([x, y, x + w, y + h], np.float32))[0]
 
 
 class CocoDataset(FacadeDataset):
@@ -104,22 +136,38 @@ class CocoDataset(FacadeDataset):
         if not path.is_file():
             raise FileNotFoundError(f"CocoDataset: annotation file {path} does not exist (set data.ann_file=FILE)")
         doc = _load_json(path)
+        for k, c in enumerate(doc["categories"]):
+            if not isinstance(c, dict):
+                raise ValueError(f"{path}: categories[{k}]: expected an object {{\"id\", \"name\"}}, got {c!r:.60}")
         cats = [c for c in doc["categories"] if str(c.get("name", "")).strip().lower() == self.category.lower()]
         if not cats:
             names = [c.get("name") for c in doc["categories"]]
             raise ValueError(f"{path}: no category named {self.category!r} (categories: {names})")
+        for c in cats:
+            if not _is_id(c.get("id")):
+                raise ValueError(f"{path}: category {c.get('name')!r}: 'id' must be an integer or a string, got {c.get('id')!r:.60}")
         cat_ids = {c.get("id") for c in cats}
         images: dict[Any, dict[str, Any]] = {}
         for k, im in enumerate(doc["images"]):
             if not isinstance(im, dict) or "id" not in im or not isinstance(im.get("file_name"), str):
                 raise ValueError(f"{path}: images[{k}]: needs 'id' and 'file_name'; expected {EXPECTED_FORM}")
+            if not _is_id(im["id"]):
+                raise ValueError(f"{path}: images[{k}]: 'id' must be an integer or a string, got {im['id']!r:.60}")
+            image_file_name(path, k, im["file_name"])
             images[im["id"]] = im
         per_image: dict[Any, list[dict[str, Any]]] = defaultdict(list)
         for k, ann in enumerate(doc["annotations"]):
             if not isinstance(ann, dict) or "image_id" not in ann:
                 raise ValueError(f"{path}: annotations[{k}]: needs 'image_id'; expected {EXPECTED_FORM}")
+            for key in ("image_id", "category_id"):
+                if key in ann and not _is_id(ann[key]):
+                    raise ValueError(f"{path}: annotations[{k}] (id {ann.get('id', '?')!r:.40}): {key!r} must be an "
+                                     f"integer or a string, got {ann[key]!r:.60}")
             if ann.get("category_id") not in cat_ids:
                 continue
+            if ann.get("iscrowd", 0) not in (0, 1):  # also False/True; a string "0" would read as crowd
+                raise ValueError(f"{path}: annotation id {ann.get('id', k)!r:.40}: 'iscrowd' must be 0 or 1, "
+                                 f"got {ann.get('iscrowd')!r:.40}")
             if ann["image_id"] not in images:
                 raise ValueError(f"{path}: annotation id {ann.get('id', k)}: image_id {ann['image_id']!r} is not in 'images'")
             per_image[ann["image_id"]].append(ann)

@@ -13,6 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from windowcount.datasets.base import number_array
+from windowcount.text_io import read_text
+
 EXPECTED_FORM = (
     'a LabelMe JSON object {"imagePath": ..., "shapes": [{"label": "window", '
     '"points": [[x, y], ...], "shape_type": "polygon"|"rectangle"}, ...]}'
@@ -38,12 +41,15 @@ class LabelMeFile:
 def read_labelme(path: str | Path, labels: tuple[str, ...] = ("window",)) -> LabelMeFile:
     """Parse a LabelMe file, keeping the shapes whose label (case-insensitive) is in ``labels``."""
     path = Path(path)
+    text = read_text(path, expected=EXPECTED_FORM, max_bytes=None, error=ValueError)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not UTF-8 text at byte {e.start}; expected {EXPECTED_FORM}") from e
+        doc = json.loads(text)
+    except RecursionError:  # "[[[[..." nested deeper than the parser's stack
+        raise ValueError(f"{path}: JSON nested too deeply; expected {EXPECTED_FORM}") from None
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: malformed JSON at line {e.lineno}, column {e.colno} ({e.msg}); expected {EXPECTED_FORM}") from e
+    except ValueError as e:  # e.g. an integer of more than 4300 digits
+        raise ValueError(f"{path}: unreadable JSON ({e}); expected {EXPECTED_FORM}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("shapes"), list):
         raise ValueError(f"{path}: no 'shapes' list; expected {EXPECTED_FORM}")
     size = None
@@ -58,13 +64,11 @@ def read_labelme(path: str | Path, labels: tuple[str, ...] = ("window",)) -> Lab
         if label.strip().lower() not in wanted:
             continue
         pts = sh.get("points")
-        try:
-            arr = np.asarray(pts, dtype=np.float32)
-        except (TypeError, ValueError):
-            arr = None
+        arr = number_array(pts)
         if arr is None or arr.ndim != 2 or arr.shape[1] != 2:
             raise ValueError(f"{path}: shape {k} ({label!r}): 'points' must be a list of [x, y] numbers, got {pts!r:.80}")
-        shapes.append(LabelMeShape(k, label, str(sh.get("shape_type") or "polygon"), arr))
+        with np.errstate(over="ignore"):  # beyond float32: inf, refused by check_quads naming the entry
+            shapes.append(LabelMeShape(k, label, str(sh.get("shape_type") or "polygon"), arr.astype(np.float32)))
     image_path = doc.get("imagePath") if isinstance(doc.get("imagePath"), str) else None
     return LabelMeFile(path, image_path, size, shapes)
 

@@ -11,6 +11,7 @@ Splits: ``split_mode: hash`` (default) splits the one ``subset`` folder with
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ import numpy as np
 from windowcount.datasets.base import IMAGE_EXTS, FacadeDataset, Record, index_images
 from windowcount.datasets.splits import hash_split
 from windowcount.structures import boxes_to_quads, order_corners
+from windowcount.text_io import read_text
 
 EXPECTED_LINE = "'class cx cy w h' (5 numbers, coordinates normalised to [0, 1]) or 'class x1 y1 ... x4 y4' (9 numbers)"
 
@@ -27,7 +29,8 @@ def read_yolo_txt(path: str | Path, window_class: int) -> tuple[np.ndarray, list
     path = Path(path)
     quads: list[np.ndarray] = []
     lines: list[int] = []
-    for ln, raw in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+    text = read_text(path, expected=f"lines {EXPECTED_LINE}", max_bytes=None, error=ValueError)
+    for ln, raw in enumerate(text.splitlines(), start=1):
         parts = raw.split()
         if not parts:
             continue
@@ -38,7 +41,7 @@ def read_yolo_txt(path: str | Path, window_class: int) -> tuple[np.ndarray, list
             vals = np.array([float(v) for v in parts[1:]], np.float32)
         except ValueError:
             raise ValueError(f"{path}: line {ln}: not numbers: {raw.strip()!r}, expected {EXPECTED_LINE}") from None
-        if cls_f != int(cls_f) or cls_f < 0:
+        if not math.isfinite(cls_f) or cls_f != int(cls_f) or cls_f < 0:  # (int(nan) would raise bare)
             raise ValueError(f"{path}: line {ln}: class {parts[0]!r} is not a non-negative integer, expected {EXPECTED_LINE}")
         if int(cls_f) != window_class:
             continue
@@ -99,6 +102,11 @@ class YoloDataset(FacadeDataset):
             dup = [s for s, ps in images.items() if len(ps) > 1]
             if dup:
                 raise ValueError(f"YoloDataset: {img_dir}: several images share a stem: {dup[:5]}")
+            # a label whose image is gone (renamed, or another extension) would drop out silently
+            if lbl_dir.is_dir():
+                for txt in sorted(lbl_dir.glob("*.txt")):
+                    if txt.stem not in images and txt.name != "classes.txt":
+                        self.problems.note("label files without an image (not loaded)", txt)
             stems = list(images)
             if self.split_mode == "hash":
                 stems = hash_split(stems, self.split, self.fractions, self.seed)

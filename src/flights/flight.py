@@ -26,6 +26,7 @@ flight without frames raises :class:`FlightError`.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import re
 import warnings
@@ -35,7 +36,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from windowcount.image_io import IMAGE_EXTS, image_size, read_rgb
+from windowcount.image_io import IMAGE_EXTS, decode_rgb, image_size
+from windowcount.text_io import read_text
+from windowcount.flights import validation
 from windowcount.flights.tello_log import TOF_OUT_OF_RANGE_CM, TelloLogError, parse_raw_state, read_tello_log
 from windowcount.camera import TELLO_CAMERA, CameraIntrinsics
 from windowcount.structures import Detections
@@ -57,7 +60,8 @@ DEFAULT_PITCH_OFFSET_DEG = -11.5
 # readings outside these ranges are sensor garbage (NaN), not poses
 VALID_RANGES = {"height_m": (-50.0, 2000.0), "pitch_deg": (-90.0, 90.0), "roll_deg": (-90.0, 90.0), "yaw_deg": (-360.0, 360.0)}
 POSE_FIELDS = ("time_s", "height_m", "pitch_deg", "roll_deg", "yaw_deg", "tof_cm")
-_SUFFIX = re.compile(r"(\d+)$")
+# a height suffix is a number of its own at the end of the stem (``_00090``), not the end of a word (``IMG_A1``)
+_SUFFIX = re.compile(r"(?:^|[_\-. ])(\d+)$")
 
 
 class FlightError(ValueError):
@@ -123,7 +127,8 @@ def _warn(flight_warnings: list[str], msg: str) -> None:
 
 
 def height_suffix(name: str) -> int | None:
-    """The numeric suffix of a file stem (``bakul3_002_00090.png`` -> 90), None without one."""
+    """The numeric suffix of a file stem (``bakul3_002_00090.png`` -> 90), None without one
+    (``IMG_A1.jpg``: the digit ends a word, it is no height)."""
     m = _SUFFIX.search(Path(name).stem)
     return int(m.group(1)) if m else None
 
@@ -142,23 +147,47 @@ def _float(value: str | None) -> float:
     return float(value)
 
 
+TELEMETRY_COLUMNS = "image,time_s,height_m,pitch_deg,roll_deg,yaw_deg[,tof_cm]"
+
+
+def _csv_rows(path: Path, text: str, expected: str):
+    """(line number, fields) of each non-empty CSV row; csv.Error (e.g. a field over the csv
+    module's size limit) as a FlightError naming the file and line."""
+    reader = csv.reader(io.StringIO(text, newline=""))
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as e:
+            raise FlightError(f"{path}:{reader.line_num}: malformed CSV ({e}); expected {expected}") from None
+        if any(c.strip() for c in row):
+            yield reader.line_num, row
+
+
 def _read_telemetry_csv(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        raise FlightError(f"{path}: no rows; expected a header image,time_s,height_m,pitch_deg,roll_deg,yaw_deg[,tof_cm]")
-    header = set(rows[0])
-    if not {"image", "height_m"} <= header:
-        raise FlightError(f"{path}: header {sorted(header)} lacks 'image' and 'height_m'; expected "
-                          "image,time_s,height_m,pitch_deg,roll_deg,yaw_deg[,tof_cm]")
+    expected = f"a CSV with the header {TELEMETRY_COLUMNS}"
+    rows = _csv_rows(path, read_text(path, expected=expected, error=FlightError), expected)
+    first = next(rows, None)
+    if first is None:
+        raise FlightError(f"{path}: no rows; expected a header {TELEMETRY_COLUMNS}")
+    header = [h.strip() for h in first[1]]
+    if not {"image", "height_m"} <= set(header):
+        raise FlightError(f"{path}: header {header[:12]} is not a telemetry header (it needs 'image' and 'height_m'); "
+                          f"expected the columns {TELEMETRY_COLUMNS}")
+    col = {k: header.index(k) for k in ("image", *POSE_FIELDS) if k in header}
     names, cols = [], {k: [] for k in POSE_FIELDS}
-    for i, row in enumerate(rows, start=2):
-        names.append((row.get("image") or "").strip())
+    for i, row in rows:
+        def cell(k: str) -> str | None:
+            return row[col[k]] if k in col and col[k] < len(row) else None
+        names.append((cell("image") or "").strip())
         for k in POSE_FIELDS:
             try:
-                cols[k].append(_float(row.get(k)))
+                cols[k].append(_float(cell(k)))
             except ValueError:
-                raise FlightError(f"{path}:{i}: {k}={row.get(k)!r} is not a number") from None
+                raise FlightError(f"{path}:{i}: {k}={cell(k)!r:.40} is not a number; expected {expected}") from None
+    if not names:
+        raise FlightError(f"{path}: a header but no rows; expected one row per frame under {TELEMETRY_COLUMNS}")
     return names, {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
 
 
@@ -187,19 +216,24 @@ def _read_myfile(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
 def _read_raw_state_log(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """``<time_s><sep><state string>`` lines (sep: comma, tab or space), or CSV ``time_s,state``."""
     times, states = [], []
-    with path.open(encoding="utf-8", errors="replace") as f:
-        for i, line in enumerate(f, start=1):
-            line = line.strip()
-            if not line or line.lower().startswith("time_s"):
-                continue
-            m = re.match(r"^([-+0-9.eE]+)\s*[,\t ]\s*(.+)$", line)
-            if not m:
-                raise FlightError(f"{path}:{i}: expected '<time_s>,pitch:1;roll:0;...;h:120;', got {line[:80]!r}")
-            try:
-                states.append(parse_raw_state(m.group(2), f"{path}:{i}"))
-                times.append(float(m.group(1)))
-            except (TelloLogError, ValueError) as e:
-                raise FlightError(str(e)) from None
+    expected = "lines '<time_s>,pitch:1;roll:0;...;h:120;'"
+    text = read_text(path, expected=expected, error=FlightError)
+    for i, line in enumerate(io.StringIO(text, newline=None), start=1):
+        line = line.strip()
+        if not line or line.lower().startswith("time_s"):
+            continue
+        m = re.match(r"^([-+0-9.eE]+)\s*[,\t ]\s*(.+)$", line)
+        if not m:
+            raise FlightError(f"{path}:{i}: expected '<time_s>,pitch:1;roll:0;...;h:120;', got {line[:80]!r}")
+        try:
+            t = float(m.group(1))
+        except ValueError:
+            raise FlightError(f"{path}:{i}: time_s {m.group(1)[:40]!r} is not a number; expected {expected}") from None
+        try:
+            states.append(parse_raw_state(m.group(2), f"{path}:{i}"))
+        except TelloLogError as e:
+            raise FlightError(str(e)) from None
+        times.append(t)
     if not states:
         raise FlightError(f"{path}: no state lines")
     pose = _state_to_pose(states)
@@ -224,16 +258,21 @@ def sync_states(state_times: np.ndarray, states: dict[str, np.ndarray], frame_ti
 
 
 def _read_frame_times(path: Path) -> dict[str, float]:
+    expected = "a CSV with header image,time_s"
+    rows = _csv_rows(path, read_text(path, expected=expected, error=FlightError), expected)
+    first = next(rows, None)
+    header = [h.strip() for h in first[1]] if first else []
+    if "image" not in header or "time_s" not in header:
+        raise FlightError(f"{path}: header {header[:12]}; expected {expected}")
+    ci, ct = header.index("image"), header.index("time_s")
     names, cols = [], []
-    with path.open(newline="", encoding="utf-8") as f:
-        for i, row in enumerate(csv.DictReader(f), start=2):
-            if "image" not in row or "time_s" not in row:
-                raise FlightError(f"{path}: expected a CSV with header image,time_s")
-            try:
-                cols.append(float(row["time_s"]))
-            except (TypeError, ValueError):
-                raise FlightError(f"{path}:{i}: time_s={row['time_s']!r} is not a number") from None
-            names.append(row["image"].strip())
+    for i, row in rows:
+        value = row[ct] if ct < len(row) else None
+        try:
+            cols.append(float(value))
+        except (TypeError, ValueError):
+            raise FlightError(f"{path}:{i}: time_s={value!r:.40} is not a number; expected {expected}") from None
+        names.append(row[ci].strip() if ci < len(row) else "")
     return dict(zip(names, cols))
 
 
@@ -294,8 +333,19 @@ def _list_images(image_dir: Path) -> list[str]:
 def _read_sequence_yaml(root: Path) -> dict:
     for p in (root / "sequence.yaml", root / "images" / "sequence.yaml"):
         if p.is_file():
-            with p.open(encoding="utf-8") as f:
-                data = yaml.safe_load(f) or {}
+            expected = "a mapping with camera, depth_m, pitch_offset_deg, telemetry"
+            text = read_text(p, expected=expected, error=FlightError)
+            try:
+                data = yaml.safe_load(text) or {}  # safe_load: a !!python/... tag is refused, never run
+            except yaml.MarkedYAMLError as e:  # syntax errors, and tags safe_load will not construct
+                mark = e.problem_mark or e.context_mark
+                where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+                raise FlightError(f"{p}: invalid YAML{where}: {e.problem or e.context}; expected {expected} "
+                                  "(plain YAML, no !!python tags)") from None
+            except yaml.YAMLError as e:
+                raise FlightError(f"{p}: invalid YAML ({e}); expected {expected}") from None
+            except RecursionError:
+                raise FlightError(f"{p}: YAML nested too deeply; expected {expected}") from None
             if not isinstance(data, dict):
                 raise FlightError(f"{p}: expected a mapping with camera, depth_m, pitch_offset_deg, telemetry")
             return data
@@ -312,15 +362,23 @@ def _resolve(root: Path, image_dir: Path, name: str | Path) -> Path:
     raise FileNotFoundError(f"telemetry file {str(name)!r} not found in {root} or {image_dir}")
 
 
+_RAW_STATE_START = re.compile(r"^\s*(?:time_s\b|[-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?\s*[,\t ])", re.IGNORECASE)
+
+
 def _telemetry_kind(path: Path) -> str:
-    with path.open(encoding="utf-8", errors="replace") as f:
-        first = next((ln for ln in f if ln.strip()), "")
+    """From the first non-empty line (of the first 64 KB only: /dev/zero has no line end): the
+    Tello log, raw state lines (a timestamp or a ``time_s`` header first), else a telemetry CSV,
+    whose reader names a header that is not one."""
+    with path.open("rb") as f:
+        head = f.read(64 * 1024).decode("utf-8", errors="replace").lstrip("\ufeff")  # the parsers decode strictly
+    first = next((ln for ln in head.splitlines() if ln.strip()), "")
     if first.lstrip().startswith("ImgName:"):
         return "tello_log"
-    head = [h.strip() for h in first.strip().split(",")]
-    if "image" in head:
+    if "image" in [h.strip() for h in first.strip().split(",")]:
         return "telemetry_csv"
-    return "raw_state"
+    if _RAW_STATE_START.match(first) or (":" in first and ";" in first):
+        return "raw_state"
+    return "telemetry_csv"
 
 
 def _fill_nan(values: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -354,9 +412,14 @@ def read_flight(
         raise FlightError(f"{image_dir}: no frames (expected images {', '.join(IMAGE_EXTS)})")
     seq = _read_sequence_yaml(root)
     notes: list[str] = []
+    sfx = [height_suffix(n) for n in files]
+    # heights in cm at the end of every name (Bakul: _00090), not frame counters (DJI_0001)
+    name_heights = all(s is not None for s in sfx) and not validation.looks_like_frame_numbers(sfx)
 
     cam = asdict(TELLO_CAMERA)  # the fields as they are (cx/cy None: the centre of the final size)
+    cam_origin = {k: "the default camera (Tello 960x720, f = 920 px)" for k in cam}  # named by the camera check
     cam.update({k: v for k, v in (seq.get("camera") or {}).items()})
+    cam_origin.update({k: f"sequence.yaml in {root}" for k in (seq.get("camera") or {})})
     tel_name = telemetry or seq.get("telemetry")
     ft_name = frame_times or seq.get("frame_times")
     if tel_name:
@@ -390,13 +453,14 @@ def read_flight(
             kind, pitch_is_camera = "dji_xmp", True
             for k, v in dji_cam.items():
                 if not (camera or {}).get(k):
-                    cam[k] = v
+                    cam[k], cam_origin[k] = v, f"the DJI XMP tags of {image_dir}"
             h, w = image_size(image_dir / log_names[0])
             if "camera" not in seq:
                 cam["width"], cam["height"] = w, h
+                cam_origin["width"] = cam_origin["height"] = f"the size of {image_dir / log_names[0]}"
                 if "cx" not in dji_cam:
                     cam["cx"] = cam["cy"] = None
-        elif all(height_suffix(n) is not None for n in files):
+        elif name_heights:
             kind, pitch_is_camera = "file_names", False
             log_names = list(files)
             pose = {k: np.full(len(files), np.nan) for k in POSE_FIELDS}
@@ -405,14 +469,25 @@ def read_flight(
             _warn(notes, f"{root}: no telemetry (telemetry.csv, images/myfile.txt, DJI XMP); heights taken "
                          "from the file-name suffixes (cm), attitude assumed level")
         else:
-            raise FlightError(f"{root}: no telemetry found (telemetry.csv, images/myfile.txt, sequence.yaml "
-                              "telemetry:, or DJI XMP tags in the JPEGs)")
+            why = ("their names end in frame numbers, not heights" if all(s is not None for s in sfx)
+                   else "their names carry no height suffix")
+            raise FlightError(f"{root}: no height source for its {len(files)} frames ({why}, e.g. {files[0]!r}); "
+                              "expected one of: DIR/telemetry.csv (image,time_s,height_m,pitch_deg,roll_deg,yaw_deg"
+                              "[,tof_cm]), DIR/images/myfile.txt (the Tello log), telemetry: FILE in DIR/sequence.yaml, "
+                              "DJI XMP tags in the JPEGs, or heights in cm ending every file name (name_00090.png)")
     log_order = [Path(n).name for n in log_names]
 
     if camera:
         cam.update({k: v for k, v in camera.items() if v is not None})
-    intr = CameraIntrinsics.from_dict(cam)
-    d = depth_m if depth_m is not None else seq.get("depth_m")
+        cam_origin.update({k: f"the camera.{k}= argument" for k, v in camera.items() if v is not None})
+    d, d_origin = (depth_m, "the depth_m= argument") if depth_m is not None else (seq.get("depth_m"), f"sequence.yaml in {root}")
+    try:  # fx = 0 or depth -1 would give W 0 silently: stop here, naming where the value came from
+        validation.check_camera(cam, cam_origin)
+        kinds = {"width": int, "height": int, "fx": float, "fy": float, "cx": float, "cy": float}  # a YAML "920" too
+        intr = CameraIntrinsics.from_dict({k: v if v is None or k not in kinds else kinds[k](float(v)) for k, v in cam.items()})
+        d = None if d in (None, "auto") else validation.check_depth(d, d_origin)
+    except ValueError as e:
+        raise FlightError(str(e)) from None
     po = pitch_offset_deg if pitch_offset_deg is not None else seq.get("pitch_offset_deg", DEFAULT_PITCH_OFFSET_DEG)
     facade = seq.get("facade") or {}
     facade_size = (float(facade["width_m"]), float(facade["height_m"])) if {"width_m", "height_m"} <= set(facade) else None
@@ -429,6 +504,7 @@ def read_flight(
             continue
         index[n] = i
     rows = {k: np.asarray(v, dtype=np.float64) for k, v in pose.items()}
+    logged_height = rows["height_m"].copy()  # before the range check blanks readings: a whole log in cm is no garbage
 
     # --- range checks: garbage readings become NaN, filled below
     tof = rows["tof_cm"].copy()
@@ -445,7 +521,7 @@ def read_flight(
     names = [n for n in files if n in index]
     missing = [n for n in files if n not in index]
     if missing:
-        can_interp = missing_telemetry == "interpolate" and len(names) >= 2 and all(height_suffix(n) is not None for n in files)
+        can_interp = missing_telemetry == "interpolate" and len(names) >= 2 and name_heights
         if can_interp:
             _warn(notes, f"{root}: no telemetry for frames {missing}; pose interpolated from the height in the file name")
             names = list(files)
@@ -474,6 +550,15 @@ def read_flight(
     arrays = {k: v[order] for k, v in arrays.items()}
     interpolated = interpolated[order]
 
+    # --- plausible heights (metres, not cm), as logged, in flight order
+    h_where = str(tel_path) if tel_path is not None else f"{image_dir} ({kind} heights)"
+    h_logged = np.array([logged_height[index[n]] if n in index else h for n, h in zip(names, arrays["height_m"])])
+    try:
+        for msg in validation.check_heights(h_logged, names, h_where):
+            _warn(notes, msg)
+    except ValueError as e:
+        raise FlightError(str(e)) from None
+
     # --- fill NaN readings from the neighbouring frames
     pos = np.arange(len(names), dtype=np.float64)
     for k in ("height_m", "pitch_deg", "roll_deg", "yaw_deg", "time_s"):
@@ -501,10 +586,12 @@ def read_flight(
 def load_frame(flight: Flight, i: int) -> np.ndarray | None:
     """Frame ``i`` as HxWx3 uint8 RGB, or None (with a warning naming it) when unreadable."""
     p = flight.image_dir / flight.images[i]
-    img = read_rgb(p)
-    if img is None:
-        _warn(flight.warnings, f"{p}: unreadable image; frame skipped")
-    return img
+    try:
+        return decode_rgb(p)
+    except OSError as e:  # names the file and why: over the pixel limit, truncated, undecodable
+        msg = str(e) if str(p) in str(e) else f"{p}: unreadable image ({e})"
+        _warn(flight.warnings, f"{msg}; frame skipped")
+        return None
 
 
 # ----------------------------------------------------------------------------- given detections

@@ -11,12 +11,14 @@ Reading and writing live in this one module so the two formats cannot drift.
 from __future__ import annotations
 
 import ast
+import io
 import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 from windowcount.atomic_io import atomic_write_text
+from windowcount.text_io import read_text
 
 _LINE = re.compile(r"^\s*ImgName:\s*(?P<image>\S.*?)\s*,\s*(?P<state>\{.*\})\s*$")
 EXPECTED_LINE = "ImgName: <file> , {'pitch': 1, 'roll': 0, 'yaw': 128, ..., 'h': 100, ...}"
@@ -41,15 +43,22 @@ def parse_state_dict(text: str, where: str = "<string>") -> dict[str, float]:
     """Parse the ``{'pitch': 1, ...}`` part of a log line into a dict of floats."""
     try:
         value = ast.literal_eval(text)
-    except (ValueError, SyntaxError) as exc:
-        raise TelloLogError(f"{where}: state is not a Python dict literal ({exc}); expected {EXPECTED_LINE}") from None
+    # TypeError: an unhashable key ({[1]: 2}); ValueError also: an int of over 4300 digits;
+    # MemoryError / RecursionError: nesting past the parser's limits
+    except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError) as exc:
+        raise TelloLogError(f"{where}: state is not a Python dict literal ({type(exc).__name__}: {str(exc)[:80]}); "
+                            f"expected {EXPECTED_LINE}") from None
     if not isinstance(value, dict):
         raise TelloLogError(f"{where}: state is a {type(value).__name__}, expected a dict; {EXPECTED_LINE}")
     out: dict[str, float] = {}
     for k, v in value.items():
         if not isinstance(k, str) or isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise TelloLogError(f"{where}: entry {k!r}: {v!r} is not a number; expected {EXPECTED_LINE}")
-        out[k] = float(v)
+            raise TelloLogError(f"{where}: entry {k!r:.40}: {v!r:.40} is not a number; expected {EXPECTED_LINE}")
+        try:
+            out[k] = float(v)
+        except OverflowError:  # an integer beyond float range
+            raise TelloLogError(f"{where}: entry {k!r:.40}: {str(v)[:20]}... is too large a number; "
+                                f"expected {EXPECTED_LINE}") from None
     return out
 
 
@@ -64,15 +73,16 @@ def read_tello_log(path: str | Path) -> list[TelloFrame]:
     """Read a ``myfile.txt`` frame log; blank lines are skipped, anything else malformed raises
     an error naming the file and line."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise FileNotFoundError(f"Tello log not found: {path}")
+    # size-capped (a FIFO or /dev/zero is refused, not read forever), UTF-8 with an optional BOM
+    text = read_text(path, expected=f"one line per frame: {EXPECTED_LINE}", error=TelloLogError)
     frames = []
-    with path.open(encoding="utf-8", errors="replace") as f:
-        for i, line in enumerate(f, start=1):
-            if not line.strip():
-                continue
-            image, state = parse_log_line(line, f"{path}:{i}")
-            frames.append(TelloFrame(image, state, i))
+    for i, line in enumerate(io.StringIO(text, newline=None), start=1):  # universal newlines, as open() reads
+        if not line.strip():
+            continue
+        image, state = parse_log_line(line, f"{path}:{i}")
+        frames.append(TelloFrame(image, state, i))
     return frames
 
 

@@ -2,12 +2,14 @@
 ``NAME.yaml`` pairs; the default-model rule of count, evaluate and the demo."""
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
 import torch
 import yaml
 
 from windowcount.atomic_io import atomic_write_text, atomic_write_with
+from windowcount.text_io import read_text
 
 _CONFIG_KEYS = ("name", "backbone", "head", "codec", "channels_last")
 
@@ -18,12 +20,32 @@ def _net_config(hparams: dict) -> dict:
     return cfg
 
 
+_CKPT_FORM = "a Lightning checkpoint of train.py (needs 'state_dict' and 'hyper_parameters')"
+
+
+def _first_line(e: BaseException) -> str:
+    return (str(e).strip().splitlines() or [""])[0][:200]
+
+
 def _read_ckpt(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
-    ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(ckpt, dict) or "state_dict" not in ckpt or "hyper_parameters" not in ckpt:
-        raise ValueError(f"{path}: not a Lightning checkpoint of train.py (needs 'state_dict' and 'hyper_parameters')")
-    sd = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
-    return _net_config(dict(ckpt["hyper_parameters"])), sd
+    if path.stat().st_size == 0:  # an interrupted write; torch says only EOFError
+        raise ValueError(f"{path}: empty file (0 bytes); expected {_CKPT_FORM}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:  # weights_only refused a global: loading it would run code
+        raise ValueError(f"{path}: refused: not a weights-only checkpoint (unpickling it could run code; "
+                         f"{_first_line(e)}); expected {_CKPT_FORM}") from None
+    except Exception as e:  # a cut-off zip (RuntimeError), text (KeyError), ...: torch's types vary with the damage
+        raise ValueError(f"{path}: not a Lightning checkpoint: torch.load failed ({type(e).__name__}: "
+                         f"{_first_line(e)}); expected {_CKPT_FORM}") from None
+    if (not isinstance(ckpt, dict) or not isinstance(ckpt.get("state_dict"), dict)
+            or not isinstance(ckpt.get("hyper_parameters"), dict)):
+        raise ValueError(f"{path}: not {_CKPT_FORM}")
+    sd = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if isinstance(k, str) and k.startswith("net.")}
+    hp = dict(ckpt["hyper_parameters"])
+    if not isinstance(hp.get("backbone"), dict):
+        raise ValueError(f"{path}: hyper_parameters lack the model's 'backbone' mapping; expected {_CKPT_FORM}")
+    return _net_config(hp), sd
 
 
 def _read_safetensors(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
@@ -32,11 +54,19 @@ def _read_safetensors(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
     cfg_path = path.with_suffix(".yaml")
     if not cfg_path.is_file():
         raise FileNotFoundError(f"{path}: its model config {cfg_path.name} must lie beside it")
-    with open(cfg_path) as f:
-        cfg = yaml.safe_load(f)
+    form = "a mapping with 'backbone', 'head' and 'codec'"
+    try:
+        cfg = yaml.safe_load(read_text(cfg_path, expected=form, error=ValueError))
+    except yaml.YAMLError as e:  # syntax errors and tags safe_load refuses (ConstructorError)
+        raise ValueError(f"{cfg_path}: invalid YAML ({_first_line(e)}); expected {form}") from None
     if not isinstance(cfg, dict) or "backbone" not in cfg or "head" not in cfg:
-        raise ValueError(f"{cfg_path}: expected a mapping with 'backbone', 'head' and 'codec'")
-    return cfg, {k: v.float() for k, v in load_file(str(path)).items()}
+        raise ValueError(f"{cfg_path}: expected {form}")
+    try:
+        tensors = load_file(str(path))
+    except Exception as e:  # SafetensorError (not a ValueError): cut-off header or data
+        raise ValueError(f"{path}: not a readable safetensors file ({_first_line(e)}; {path.stat().st_size} bytes); "
+                         f"re-export it with export.py or copy it again") from None
+    return cfg, {k: v.float() for k, v in tensors.items()}
 
 
 def read_model_file(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -25,7 +27,10 @@ from windowcount.progress import progress_bar
 from windowcount.provenance import SCHEMA_VERSION
 from windowcount.structures import Detections
 
-__all__ = ["CountReport", "write_count_report", "unique_windows_csv", "render_panorama"]
+__all__ = ["CountReport", "OUTPUT_FILES", "prepare_output_dir", "write_count_report", "unique_windows_csv",
+           "render_panorama"]
+
+OUTPUT_FILES = ("count.json", "unique_windows.csv", "detections.png", "panorama.png")  # what a run owns in its folder
 
 
 @dataclass(frozen=True, repr=False, eq=False)  # eq: arrays inside; compared by identity
@@ -111,6 +116,24 @@ def render_panorama(report: CountReport, images: Sequence[np.ndarray | None], px
     ppm = min(float(px_per_m), float(max_side) / max(float((hi - lo).max()), 1e-6))
     pano = build_panorama(list(images), cam, centres, att, extent, ppm, res.shifts if report.params.register else None)
     return draw_windows(pano, res.unique, res.storey_of, extent, ppm, report.text)
+
+
+def prepare_output_dir(out_dir: str | Path) -> list[str]:
+    """Make ``out_dir`` (OSError when it cannot be written) and remove the :data:`OUTPUT_FILES`
+    of an earlier run there, so none of them passes for this run's; returns the names removed.
+    Other files in the folder are left alone."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".count-write-test-")  # os.access says yes to root
+    os.close(fd)
+    os.unlink(probe)
+    removed = []
+    for name in OUTPUT_FILES:
+        p = out_dir / name
+        if p.is_file() or p.is_symlink():
+            p.unlink()
+            removed.append(name)
+    return removed
 
 
 def _enabled(opts: Mapping[str, Any] | None) -> bool:

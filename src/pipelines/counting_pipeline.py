@@ -10,6 +10,11 @@ OUT/count.json, OUT/unique_windows.csv, OUT/detections.png and OUT/panorama.png
 (docs/counting.md); :func:`run_count` (``count.py``) is the two, plus a printed line.
 :func:`count_flight_folder` is the library call: a folder (+ detector or boxes) -> the report,
 composing the config itself.
+
+Inputs are checked before the work (``windowcount.flights.validation``): impossible depth,
+camera, heights or boxes stop with ``SystemExit("count: ...")`` naming the file or key;
+what the count can go on with (a frame of another size, boxes of unknown images, the depth
+fallback) is warned and recorded in count.json's ``warnings``.
 """
 from __future__ import annotations
 
@@ -24,18 +29,21 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from windowcount.camera import CameraIntrinsics
-from windowcount.flights.flight import Flight, FlightError, load_frame, read_detections, read_flight
+from windowcount.detections_csv import DetectionsCSVError, check_for_frames, is_legacy, parse_legacy, parse_plain, read_lines
+from windowcount.flights.flight import Flight, FlightError, FlightWarning, load_frame, read_detections, read_flight
+from windowcount.flights.validation import check_depth, check_frame_sizes
+from windowcount.image_io import image_size
 from windowcount.mapping.counting import CountParams, FlightCount, count_flight, flatten
 from windowcount.mapping.plane import PITCH_SOURCES, camera_attitude
-from windowcount.pipelines.count_report import CountReport, write_count_report
+from windowcount.pipelines.count_report import CountReport, prepare_output_dir, write_count_report
 from windowcount.pipelines.detector_loading import load_detector
 from windowcount.progress import progress_bar
 from windowcount.provenance import provenance
 from windowcount.structures import Detections, Detector
 
 __all__ = ["CountReport", "FrameCache", "build_count_report", "run_count", "count_flight_folder", "compose_count",
-           "read_count_flight", "detect_frames", "attitude_candidates", "estimate_depth", "camera_tracks", "count_params",
-           "choose_attitude", "write_count_report"]
+           "read_count_flight", "read_given_detections", "frame_sizes", "fit_camera", "detect_frames", "attitude_candidates",
+           "estimate_depth", "camera_tracks", "count_params", "choose_attitude", "write_count_report"]
 
 log = logging.getLogger("count")
 
@@ -62,10 +70,18 @@ class FrameCache:
         return [self[i] for i in progress_bar(range(len(self.flight)), len(self.flight), desc, progress, unit="frame")]
 
     def select(self, idx: np.ndarray) -> "FrameCache":
-        """The cache of ``flight.select(idx)``, sharing the frames decoded so far."""
+        """The cache of ``flight.select(idx)``, sharing the frames decoded so far and the
+        warnings list (a frame found unreadable later is still recorded in count.json)."""
         sub = FrameCache(self.flight.select(idx))
+        sub.flight.warnings = self.flight.warnings
         sub._frames = {k: self._frames[i] for k, i in enumerate(idx) if i in self._frames}
         return sub
+
+
+def _note(notes: list[str], msg: str) -> None:
+    """A warning the count goes on with: recorded for count.json and emitted."""
+    notes.append(msg)
+    warnings.warn(msg, FlightWarning, stacklevel=3)
 
 
 # ----------------------------------------------------------------------------- input
@@ -74,9 +90,9 @@ def read_count_flight(cfg: DictConfig) -> Flight:
     cam_over = {k: v for k, v in OmegaConf.to_container(cfg.camera, resolve=True).items() if v is not None}
     depth_arg = cfg.depth_m
     try:
-        return read_flight(
+        return read_flight(  # depth_m as given: read_flight checks it (a number of metres)
             cfg.sequence, telemetry=cfg.telemetry, frame_times=cfg.frame_times, camera=cam_over or None,
-            depth_m=None if depth_arg in (None, "auto") else float(depth_arg),
+            depth_m=None if depth_arg in (None, "auto") else depth_arg,
             pitch_offset_deg=cfg.pitch_offset_deg, missing_telemetry=cfg.missing_telemetry,
         )
     except (FlightError, FileNotFoundError) as e:
@@ -94,24 +110,58 @@ def _options(cfg: DictConfig) -> dict[str, Any]:
     heights, lateral = cfg.heights or m.heights, cfg.lateral or m.lateral
     if heights not in ("visual", "telemetry") or lateral not in ("visual", "none"):
         raise SystemExit(f"count: heights must be visual|telemetry and lateral visual|none, got {heights!r}, {lateral!r}")
+    try:
+        check_depth(cfg.depth.fallback_m, "conf/count.yaml or the command line", key="depth.fallback_m")
+    except ValueError as e:
+        raise SystemExit(f"count: {e}") from None
     return {"method": cfg.method or m.method, "source": source, "candidates": candidates, "heights": heights, "lateral": lateral}
 
 
-def fit_camera(flight: Flight, frames: FrameCache) -> CameraIntrinsics:
-    """The camera scaled to the frames' real size when it differs (warned)."""
-    cam = flight.camera
-    for i in range(len(flight)):
-        img = frames[i]
-        if img is None:
+def frame_sizes(flight: Flight) -> np.ndarray:
+    """(F, 2) frame sizes ``(width, height)`` from the file headers; -1 where unreadable (the
+    decoder names those later)."""
+    out = np.full((len(flight), 2), -1, np.int64)
+    for i, p in enumerate(flight.paths()):
+        try:
+            h, w = image_size(p)
+        except (OSError, ValueError):
             continue
-        h, w = img.shape[:2]
+        out[i] = w, h
+    return out
+
+
+def fit_camera(flight: Flight, sizes: np.ndarray) -> tuple[np.ndarray, CameraIntrinsics]:
+    """The frames of the flight's one size (the others warned, recorded and dropped: one set of
+    intrinsics cannot map them) and the camera scaled to that size when it differs (warned)."""
+    keep, notes = check_frame_sizes(sizes, flight.images, str(flight.image_dir))
+    for msg in notes:
+        _note(flight.warnings, msg)
+    cam = flight.camera
+    known = sizes[keep & (sizes > 0).all(axis=1)]
+    if len(known):
+        w, h = (int(v) for v in known[0])
         if (w, h) != (cam.width, cam.height):
             sx, sy = w / cam.width, h / cam.height
             cx, cy = cam.principal_point
-            warnings.warn(f"{flight.image_dir}: frames are {w}x{h}, camera says {cam.width}x{cam.height}; intrinsics scaled")
+            _note(flight.warnings, f"{flight.image_dir}: frames are {w}x{h}, camera says {cam.width}x{cam.height}; "
+                                   "intrinsics scaled")
             cam = CameraIntrinsics(w, h, cam.fx * sx, cam.fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5)
-        break
-    return cam
+    return keep, cam
+
+
+def read_given_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
+    """``detections=FILE`` for ``flight``: an empty file, one without windows or naming none of
+    its frames, a score outside [0, 1] stop with ``SystemExit`` naming the file (and line); windows
+    of images the flight lacks are a recorded warning."""
+    try:
+        lines = read_lines(path)
+        p = Path(str(path)).expanduser()
+        parsed = parse_legacy(lines, p) if is_legacy(lines) else parse_plain(lines, p)
+        for msg in check_for_frames(parsed, flight.images):
+            _note(flight.warnings, msg)
+        return read_detections(path, flight)
+    except (FlightError, DetectionsCSVError, FileNotFoundError) as e:
+        raise SystemExit(f"count: {e}") from None
 
 
 # ----------------------------------------------------------------------------- detections
@@ -215,9 +265,14 @@ def estimate_depth(matches: Mapping[tuple[int, int], tuple], flight: Flight, rel
         est = depth_from_matches([(a, b, *mt) for (a, b), mt in matches.items()], flight.height_m, att, cam, min_dh_m=min_dh_m)
     info = {"pairs": est.pairs, "spread_m": est.spread_m}
     if est.depth_m is None:
-        warnings.warn(f"count: no depth estimate from {flight.root} (too few feature matches); using {float(fallback_m)} m")
+        _note(flight.warnings, f"count: no depth estimate from {flight.root} (too few feature matches); using "
+                               f"{float(fallback_m)} m (depth.fallback_m; give depth_m= when known)")
         return float(fallback_m), "fallback", info
-    return est.depth_m, "auto", info
+    try:  # a negative or absurd estimate maps every window to nonsense: stop
+        return check_depth(est.depth_m, f"the flight's feature matches, estimated over {est.pairs} frame pairs of "
+                                        f"{flight.root}; give depth_m=METRES"), "auto", info
+    except ValueError as e:
+        raise SystemExit(f"count: {e}") from None
 
 
 def camera_tracks(matches: Mapping[tuple[int, int], tuple], flight: Flight, reliable: np.ndarray, att: np.ndarray,
@@ -321,26 +376,26 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     """
     opts = _options(cfg)
     flight = read_count_flight(cfg)
-    frames = FrameCache(flight)
-    cam = fit_camera(flight, frames)
+    one_size, cam = fit_camera(flight, frame_sizes(flight))
+    sized = np.flatnonzero(one_size)
+    frames = FrameCache(flight).select(sized)  # frames of another size are never decoded nor detected
 
     input_long_side, inputs = None, None
     if detections is not None or cfg.detections:
         label = "given" if detections is not None else str(cfg.detections)
         if detections is None:
-            try:
-                detections = read_detections(cfg.detections, flight)
-            except (FlightError, FileNotFoundError) as e:
-                raise SystemExit(f"count: {e}") from None
+            detections = read_given_detections(cfg.detections, flight)  # checked against every frame of the folder
             inputs = {"detections": Path(str(cfg.detections)).expanduser()}  # traced like a model file
-        skipped = [n for i, n in enumerate(flight.images) if frames[i] is None]  # unreadable: skipped, named
+        unreadable = [n for i, n in enumerate(frames.flight.images) if frames[i] is None]  # skipped, named
         dets, model = dict(detections), None
     else:
         label = "model"
         if detector is None:
             detector, model = load_detector(cfg, "count", alternative=DETECTIONS_INSTEAD)
-        dets, skipped, input_long_side = _run_detector(cfg, detector, frames)
-    keep = np.array([n in dets and n not in skipped for n in flight.images])
+        dets, unreadable, input_long_side = _run_detector(cfg, detector, frames)
+    dropped = set(unreadable) | {n for n, ok in zip(flight.images, one_size) if not ok}
+    skipped = [n for n in flight.images if n in dropped]  # flight order
+    keep = np.array([n in dets and n not in dropped for n in frames.flight.images])
     if not keep.any():
         raise SystemExit(f"count: no readable frame in {flight.image_dir}")
     idx = np.flatnonzero(keep)
@@ -374,7 +429,7 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
                         depth_source, depth_info, opts, label, input_long_side, skipped)
     return CountReport(
         summary=summary, provenance=_provenance(cfg, model, inputs), result=results[chosen], candidates=results, params=params,
-        flight=used, frame_index=idx, camera=cam, attitude=atts[chosen],
+        flight=used, frame_index=sized[idx], camera=cam, attitude=atts[chosen],
         centres=np.column_stack([camera_x_m, heights_m, np.full(len(used), depth)]), depth_m=float(depth),
         detections={n: dets[n] for n in used.images}, frames=sub,
     )
@@ -416,6 +471,13 @@ def run_count(cfg: DictConfig) -> dict:
     """``count.py``: build the report of ``cfg.sequence``, write it to ``cfg.output_dir``, print
     ``W = .. S = ..``; returns the count.json document."""
     out_dir = Path(str(cfg.output_dir))
+    try:  # before any work: an unwritable folder is found now, and no older count.json outlives a failed run
+        removed = prepare_output_dir(out_dir)
+    except OSError as e:
+        raise SystemExit(f"count: output_dir {out_dir} is not writable ({e.strerror or e}); give output_dir=DIR "
+                         "a folder you can write") from None
+    if removed:
+        log.info("%s: removed %s of a previous run, so none passes for this run's", out_dir, ", ".join(removed))
     report = build_count_report(cfg)
     sheet = cfg.get("detections_sheet") or {}
     write_count_report(report, out_dir, detections_sheet=sheet if sheet.get("enabled", False) else None,

@@ -38,7 +38,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from windowcount.atomic_io import atomic_write_text
 from windowcount.drawing import draw_detections
-from windowcount.image_io import IMAGE_EXTS, read_rgb, write_image_atomic
+from windowcount.image_io import IMAGE_EXTS, UnreadableImage, decode_rgb, write_image_atomic
 from windowcount.progress import progress_bar
 from windowcount.structures import Detections, Detector
 
@@ -121,8 +121,10 @@ def iter_frames(items: Sequence[InputFile], video_stride: int = 1) -> Iterator[t
         if it.video:
             yield from _video_frames(it, stride)
         else:
-            img = read_rgb(it.path)
-            yield it.name, img, "" if img is not None else "unreadable image"
+            try:
+                yield it.name, decode_rgb(it.path), ""
+            except UnreadableImage as e:  # the reason: too large, truncated, not an image
+                yield it.name, None, str(e).removeprefix(f"{it.path}: ")
 
 
 def _count_frames(items: Sequence[InputFile], video_stride: int) -> int:

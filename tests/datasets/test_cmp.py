@@ -99,9 +99,30 @@ def test_unreadable_image_is_skipped_with_warning_and_count(tmp_path):
         CmpFacade(tmp_path, split="all", on_bad_image="error")
 
 
-def test_undecodable_image_in_getitem_warns_and_uses_next(tmp_path):
+def write_undecodable_png(path, w: int, h: int):
+    """PNG bytes (whatever the extension) complete to IEND, header readable, pixel data not zlib."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+                     + chunk(b"IDAT", b"not zlib data") + chunk(b"IEND", b""))
+    return path
+
+
+def test_truncated_image_is_skipped_at_construction(tmp_path):
     write_cmp_root(tmp_path, n=3)
     write_truncated_png(tmp_path / "base" / "cmp_b0001.jpg", 100, 50)  # header fine, pixels cut off
+    with pytest.warns(DatasetWarning, match=r"truncated images skipped: 1 .*cmp_b0001\.jpg"):
+        ds = CmpFacade(tmp_path, split="all")
+    assert len(ds) == 2 and ds.skipped_images == [str(tmp_path / "base" / "cmp_b0001.jpg")]
+
+
+def test_undecodable_image_in_getitem_warns_and_uses_next(tmp_path):
+    write_cmp_root(tmp_path, n=3)
+    # complete to its end marker, so construction keeps it; decoding fails
+    write_undecodable_png(tmp_path / "base" / "cmp_b0001.jpg", 100, 50)
     ds = CmpFacade(tmp_path, split="all")
     assert len(ds) == 3
     with pytest.warns(DatasetWarning, match=r"cmp_b0001\.jpg: image cannot be decoded, skipped \(1 skipped"):

@@ -190,3 +190,174 @@ def test_real_bakul_flights(shared_data):
         d = read_detections(seq / f"coordinatesFromPostProcessing-{i}_new-shufflenet.csv", f)
         assert sum(len(v) for v in d.values()) > 20
     assert f.images[-1] == "bakul3_003_0001000.png" and np.isnan(f.tof_cm[-1])
+
+
+# ----------------------------------------------------------------------------- broken and absurd files (issue 15)
+def _telemetry_root(tmp_path, data: bytes):
+    for n in ("f_000100.png", "f_000150.png"):
+        _png(tmp_path / "images" / n)
+    (tmp_path / "telemetry.csv").write_bytes(data)
+    return tmp_path
+
+
+TELEMETRY = b"image,time_s,height_m,pitch_deg,roll_deg,yaw_deg\nf_000100.png,10,1.0,-10,0,0\nf_000150.png,12,1.5,-10,0,0\n"
+
+
+def test_telemetry_csv_with_excel_bom_reads(tmp_path):
+    f = read_flight(_telemetry_root(tmp_path, b"\xef\xbb\xbf" + TELEMETRY.replace(b"\n", b"\r\n")))
+    assert f.telemetry_kind == "telemetry_csv"
+    np.testing.assert_allclose(f.height_m, [1.0, 1.5])
+
+
+def test_telemetry_csv_not_utf8_names_file_and_line(tmp_path):
+    root = _telemetry_root(tmp_path, TELEMETRY.replace(b"f_000150.png", b"f_000150\xe9.png"))
+    with pytest.raises(FlightError, match=r"telemetry\.csv: line 3: not UTF-8 text at byte \d+") as e:
+        read_flight(root)
+    assert not isinstance(e.value, UnicodeDecodeError)
+
+
+def test_csv_that_is_not_telemetry_names_header_and_columns(tmp_path):
+    root = _telemetry_root(tmp_path, b"frame,altitude\nf_000100.png,1.0\n")
+    with pytest.raises(FlightError, match=r"telemetry\.csv: header \['frame', 'altitude'\] is not a telemetry header.*"
+                                          r"image,time_s,height_m,pitch_deg,roll_deg,yaw_deg\[,tof_cm\]"):
+        read_flight(root)
+
+
+def test_telemetry_bad_number_names_line_and_column(tmp_path):
+    root = _telemetry_root(tmp_path, TELEMETRY.replace(b"12,1.5", b"12,1,5m"))
+    with pytest.raises(FlightError, match=r"telemetry\.csv:3: height_m='1' .*|telemetry\.csv:3: pitch_deg"):
+        read_flight(root)
+    root = _telemetry_root(tmp_path, TELEMETRY.replace(b"12,1.5", b"12,one"))
+    with pytest.raises(FlightError, match=r"telemetry\.csv:3: height_m='one' is not a number"):
+        read_flight(root)
+
+
+def test_endless_telemetry_is_refused_not_read_forever(tmp_path):
+    for n in ("f_000100.png", "f_000150.png"):
+        _png(tmp_path / "images" / n)
+    with pytest.raises(FlightError, match=r"/dev/zero: larger than 64 MB"):
+        read_flight(tmp_path, telemetry="/dev/zero")
+
+
+def test_oversized_telemetry_file_is_refused(tmp_path, monkeypatch):
+    from windowcount import text_io
+
+    monkeypatch.setattr(text_io, "MAX_TEXT_BYTES", 1000)
+    root = _telemetry_root(tmp_path, TELEMETRY + b"f_000150.png,12,1.5,-10,0,0\n" * 100)
+    with pytest.raises(FlightError, match=r"telemetry\.csv: larger than .*expected a text file"):
+        read_flight(root)
+    (root / "telemetry.csv").unlink()
+    _bakul(root / "b")
+    (root / "b" / "images" / "myfile.txt").write_text(
+        "\n".join(format_log_line(f"bakul3_002_000{h}.png", _state(h)) for h in range(100, 130)))
+    with pytest.raises(FlightError, match=r"myfile\.txt: larger than"):
+        read_flight(root / "b")
+
+
+def test_myfile_with_bom_reads_and_bad_bytes_name_the_line(tmp_path):
+    root = _bakul(tmp_path)
+    log = root / "images" / "myfile.txt"
+    data = log.read_bytes()
+    log.write_bytes(b"\xef\xbb\xbf" + data)
+    assert len(read_flight(root)) == 3
+    lines = data.split(b"\n")
+    lines[1] = lines[1].replace(b"bakul3", b"bakul\xff3")
+    log.write_bytes(b"\n".join(lines))
+    with pytest.raises(FlightError, match=r"myfile\.txt: line 2: not UTF-8 text"):
+        read_flight(root)
+
+
+@pytest.mark.parametrize("text, msg", [
+    ("camera: {width: 640\ndepth_m: 6\n", r"sequence\.yaml: invalid YAML at line \d+, column \d+"),
+    ("depth_m: !!python/object/apply:os.system ['echo hi']\n", r"sequence\.yaml: invalid YAML at line 1, column 10.*"
+                                                                r"python/object/apply:os\.system"),
+    ("- 1\n- 2\n", r"sequence\.yaml: expected a mapping"),
+    ("[" * 5000, r"sequence\.yaml: (invalid YAML|YAML nested too deeply)"),
+])
+def test_sequence_yaml_errors_name_the_file(tmp_path, text, msg):
+    root = _bakul(tmp_path)
+    (root / "sequence.yaml").write_text(text)
+    with pytest.raises(FlightError, match=msg) as e:
+        read_flight(root)
+    assert type(e.value) is FlightError
+
+
+def test_sequence_yaml_bom_and_bad_bytes(tmp_path):
+    root = _bakul(tmp_path)
+    (root / "sequence.yaml").write_bytes(b"\xef\xbb\xbfdepth_m: 6.5\n")
+    assert read_flight(root).depth_m == 6.5
+    (root / "sequence.yaml").write_bytes(b"depth_m: 6.5\n# caf\xe9\n")
+    with pytest.raises(FlightError, match=r"sequence\.yaml: line 2: not UTF-8 text"):
+        read_flight(root)
+
+
+def test_raw_state_log_and_frame_times_errors_name_the_line(tmp_path):
+    for n in ("v_a.png", "v_b.png"):
+        _png(tmp_path / "images" / n)
+    (tmp_path / "frames.csv").write_bytes(b"\xef\xbb\xbfimage,time_s\r\nv_a.png,11.0\r\nv_b.png,13.5\r\n")  # Excel's CSV
+    (tmp_path / "state.log").write_text("10.0,pitch:0;roll:0;yaw:10;tof:100;h:100;\n1e,pitch:2;h:140;\n")
+    with pytest.raises(FlightError, match=r"state\.log:2: time_s '1e' is not a number"):
+        read_flight(tmp_path, telemetry="state.log", frame_times="frames.csv")
+    (tmp_path / "state.log").write_bytes(b"10.0,pitch:0;h:100;\n12.0,pitch:2;h:140;\xff\n")
+    with pytest.raises(FlightError, match=r"state\.log: line 2: not UTF-8 text"):
+        read_flight(tmp_path, telemetry="state.log", frame_times="frames.csv")
+    (tmp_path / "state.log").write_text("10.0,pitch:0;h:100;\n12.0,pitch:2;h:140;\n")
+    f = read_flight(tmp_path, telemetry="state.log", frame_times="frames.csv")
+    np.testing.assert_allclose(f.height_m, [1.2, 1.4])
+
+
+def test_frame_over_the_pixel_limit_is_skipped_naming_both_sizes(tmp_path, monkeypatch):
+    root = _bakul(tmp_path)
+    f = read_flight(root)
+    monkeypatch.setenv("WINDOWCOUNT_MAX_IMAGE_PIXELS", "40")
+    with pytest.warns(FlightWarning, match=r"bakul3_002_000100\.png: 8x6 = 48 pixels, over the limit of 40 pixels"):
+        assert load_frame(f, 1) is None
+
+
+def test_truncated_frame_is_skipped_with_the_reason(tmp_path):
+    root = _bakul(tmp_path)
+    p = root / "images" / "bakul3_002_000100.png"
+    cv2.imwrite(str(p), np.random.default_rng(0).integers(0, 256, (6, 8, 3), dtype=np.uint8))
+    p.write_bytes(p.read_bytes()[:-20])
+    f = read_flight(root)
+    with pytest.warns(FlightWarning, match=r"bakul3_002_000100\.png: truncated PNG"):
+        assert load_frame(f, 1) is None
+
+
+# ----------------------------------------------------------------------------- fuzz: telemetry CSV
+def _mutate(data: bytes, rng) -> bytes:
+    tokens = [b",", b"\n", b"\r", b'"', b"nan", b"inf", b"1e999", b"-", b".", b"\xff", b"\x00", b"image", b"height_m",
+              b"\xef\xbb\xbf", b" ", b"9" * 40]
+    b = bytearray(data)
+    for _ in range(rng.randint(1, 4)):
+        n, op, i = len(b), rng.randrange(5), rng.randrange(len(b) + 1)
+        if op == 0 and n:
+            b[min(i, n - 1)] = rng.randrange(256)
+        elif op == 1:
+            b[i:i] = rng.choice(tokens)
+        elif op == 2:
+            del b[i:i + rng.randint(1, 12)]
+        elif op == 3:
+            j = min(n, i + rng.randint(1, 30))
+            b[j:j] = b[i:j]
+        else:
+            del b[i:]
+    return bytes(b)
+
+
+def test_fuzz_telemetry_csv(tmp_path):
+    import random
+
+    root = _telemetry_root(tmp_path, TELEMETRY)
+    rng = random.Random(19)
+    read = 0
+    for _ in range(250):
+        (root / "telemetry.csv").write_bytes(_mutate(TELEMETRY, rng))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                read_flight(root)
+            read += 1
+        except FlightError as e:  # the documented error, naming the file (or the flight folder)
+            assert type(e) is FlightError and str(root) in str(e), e
+    assert 10 < read < 240

@@ -147,3 +147,78 @@ def test_count_flight_folder_takes_boxes_in_memory_or_a_file(flight, tmp_path, m
     assert (in_memory.windows, in_memory.storeys) == (reference.windows, reference.storeys)
     box_m = [[w["box_m"] for w in r.summary["unique_windows"]] for r in (in_memory, reference)]
     assert np.allclose(*box_m, atol=1e-3)  # the CSV keeps 3 decimals of a pixel
+
+
+# ----------------------------------------------------------------------------- bad inputs: an error or a recorded warning
+def _copy(flight, tmp_path):
+    import shutil
+
+    return shutil.copytree(flight[0], tmp_path / "fl")
+
+
+@pytest.mark.parametrize("over, match", [
+    ({"depth_m": -1}, r"depth_m=-1.*depth_m= argument"), ({"depth_m": 0}, r"depth_m=0"),
+    ({"depth_m": 750}, r"over 100 m.*centimetres"), ({"camera.fx": 0}, r"camera\.fx=0"),
+    ({"camera.cx": 5000}, r"principal point"), ({"camera.width": -240}, r"camera\.width"),
+    ({"depth.fallback_m": -7, "depth_m": "auto"}, r"depth\.fallback_m"),
+])
+def test_impossible_depth_and_camera_values_are_errors(flight, tmp_path, over, match):
+    with pytest.raises(SystemExit, match=match):
+        _report(_gt_cfg(flight, tmp_path, **over))
+
+
+def test_an_impossible_estimated_depth_is_an_error(flight, tmp_path, monkeypatch):
+    import windowcount.mapping.depth as depth_mod
+
+    monkeypatch.setattr(depth_mod, "depth_from_matches", lambda *a, **k: depth_mod.DepthEstimate(-3.0, 5, 0.0))
+    with pytest.raises(SystemExit, match=r"depth_m=-3.*estimated"):
+        _report(_gt_cfg(flight, tmp_path, depth_m="auto"))
+
+
+def test_heights_in_centimetres_are_an_error(flight, tmp_path):
+    import yaml
+
+    fl = _copy(flight, tmp_path)
+    rows = list(csv.DictReader((fl / "telemetry.csv").open()))
+    for r in rows:
+        r["height_m"] = str(round(float(r["height_m"]) * 100))  # cm under height_m
+    with (fl / "telemetry.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    seq = yaml.safe_load((fl / "sequence.yaml").read_text())
+    seq["telemetry"] = "telemetry.csv"
+    (fl / "sequence.yaml").write_text(yaml.safe_dump(seq))
+    with pytest.raises(SystemExit, match=r"telemetry\.csv.*centimetres"):
+        _report(_cfg(sequence=fl, detections=flight[1], output_dir=tmp_path / "o"))
+
+
+def test_a_frame_of_another_size_is_skipped_and_named(flight, tmp_path):
+    import cv2
+
+    fl = _copy(flight, tmp_path)
+    odd = sorted((fl / "images").glob("*.png"))[4]
+    img = cv2.imread(str(odd))
+    cv2.imwrite(str(odd), cv2.resize(img, (200, 150)))
+    rep = _report(_cfg(sequence=fl, detections=flight[1], output_dir=tmp_path / "o", **{"mapping.border_px": 0.0}))
+    assert odd.name not in rep.flight.images and odd.name in rep.summary["frames_skipped"]
+    assert any(odd.name in w and "200x150" in w and "240x180" in w for w in rep.summary["warnings"])
+
+
+@pytest.mark.parametrize("text, match", [("", "empty"), ("image,x1,y1,x2,y2,score\n", "header only"),
+                                         ("image,x1,y1,x2,y2\nnot_a_frame.png,1,2,30,40\n", "none of its 1 images"),
+                                         ("image,x1,y1,x2,y2,score\nX,1,2,30,40,0.5\nX,1,2,30,40,5\n", r":3: score 5")])
+def test_a_detections_file_without_usable_windows_is_an_error_naming_it(flight, tmp_path, text, match):
+    p = tmp_path / "det.csv"
+    p.write_text(text)
+    with pytest.raises(SystemExit, match=rf"det\.csv.*{match}"):
+        _report(_cfg(sequence=flight[0], detections=p, output_dir=tmp_path / "o"))
+
+
+def test_windows_of_unknown_images_are_a_recorded_warning(flight, tmp_path):
+    p = tmp_path / "det.csv"
+    p.write_text(flight[1].read_text() + "ghost_1.png,1,2,30,40,0.9\nghost_2.png,1,2,30,40,0.9\n")
+    rep = _report(_gt_cfg((flight[0], p), tmp_path))
+    assert any("2 of its" in w and "ghost_1.png" in w for w in rep.summary["warnings"])
+    reference = _report(_gt_cfg(flight, tmp_path))
+    assert (rep.windows, rep.storeys) == (reference.windows, reference.storeys)

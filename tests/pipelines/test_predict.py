@@ -88,7 +88,7 @@ def cfg_for(tmp_path, source, *over, postproc=None):
 
 def test_folder_writes_images_json_and_csv(tmp_path, folder, capsys):
     cfg = cfg_for(tmp_path, folder, "batch_size=2", "postproc=off", "predict.long_side=320")
-    with pytest.warns(PredictWarning, match=r"frame_00120.png: unreadable image; skipped"):
+    with pytest.warns(PredictWarning, match=r"frame_00120.png: unreadable image.*; skipped"):
         doc = run_predict(cfg)
     out = tmp_path / "out"
     assert str(out) in capsys.readouterr().out
