@@ -5,6 +5,7 @@ import io
 import json
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -195,3 +196,59 @@ def test_real_detector_checkpoint(tmp_path):
     assert doc["config"]["n_images"] == 2
     assert set(doc["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
     assert (out / "table1.md").is_file()
+
+
+# ----------------------------------------------------------------------------- the output folder (issue 15)
+LOADED: list[str] = []
+
+
+def recording_factory(path):
+    """FakeDetector.from_checkpoint, recording the model files it is called on."""
+    from tests.helpers.fake_detectors import FakeDetector
+
+    LOADED.append(str(path))
+    return FakeDetector.from_checkpoint(path)
+
+
+def broken_factory(path):
+    raise RuntimeError(f"{path}: cannot load")
+
+
+def test_an_output_folder_in_the_way_stops_before_any_model_loads(tmp_path):
+    ck = write_fake_checkpoint(tmp_path / "model.json", drop=0.25)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    LOADED.clear()
+    cfg = compose_eval([f"ckpt={ck}", f"output_dir={blocker / 'out'}",
+                        "detector._target_=tests.test_evaluate.recording_factory"])
+    with pytest.raises(SystemExit, match=re.escape(f"evaluate: output_dir {blocker / 'out'} is not writable "
+                                                   f"({blocker} is a file, not a folder)")):
+        evaluate_from_config(cfg)
+    assert LOADED == []
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "worst").write_text("a file where the overlays go")
+    cfg = compose_eval([f"ckpt={ck}", f"output_dir={tmp_path / 'out'}",
+                        "detector._target_=tests.test_evaluate.recording_factory"])
+    with pytest.raises(SystemExit, match=r"out/worst is a file, not a folder"):
+        evaluate_from_config(cfg)
+    assert LOADED == []
+
+
+def test_a_rerun_removes_the_earlier_runs_files_first_and_keeps_the_rest(tmp_path, caplog):
+    a = write_fake_checkpoint(tmp_path / "a.json", drop=0.5)
+    b = write_fake_checkpoint(tmp_path / "b.json", drop=0.0)
+    out = tmp_path / "out"
+    evaluate_from_config(compose_eval([f"+ckpts.first={a}", f"+ckpts.second={b}", f"output_dir={out}", *FAKE,
+                                       "limit=3", "n_worst=2", "progress=false"]))
+    assert len(list((out / "worst").glob("*.png"))) == 2 and (out / "predictions_first.json").is_file()
+    (out / "notes.md").write_text("mine")
+    (out / "worst" / "mine.png").write_bytes(b"not evaluate's")
+    (out / "predictions.csv").write_text("not evaluate's either")
+    cfg = compose_eval([f"ckpt={b}", f"output_dir={out}", "detector._target_=tests.test_evaluate.broken_factory"])
+    with caplog.at_level("INFO"), pytest.raises(RuntimeError, match="cannot load"):
+        evaluate_from_config(cfg)
+    # the failed rerun left no earlier table, prediction or overlay to pass for its own
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == [
+        "notes.md", "predictions.csv", "worst/mine.png"]
+    msg = " ".join(r.getMessage() for r in caplog.records)
+    assert "metrics.json" in msg and "predictions_second.json" in msg and "2 files under worst/" in msg

@@ -624,7 +624,16 @@ def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
         if parsed.non_finite_lines:
             _warn(flight.warnings, f"{path}: {len(parsed.non_finite_lines)} rows with non-finite boxes ignored "
                                    f"(lines {parsed.non_finite_lines[:10]})")
-        unknown = set(keys) - set(flight.images)
-        if unknown:
-            _warn(flight.warnings, f"{path}: boxes for frames not in the flight ignored: {sorted(unknown)[:10]}")
+        if set(keys) - set(flight.images):
+            from windowcount.detections_csv import check_for_frames
+
+            # one warning, the short one (how many, an example): count.py's read_given_detections
+            # records the same check_for_frames message before calling here
+            try:
+                msgs = check_for_frames(parsed, flight.images)
+            except DetectionsCSVError as e:  # none of its images is a frame: count stops; a library caller is warned
+                msgs = [str(e)]
+            for msg in msgs:
+                if msg not in flight.warnings:
+                    _warn(flight.warnings, msg)
     return to_detections(keys, parsed, flight.images)

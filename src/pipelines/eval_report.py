@@ -24,6 +24,12 @@ from windowcount.eval.detection import pr_curve
 from windowcount.image_io import write_image_atomic
 from windowcount.pipelines.eval_run import EvalResult, RunMetrics, json_safe, metrics_document, worst_images
 
+# What a run owns in its output folder (write_report's files): removed from a reused folder before
+# the next run, so no earlier table or overlay passes for the new run's
+OUTPUT_FILES = ("metrics.json", "metrics_detail.json", "table1.md", "table1.csv", "table2.md", "table2.csv",
+                "coco_ground_truth.json", "pr_curve.png")
+OUTPUT_PATTERNS = ("predictions_*.json", "worst/[0-9][0-9]_*.png")  # per checkpoint; the ranked overlays
+
 # BGR colours of the checkpoints' PR curves
 RUN_COLOURS = [(200, 80, 0), (0, 0, 220), (0, 150, 0), (160, 0, 160), (0, 140, 200), (90, 90, 90)]
 

@@ -74,8 +74,9 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
 
     from windowcount.atomic_io import atomic_write_text
     from windowcount.eval.counting_metrics import evaluate_sequences
-    from windowcount.pipelines.eval_report import write_report
+    from windowcount.pipelines.eval_report import OUTPUT_FILES, OUTPUT_PATTERNS, write_report
     from windowcount.pipelines.eval_run import compute_metrics, json_safe, metrics_document, run_evaluation
+    from windowcount.pipelines.output_folder import prepare_output_folder
     from windowcount.provenance import SCHEMA_VERSION, provenance
 
     if cfg.get("threads"):
@@ -90,6 +91,12 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
     if not ckpts and not sequences:
         raise ValueError(f"nothing to evaluate: no model in {cfg.paths.get('checkpoint_dir')}; give ckpt=PATH "
                          "(or ckpts.NAME=PATH), or sequences=[DIR,...]")
+    if ckpts and cfg.get("data") is None:
+        raise ValueError("give data=NAME (a config in conf/data/)")
+    # before any work (flights counted, models loaded): a folder in the way is found now, and no
+    # earlier run's tables, predictions or overlays pass for this run's
+    prepare_output_folder("evaluate", out_dir, OUTPUT_FILES, OUTPUT_PATTERNS,
+                          folders=["worst"] if ckpts and int(cfg.n_worst) > 0 else [], log=log)
 
     counting = None
     if sequences:
@@ -118,8 +125,6 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
         print(json.dumps(counting["all"], indent=2))
         return doc
 
-    if cfg.get("data") is None:
-        raise ValueError("give data=NAME (a config in conf/data/)")
     dataset = instantiate(cfg.data)
     factory = instantiate(cfg.detector)
     predict_kwargs = OmegaConf.to_container(cfg.predict, resolve=True)

@@ -19,6 +19,9 @@ Writes into OUT (default the run folder outputs/predict/<date>_<time>):
 
 Names: an input's path relative to the inputs' common folder (a folder's images: their file
 names); a video's frames ``<video stem>_<frame index:06d>.png``.
+
+OUT is checked for writing before the detector is loaded; a reused OUT loses the files above of
+the earlier run first (its images/ files as its predict.json lists them), and the log says which.
 """
 from __future__ import annotations
 
@@ -47,6 +50,7 @@ log = logging.getLogger("predict")
 VIDEO_EXTS: tuple[str, ...] = (".mp4", ".avi", ".mov", ".mkv")
 _GLOB_CHARS = ("*", "?", "[")
 _WRITABLE = (".png", ".jpg", ".jpeg")  # annotated images keep these names; others get .png appended
+OUTPUT_FILES = ("predictions.json", "predict.json", "detections.csv")  # besides images/: what a run owns in OUT
 
 
 class PredictWarning(UserWarning):
@@ -147,6 +151,20 @@ def annotated_name(name: str) -> str:
     return name if Path(name).suffix.lower() in _WRITABLE else f"{name}.png"
 
 
+def earlier_images(out_dir: Path) -> list[str]:
+    """The images/ files an earlier run wrote into ``out_dir``, as its predict.json lists them
+    (relative to ``out_dir``); none when there is no readable record of saved images, so that
+    images/ files no record names are never taken for predict's."""
+    try:
+        record = json.loads((out_dir / "predict.json").read_text(encoding="utf-8"))
+        if (record.get("files") or {}).get("images") != "images/":
+            return []
+        return [f"images/{annotated_name(im['file_name'])}" for im in record["images"]
+                if isinstance(im, dict) and isinstance(im.get("file_name"), str)]
+    except (OSError, ValueError, AttributeError, KeyError, TypeError):  # no or another file: nothing known
+        return []
+
+
 def predict_record(*, provenance: dict[str, Any], source: str, out_dir: Path, names: Sequence[str],
                    shapes: Sequence[tuple[int, int]], detections: Sequence[Detections], skipped: Sequence[str],
                    images_saved: bool) -> dict:
@@ -217,6 +235,7 @@ def run_predict(cfg: DictConfig) -> dict:
     from windowcount.detections_csv import write_detections_csv
     from windowcount.eval.coco_metrics import coco_results_text
     from windowcount.pipelines.detector_loading import load_detector
+    from windowcount.pipelines.output_folder import prepare_output_folder
     from windowcount.provenance import provenance
 
     out_dir = Path(str(cfg.output_dir))
@@ -224,6 +243,10 @@ def run_predict(cfg: DictConfig) -> dict:
         items = list_inputs(str(cfg.source))
     except FileNotFoundError as e:
         raise SystemExit(str(e)) from None
+    save = bool(cfg.save_images)
+    # before the model loads: a folder in the way is found now, and no earlier run's files pass for this one's
+    prepare_output_folder("predict", out_dir, [*OUTPUT_FILES, *earlier_images(out_dir)],
+                          folders=["images"] if save else [], keep=[it.path for it in items], log=log)
     detector, ckpt = load_detector(cfg, "predict")
     post = hydra.utils.instantiate(cfg.postproc) if cfg.get("postproc") is not None else None
     if post is not None and getattr(post, "enabled", True) is False:
@@ -232,7 +255,6 @@ def run_predict(cfg: DictConfig) -> dict:
     kwargs = {k: v for k, v in (OmegaConf.to_container(cfg.predict, resolve=True) or {}).items() if v is not None}
     thr = float(cfg.score_threshold)
     batch_size = max(1, int(cfg.batch_size))
-    save = bool(cfg.save_images)
 
     names: list[str] = []
     shapes: list[tuple[int, int]] = []

@@ -171,6 +171,25 @@ def test_legacy_and_plain_detection_csvs(tmp_path):
     assert d["bakul3_002_00090.png"].scores[0] == pytest.approx(0.9)
 
 
+def test_windows_of_unknown_images_are_one_warning(tmp_path):
+    """count.py's check_for_frames and read_detections both saw them: count.json got two warnings (issue 15)."""
+    from windowcount.pipelines.counting_pipeline import read_given_detections
+
+    root = _bakul(tmp_path, heights=(130, 90, 100))
+    plain = tmp_path / "plain.csv"
+    plain.write_text("image,x1,y1,x2,y2,score\nbakul3_002_00090.png,1,2,30,40,0.9\n"
+                     "ghost_1.png,1,2,3,4,1\nghost_2.png,1,2,3,4,1\nghost_2.png,5,6,7,8,1\n")
+    for read in (read_detections, read_given_detections):
+        f = read_flight(root)
+        with pytest.warns(FlightWarning) as caught:
+            d = read(plain, f)
+        ghost = [w for w in f.warnings if "ghost" in w]
+        assert ghost == [f"{plain}: 2 of its 3 images are not frames of the flight (e.g. 'ghost_1.png'); "
+                         "their 3 windows ignored"], read.__name__
+        assert sum("ghost" in str(w.message) for w in caught) == 1
+        assert len(d["bakul3_002_00090.png"]) == 1 and set(d) == set(f.images)
+
+
 def test_unreadable_frame_is_named(tmp_path):
     root = _bakul(tmp_path)
     (root / "images" / "bakul3_002_000100.png").write_bytes(b"not a png")

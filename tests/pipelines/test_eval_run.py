@@ -99,6 +99,13 @@ def test_report_files(tmp_path):
     # The overlay has ground-truth green and template orange pixels.
     assert np.any(np.all(ov == (0, 200, 0), axis=-1))
     assert not list(tmp_path.glob(".*.tmp"))  # atomic writes left no temporary file
+    # every file written is one the owned list names (what a rerun in this folder removes first)
+    from windowcount.pipelines.eval_report import OUTPUT_FILES, OUTPUT_PATTERNS
+    from windowcount.pipelines.output_folder import remove_owned
+
+    written = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*") if p.is_file())
+    assert sorted(remove_owned(tmp_path, OUTPUT_FILES, OUTPUT_PATTERNS)) == written
+    assert not any(tmp_path.iterdir())
 
 
 def test_single_checkpoint_document_has_issue_keys():

@@ -3,6 +3,7 @@ import contextlib
 import hashlib
 import io
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -31,9 +32,11 @@ class FakeBatchDetector:
 
     batches: list[int] = []
     kwargs: dict = {}
+    loaded: list[str] = []  # the model files the factory was called on
 
     def __init__(self, path: str) -> None:
         self.path = path
+        FakeBatchDetector.loaded.append(path)
 
     def predict_batch(self, images, **kwargs):
         FakeBatchDetector.batches.append(len(images))
@@ -83,6 +86,7 @@ def cfg_for(tmp_path, source, *over, postproc=None):
         with open_dict(cfg):
             cfg.postproc = OmegaConf.create(postproc)
     FakeBatchDetector.batches = []
+    FakeBatchDetector.loaded = []
     return cfg
 
 
@@ -253,3 +257,52 @@ def test_shipped_model_finds_windows_on_real_facades(tmp_path, shared_data):
     assert per_image[0] >= 20 and per_image[1] >= 3, per_image  # cmp_b0001 shows a few dozen windows
     assert doc["provenance"]["model"]["sha256"] and all(a["score"] >= 0.4 or a["source"] == "template" for a in anns)
     assert (tmp_path / "out" / "images" / "cmp_b0001.jpg").is_file()
+
+
+# ----------------------------------------------------------------------------- the output folder (issue 15)
+class BrokenDetector(FakeBatchDetector):
+    """Loads, then fails on the first batch: a rerun that stops half-way."""
+
+    def predict_batch(self, images, **kwargs):
+        raise RuntimeError("out of memory")
+
+
+@pytest.mark.parametrize("blocked", ["out", "out/images"])
+def test_an_output_folder_in_the_way_stops_before_the_detector_loads(tmp_path, folder, blocked):
+    (tmp_path / blocked).parent.mkdir(parents=True, exist_ok=True)
+    (tmp_path / blocked).write_text("a file where a folder goes")
+    cfg = cfg_for(tmp_path, folder)
+    with pytest.raises(SystemExit, match=re.escape(f"predict: output_dir {tmp_path / 'out'} is not writable "
+                                                   f"({tmp_path / blocked} is a file, not a folder)")):
+        run_predict(cfg)
+    assert FakeBatchDetector.loaded == [] and FakeBatchDetector.batches == []
+
+
+def test_a_rerun_removes_the_earlier_runs_files_first_and_keeps_the_rest(tmp_path, folder, caplog):
+    with pytest.warns(PredictWarning):
+        run_predict(cfg_for(tmp_path, folder, "postproc=off"))
+    out = tmp_path / "out"
+    earlier = {"frame_00090.png", "frame_000100.png", "frame_00110.png"}
+    assert {p.name for p in (out / "images").iterdir()} == earlier
+    (out / "notes.txt").write_text("mine")
+    (out / "images" / "mine.png").write_bytes(b"not predict's")
+    (out / "images" / "frame_00111.png").write_bytes(b"no record names it")
+    other = tmp_path / "other"
+    other.mkdir()
+    write_rgb(other / "b.png", facade(2))
+    cfg = cfg_for(tmp_path, other, "postproc=off", "detector._target_=tests.pipelines.test_predict.BrokenDetector")
+    with caplog.at_level("INFO", logger="predict"), pytest.raises(RuntimeError, match="out of memory"):
+        run_predict(cfg)
+    # the failed rerun left none of the earlier results to pass for its own
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == [
+        "images/frame_00111.png", "images/mine.png", "notes.txt"]
+    msg = " ".join(r.getMessage() for r in caplog.records)
+    assert "removed predictions.json, predict.json, detections.csv and 3 files under images/ of an earlier run" in msg
+
+
+def test_a_rerun_on_its_own_annotated_images_keeps_them(tmp_path, folder):
+    with pytest.warns(PredictWarning):
+        run_predict(cfg_for(tmp_path, folder, "postproc=off"))
+    images = tmp_path / "out" / "images"
+    doc = run_predict(cfg_for(tmp_path, images, "postproc=off"))  # the inputs are the earlier run's outputs
+    assert len(doc["images"]) == 3 and {p.name for p in images.iterdir()} >= {"frame_00090.png", "frame_00110.png"}

@@ -1,0 +1,116 @@
+"""The output folder of a task: checked for writing first, an earlier run's own files removed, nothing else."""
+import logging
+import os
+import re
+import tempfile
+
+import pytest
+
+from windowcount.pipelines.output_folder import check_writable, describe_removed, prepare_output_folder, remove_owned
+
+
+def files_in(folder):
+    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() or p.is_symlink())
+
+
+def test_check_writable_makes_the_folder_and_names_what_is_in_the_way(tmp_path):
+    assert check_writable(tmp_path / "a" / "b") == tmp_path / "a" / "b" and (tmp_path / "a" / "b").is_dir()
+    assert not any((tmp_path / "a" / "b").iterdir())  # the probe file is gone
+    (tmp_path / "f").write_text("x")
+    for out in (tmp_path / "f", tmp_path / "f" / "sub" / "out"):
+        with pytest.raises(NotADirectoryError) as e:
+            check_writable(out)
+        assert e.value.strerror == f"{tmp_path / 'f'} is a file, not a folder"
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "images").write_text("x")
+    with pytest.raises(NotADirectoryError, match="images is a file, not a folder"):
+        check_writable(tmp_path / "o", folders=["images"])
+    (tmp_path / "o" / "count.json").mkdir()
+    with pytest.raises(IsADirectoryError, match="count.json is a folder where the file count.json is written"):
+        check_writable(tmp_path / "o", files=["count.json"])
+
+
+def test_no_permission_is_named(tmp_path, monkeypatch):
+    def refused(*a, **k):  # as a folder without write permission answers (root is never refused)
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refused)
+    with pytest.raises(PermissionError) as e:
+        check_writable(tmp_path)
+    assert e.value.strerror == f"no permission to create files in {tmp_path}"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")
+def test_a_read_only_folder_is_not_writable(tmp_path):
+    (tmp_path / "ro").mkdir(mode=0o500)
+    with pytest.raises(SystemExit, match=r"predict: output_dir .*ro is not writable \(no permission"):
+        prepare_output_folder("predict", tmp_path / "ro")
+
+
+def test_remove_owned_takes_only_what_the_task_names(tmp_path):
+    out = tmp_path / "out"
+    for name in ("metrics.json", "notes.txt", "predictions_a.json", "predictions.csv", "worst/01_x.png",
+                 "worst/mine.png", "images/sub/a.png", "images/b.png", "input.png"):
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text("x")
+    (out / "table1.md").mkdir()  # a folder with an owned name: left
+    (tmp_path / "outside.png").write_text("x")
+    (out / "link.png").symlink_to(tmp_path / "outside.png")
+    removed = remove_owned(out, ["metrics.json", "absent.json", "table1.md", "../outside.png", "link.png",
+                                 "images/sub/a.png", "images/b.png", "input.png"],
+                           ["predictions_*.json", "worst/[0-9][0-9]_*.png"], keep=[out / "input.png"])
+    assert removed == ["metrics.json", "link.png", "images/sub/a.png", "images/b.png", "predictions_a.json",
+                       "worst/01_x.png"]
+    assert (tmp_path / "outside.png").is_file()  # the link went, not its target
+    assert files_in(out) == ["input.png", "notes.txt", "predictions.csv", "worst/mine.png"]
+    assert not (out / "images").exists() and (out / "table1.md").is_dir()  # emptied folders go; others stay
+    assert remove_owned(tmp_path / "none", ["metrics.json"]) == []
+
+
+def test_files_reached_through_a_link_to_elsewhere_are_not_removed(tmp_path):
+    elsewhere = tmp_path / "photos"
+    elsewhere.mkdir()
+    (elsewhere / "a.png").write_text("a user's photo")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "images").symlink_to(elsewhere)
+    assert remove_owned(out, ["images/a.png"]) == [] and (elsewhere / "a.png").is_file()
+
+
+def test_describe_removed():
+    assert describe_removed([]) == "nothing"
+    assert describe_removed(["count.json"]) == "count.json"
+    assert describe_removed(["a.json", "b.csv", "images/x.png", "images/s/y.png", "worst/01.png"]) == \
+        "a.json, b.csv, 2 files under images/ and 1 file under worst/"
+
+
+def test_prepare_output_folder_stops_naming_the_folder_and_logs_what_it_removed(tmp_path, caplog):
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(SystemExit, match=re.escape(f"evaluate: output_dir {tmp_path / 'f'} is not writable "
+                                                   f"({tmp_path / 'f'} is a file, not a folder); give output_dir=DIR")):
+        prepare_output_folder("evaluate", tmp_path / "f")
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "metrics.json").write_text("old")
+    with caplog.at_level(logging.INFO, logger="evaluate"):
+        assert prepare_output_folder("evaluate", tmp_path / "o", ["metrics.json", "table1.md"]) == ["metrics.json"]
+    assert "removed metrics.json of an earlier run" in caplog.text
+
+
+def test_counts_own_check_is_the_shared_one(tmp_path):
+    """count_report.prepare_output_dir is remove_owned(check_writable(DIR), OUTPUT_FILES): the same
+    files removed, the same folders refused."""
+    from windowcount.pipelines.count_report import OUTPUT_FILES, prepare_output_dir
+
+    folders = []
+    for k in range(2):
+        d = tmp_path / f"o{k}"
+        d.mkdir()
+        for name in (*OUTPUT_FILES, "mine.txt"):
+            (d / name).write_text("old")
+        folders.append(d)
+    assert prepare_output_dir(folders[0]) == remove_owned(check_writable(folders[1]), OUTPUT_FILES)
+    assert files_in(folders[0]) == files_in(folders[1]) == ["mine.txt"]
+    (tmp_path / "f").write_text("x")
+    for call in (prepare_output_dir, lambda d: remove_owned(check_writable(d), OUTPUT_FILES)):
+        with pytest.raises(OSError):
+            call(tmp_path / "f" / "out")
