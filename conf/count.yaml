@@ -40,12 +40,13 @@ detector:
 predict: {}
 score_threshold: 0.4          # operating point: the shipped model's best-F1 threshold on the val splits
 
-detections_sheet:           # OUT/detections.png: every frame with its windows, coloured by source
+detections_sheet:           # OUT/detections.png: the frames with their windows, coloured by source
   enabled: true
   cols: 5
   cell: 384
-panorama:
+  max_frames: 60            # at most this many frames (evenly spaced, the count noted on it); null: every frame
+panorama:                   # OUT/panorama.png: built frame by frame, never all frames in memory
   enabled: true
   px_per_m: 40.0
-  max_side: 6000
+  max_side: 6000            # longest side in pixels (px_per_m lowered to fit): bounds its memory
 progress: true

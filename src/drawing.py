@@ -7,7 +7,7 @@ one source has one colour everywhere.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Callable, Sequence
 
 import cv2
 import numpy as np
@@ -98,13 +98,30 @@ def draw_overlay(image_rgb: np.ndarray, gt: FacadeSample, dets: Detections, titl
     return np.concatenate([bar, img], axis=0)
 
 
-def detections_sheet(images: Sequence[np.ndarray | None], detections: Sequence[Detections], names: Sequence[str],
-                     cols: int = 5, cell: int = 384) -> np.ndarray:
+def sheet_frames(n: int, max_frames: int | None = None) -> np.ndarray:
+    """Positions of the frames a contact sheet of ``n`` frames shows: all of them, or at most
+    ``max_frames`` evenly spaced, the first and the last among them (a long flight's sheet
+    would be gigabytes)."""
+    if max_frames is None or n <= max(1, int(max_frames)):
+        return np.arange(n)
+    return np.unique(np.round(np.linspace(0, n - 1, max(1, int(max_frames)))).astype(np.int64))
+
+
+def detections_sheet(images: Sequence[np.ndarray | None] | Callable[[int], np.ndarray | None],
+                     detections: Sequence[Detections], names: Sequence[str], cols: int = 5, cell: int = 384,
+                     max_frames: int | None = None) -> np.ndarray:
     """Contact sheet (BGR) of frames with their detections coloured by source (no ground truth):
-    how a user checks per-frame detections of a flight. Unreadable frames (None) are grey tiles."""
-    cols = max(1, min(cols, len(images)))
+    how a user checks per-frame detections of a flight. Unreadable frames (None) are grey tiles.
+
+    ``images``: the frames by position, a sequence or a function (only the frames shown are
+    taken, one at a time). ``max_frames``: at most that many tiles (:func:`sheet_frames`), with
+    a line on top saying how many of the frames are shown."""
+    frame = images if callable(images) else images.__getitem__
+    shown = sheet_frames(len(names), max_frames)
+    cols = max(1, min(cols, len(shown)))
     tiles = []
-    for img, det, name in zip(images, detections, names):
+    for k in shown:
+        img, det, name = frame(int(k)), detections[int(k)], names[int(k)]
         if img is None:
             tile = np.full((cell * 3 // 4, cell, 3), 128, np.uint8)
         else:
@@ -112,10 +129,15 @@ def detections_sheet(images: Sequence[np.ndarray | None], detections: Sequence[D
             n_t = int(np.sum(det.sources == "template"))
             tile = draw_overlay(img, empty, det, title=f"{name}: {len(det)} ({n_t} template)", min_side=0)
             tile = cv2.resize(tile, (cell, max(1, round(tile.shape[0] * cell / tile.shape[1]))), interpolation=cv2.INTER_AREA)
+        del img  # one decoded frame at a time
         tiles.append(tile)
     row_h = [max(t.shape[0] for t in tiles[r: r + cols]) for r in range(0, len(tiles), cols)]
-    sheet = np.full((sum(row_h), cols * cell, 3), 30, np.uint8)
-    y = 0
+    top = 0 if len(shown) == len(names) else 28  # the note: which share of the flight this is
+    sheet = np.full((top + sum(row_h), cols * cell, 3), 30, np.uint8)
+    if top:
+        note = f"{len(shown)} of {len(names)} frames shown, evenly spaced"
+        cv2.putText(sheet, note, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+    y = top
     for r, h in enumerate(row_h):
         for c, tile in enumerate(tiles[r * cols: (r + 1) * cols]):
             sheet[y: y + tile.shape[0], c * cell: c * cell + tile.shape[1]] = tile

@@ -1,10 +1,13 @@
 """Frames warped onto the facade plane into one mosaic, unique windows drawn (the paper's Fig. 8).
 
-Pure over arrays: frames (RGB), their poses and the unique windows in; an RGB image out.
+Pure over arrays: frames (RGB, one at a time), their poses and the unique windows in; an RGB
+image out.
 Each mosaic pixel is the weighted mean of the frames that see it, a frame's weight falling
 towards its border (less perspective stretch, soft seams).
 """
 from __future__ import annotations
+
+from typing import Iterable
 
 import cv2
 import numpy as np
@@ -28,7 +31,7 @@ def to_mosaic_px(points_m: np.ndarray, extent: np.ndarray, px_per_m: float) -> n
 
 
 def build_panorama(
-    frames: list[np.ndarray | None],
+    frames: Iterable[np.ndarray | None],
     intrinsics: CameraIntrinsics,
     centres: np.ndarray,
     attitude: np.ndarray,
@@ -36,7 +39,11 @@ def build_panorama(
     px_per_m: float = 40.0,
     shifts: np.ndarray | None = None,
 ) -> np.ndarray:
-    """RGB mosaic of ``frames`` (None entries are skipped) on the facade plane over ``extent``."""
+    """RGB mosaic of ``frames`` (None entries are skipped) on the facade plane over ``extent``.
+
+    ``frames`` is consumed one frame at a time (a generator that reads them keeps one in
+    memory); each frame is added only over the mosaic pixels it reaches, so memory is the mosaic
+    (its size capped by the caller) and one frame warped onto it, for any number of frames."""
     a, (w, h) = mosaic_transform(extent, px_per_m)
     acc = np.zeros((h, w, 3), np.float32)
     wsum = np.zeros((h, w), np.float32)
@@ -44,7 +51,9 @@ def build_panorama(
     wy = 1.0 - np.abs(np.linspace(-1, 1, ih, dtype=np.float32))
     wx = 1.0 - np.abs(np.linspace(-1, 1, iw, dtype=np.float32))
     weight = np.outer(wy, wx) + 1e-3
-    for k, img in enumerate(frames):
+    it = iter(frames)
+    for k in range(len(centres)):
+        img = next(it, None)  # one frame alive at a time (enumerate's tuple would hold the last one)
         if img is None:
             continue
         c = centres[k]
@@ -55,13 +64,20 @@ def build_panorama(
         m = hom @ a  # mosaic pixel -> image pixel
         if img.shape[:2] != (ih, iw):
             img = cv2.resize(img, (iw, ih), interpolation=cv2.INTER_AREA)
+        # warped over the whole mosaic (a sub-rectangle's matrix rounds differently: other pixels)
         warped = cv2.warpPerspective(img, m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=0)
         wk = cv2.warpPerspective(weight, m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=0)
-        acc += warped.astype(np.float32) * wk[..., None]
-        wsum += wk
-    out = acc / np.maximum(wsum, 1e-6)[..., None]
-    out[wsum <= 1e-6] = 0
-    return np.clip(out, 0, 255).astype(np.uint8)
+        del img
+        rows, cols = np.flatnonzero(wk.any(axis=1)), np.flatnonzero(wk.any(axis=0))
+        if not len(rows):  # off the mosaic
+            continue
+        # added where its weight is not 0 only: the same sums, no mosaic-sized float temporaries
+        ys, xs = slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1)
+        acc[ys, xs] += warped[ys, xs].astype(np.float32) * wk[ys, xs, None]
+        wsum[ys, xs] += wk[ys, xs]
+    np.divide(acc, np.maximum(wsum, 1e-6)[..., None], out=acc)  # in place: the mosaic is the big array
+    acc[wsum <= 1e-6] = 0
+    return np.clip(acc, 0, 255, out=acc).astype(np.uint8)
 
 
 def draw_windows(

@@ -13,7 +13,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -43,8 +43,8 @@ class CountReport:
     ``frame_index`` their positions in the flight folder. ``attitude`` / ``centres``: the chosen
     (F, 3) camera attitude and camera centres (lateral, height, depth) in metres, what the
     panorama needs; ``depth_m``: the facade distance used. ``detections``: the per-frame boxes
-    that were counted, by image name. ``frames``: the decoded frames of ``flight`` (indexable by 0..F-1), kept so the writer
-    does not decode them again.
+    that were counted, by image name. No decoded frame is held (a long flight's would not fit
+    in memory): the writer reads again the frames it draws (:meth:`image`).
     """
 
     summary: dict[str, Any]
@@ -59,7 +59,6 @@ class CountReport:
     centres: np.ndarray
     depth_m: float
     detections: dict[str, Detections]
-    frames: Any = None
 
     def __repr__(self) -> str:  # the summary is long: the counts and where they came from
         s = self.summary
@@ -83,11 +82,9 @@ class CountReport:
         """The ``count.json`` document: ``schema_version``, the summary keys, ``provenance``."""
         return {"schema_version": SCHEMA_VERSION, **self.summary, "provenance": self.provenance}
 
-    def images(self) -> list[np.ndarray | None]:
-        """The frames of ``flight`` in order: the kept decoded ones, else read from disk."""
-        if self.frames is not None:
-            return [self.frames[k] for k in range(len(self.flight))]
-        return [load_frame(self.flight, k) for k in range(len(self.flight))]
+    def image(self, k: int) -> np.ndarray | None:
+        """Frame ``k`` of ``flight`` (RGB), read from disk; None when it cannot be read."""
+        return load_frame(self.flight, k)
 
 
 def unique_windows_csv(res: FlightCount) -> bytes:
@@ -100,9 +97,11 @@ def unique_windows_csv(res: FlightCount) -> bytes:
     return s.getvalue().encode("utf-8")
 
 
-def render_panorama(report: CountReport, images: Sequence[np.ndarray | None], px_per_m: float = 40.0,
+def render_panorama(report: CountReport, images: Iterable[np.ndarray | None], px_per_m: float = 40.0,
                     max_side: int = 6000) -> np.ndarray:
-    """The frames warped onto the facade plane (RGB), unique windows drawn by storey, W/S written."""
+    """The frames warped onto the facade plane (RGB), unique windows drawn by storey, W/S written.
+    ``images``: the frames of ``report.flight`` in order, consumed one at a time (a generator
+    keeps one frame in memory)."""
     from windowcount.mapping.panorama import build_panorama, draw_windows
     from windowcount.mapping.plane import frame_footprints
 
@@ -114,7 +113,7 @@ def render_panorama(report: CountReport, images: Sequence[np.ndarray | None], px
     lo[1] = max(lo[1], 0.0)  # nothing below the take-off ground
     extent = np.r_[lo, hi]
     ppm = min(float(px_per_m), float(max_side) / max(float((hi - lo).max()), 1e-6))
-    pano = build_panorama(list(images), cam, centres, att, extent, ppm, res.shifts if report.params.register else None)
+    pano = build_panorama(images, cam, centres, att, extent, ppm, res.shifts if report.params.register else None)
     return draw_windows(pano, res.unique, res.storey_of, extent, ppm, report.text)
 
 
@@ -140,14 +139,17 @@ def _enabled(opts: Mapping[str, Any] | None) -> bool:
     return opts is not None and bool(opts.get("enabled", True))
 
 
-def write_count_report(report: CountReport, out_dir: str | Path, images: Sequence[np.ndarray | None] | None = None, *,
+def write_count_report(report: CountReport, out_dir: str | Path,
+                       images: Sequence[np.ndarray | None] | Callable[[int], np.ndarray | None] | None = None, *,
                        detections_sheet: Mapping[str, Any] | None = None, panorama: Mapping[str, Any] | None = None,
                        progress: bool = False) -> dict[str, Path]:
     """Write ``out_dir/count.json`` and ``unique_windows.csv``, and, when asked,
-    ``detections.png`` (``detections_sheet``: ``{cols, cell}``) and ``panorama.png``
+    ``detections.png`` (``detections_sheet``: ``{cols, cell, max_frames}``) and ``panorama.png``
     (``panorama``: ``{px_per_m, max_side}``); an options mapping with ``enabled: false`` is off,
     as the ``detections_sheet:`` / ``panorama:`` nodes of ``conf/count.yaml``. ``images``: the
-    frames of ``report.flight`` (default: the report's own). Returns the paths written by name."""
+    frames of ``report.flight`` by position, a sequence or a function (default: read from disk,
+    :meth:`CountReport.image`); both pictures take them one at a time, so memory holds one frame
+    and the pictures (each capped in size). Returns the paths written by name."""
     out_dir = Path(out_dir)
     written = {"count.json": out_dir / "count.json", "unique_windows.csv": out_dir / "unique_windows.csv"}
     atomic_write_bytes(written["count.json"], json.dumps(report.to_json(), indent=1).encode("utf-8"))
@@ -155,15 +157,17 @@ def write_count_report(report: CountReport, out_dir: str | Path, images: Sequenc
     want_sheet, want_pano = _enabled(detections_sheet), _enabled(panorama)
     if not (want_sheet or want_pano):
         return written
-    if images is None:
-        images = report.images()
+    frame = report.image if images is None else images if callable(images) else images.__getitem__
     if want_sheet:
         names = list(report.flight.images)
-        sheet = draw_sheet(images, [report.detections[n] for n in names], names,
-                           cols=int(detections_sheet.get("cols", 5)), cell=int(detections_sheet.get("cell", 384)))
+        cap = detections_sheet.get("max_frames", 60)  # None: every frame
+        sheet = draw_sheet(frame, [report.detections[n] for n in names], names, cols=int(detections_sheet.get("cols", 5)),
+                           cell=int(detections_sheet.get("cell", 384)), max_frames=None if cap is None else int(cap))
         written["detections.png"] = write_image_atomic(out_dir / "detections.png", sheet, order="bgr")
+        del sheet
     if want_pano:
-        imgs = list(progress_bar(images, len(images), "panorama", progress, unit="frame"))
-        pano = render_panorama(report, imgs, float(panorama.get("px_per_m", 40.0)), int(panorama.get("max_side", 6000)))
+        n = len(report.flight)
+        frames = (frame(k) for k in progress_bar(range(n), n, "panorama", progress, unit="frame"))
+        pano = render_panorama(report, frames, float(panorama.get("px_per_m", 40.0)), int(panorama.get("max_side", 6000)))
         written["panorama.png"] = write_image_atomic(out_dir / "panorama.png", pano, order="rgb")
     return written

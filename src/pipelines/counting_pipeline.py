@@ -15,6 +15,10 @@ Inputs are checked before the work (``windowcount.flights.validation``): impossi
 camera, heights or boxes stop with ``SystemExit("count: ...")`` naming the file or key;
 what the count can go on with (a frame of another size, boxes of unknown images, the depth
 fallback) is warned and recorded in count.json's ``warnings``.
+
+Frames are streamed (:class:`FrameSource`): each stage decodes the frames it needs one at a time
+and drops them (feature matching holds at most ``depth.max_gap + 1``), and the report holds no
+pixels, so memory does not grow with the flight's length.
 """
 from __future__ import annotations
 
@@ -36,12 +40,11 @@ from windowcount.image_io import image_size
 from windowcount.mapping.counting import CountParams, FlightCount, count_flight, flatten
 from windowcount.mapping.plane import PITCH_SOURCES, camera_attitude
 from windowcount.pipelines.count_report import CountReport, prepare_output_dir, write_count_report
-from windowcount.pipelines.detector_loading import load_detector
 from windowcount.progress import progress_bar
 from windowcount.provenance import provenance
 from windowcount.structures import Detections, Detector
 
-__all__ = ["CountReport", "FrameCache", "build_count_report", "run_count", "count_flight_folder", "compose_count",
+__all__ = ["CountReport", "FrameSource", "build_count_report", "run_count", "count_flight_folder", "compose_count",
            "read_count_flight", "read_given_detections", "frame_sizes", "fit_camera", "detect_frames", "attitude_candidates",
            "estimate_depth", "camera_tracks", "count_params", "choose_attitude", "write_count_report"]
 
@@ -51,31 +54,33 @@ UNIQUE_WINDOW_BOX_FORMAT = "[x_left, y_bottom, x_right, y_top] metres on the fac
 DETECTIONS_INSTEAD = "detections=FILE (a CSV of per-frame boxes, see docs/counting.md)"  # what count takes without a model
 
 
-class FrameCache:
-    """Frames decoded once, on first use; unreadable ones are None (warned and named once)."""
+class FrameSource:
+    """The frames of a flight, decoded on every use and never kept: memory holds the few frames a
+    stage works on, whatever the flight's length (2,000 kept frames are over 4 GB). A frame found
+    unreadable is warned and named once (in ``flight.warnings``) and not decoded again."""
 
-    def __init__(self, flight: Flight):
+    def __init__(self, flight: Flight, unreadable: set[str] | None = None):
         self.flight = flight
-        self._frames: dict[int, np.ndarray | None] = {}
+        self.unreadable = set() if unreadable is None else unreadable  # image names; shared by selections
 
     def __getitem__(self, i: int) -> np.ndarray | None:
-        if i not in self._frames:
-            self._frames[i] = load_frame(self.flight, i)
-        return self._frames[i]
+        name = self.flight.images[i]
+        if name in self.unreadable:
+            return None
+        img = load_frame(self.flight, i)
+        if img is None:
+            self.unreadable.add(name)
+        return img
 
     def __len__(self) -> int:
         return len(self.flight)
 
-    def all(self, progress: bool, desc: str = "reading frames") -> list[np.ndarray | None]:
-        return [self[i] for i in progress_bar(range(len(self.flight)), len(self.flight), desc, progress, unit="frame")]
-
-    def select(self, idx: np.ndarray) -> "FrameCache":
-        """The cache of ``flight.select(idx)``, sharing the frames decoded so far and the
-        warnings list (a frame found unreadable later is still recorded in count.json)."""
-        sub = FrameCache(self.flight.select(idx))
-        sub.flight.warnings = self.flight.warnings
-        sub._frames = {k: self._frames[i] for k, i in enumerate(idx) if i in self._frames}
-        return sub
+    def select(self, idx: np.ndarray) -> "FrameSource":
+        """The frames of ``flight.select(idx)``, sharing the warnings list and the unreadable
+        names (a frame found unreadable later is still recorded in count.json, once)."""
+        sub = self.flight.select(idx)
+        sub.warnings = self.flight.warnings
+        return FrameSource(sub, self.unreadable)
 
 
 def _note(notes: list[str], msg: str) -> None:
@@ -165,18 +170,25 @@ def read_given_detections(path: str | Path, flight: Flight) -> dict[str, Detecti
 
 
 # ----------------------------------------------------------------------------- detections
-def _flight_long_side(detector: Detector, frames: FrameCache, predict: dict) -> int | None:
+def _flight_long_side(detector: Detector, frames: FrameSource, predict: dict) -> int | None:
     """predict.window_px: one input size for the whole flight, at which its windows come out
     window_px wide (measured by the detector on a few evenly spaced frames: a frame alone often
-    shows too few windows). None when an explicit long_side / scale is given or window_px is off."""
+    shows too few windows). None when an explicit long_side / scale is given or window_px is off.
+
+    The detector gets every readable frame of a short flight, else the evenly spaced ones
+    ``WindowDetector.common_long_side`` measures (the same size, without a list of all frames)."""
     wpx = predict.pop("window_px", None)
     if wpx is None or predict.get("long_side") is not None or predict.get("scale") is not None:
         return None
-    readable = [frames[i] for i in range(len(frames.flight)) if frames[i] is not None]
-    return detector.common_long_side(readable, float(wpx), bool(predict.get("flip_tta", False)))
+    from windowcount.models.detector import ADAPTIVE_MAX_IMAGES
+
+    readable = [i for i in range(len(frames)) if frames[i] is not None]  # decoded and dropped
+    if len(readable) > 2 * ADAPTIVE_MAX_IMAGES:
+        readable = readable[:: -(-len(readable) // ADAPTIVE_MAX_IMAGES)]  # its step; of these it measures every one
+    return detector.common_long_side([frames[i] for i in readable], float(wpx), bool(predict.get("flip_tta", False)))
 
 
-def detect_frames(detector: Detector, frames: FrameCache, predict: Mapping[str, Any], score_threshold: float,
+def detect_frames(detector: Detector, frames: FrameSource, predict: Mapping[str, Any], score_threshold: float,
                   postproc: Callable[[np.ndarray, Detections], Detections] | None = None, progress: bool = False) -> tuple[dict[str, Detections], list[str], int | None]:
     """Every readable frame's windows (scores >= ``score_threshold``, then ``postproc``), the
     unreadable frames' names, and the input long side used (None: the model's own)."""
@@ -200,14 +212,14 @@ def detect_frames(detector: Detector, frames: FrameCache, predict: Mapping[str, 
     return out, skipped, predict.get("long_side")
 
 
-def _run_detector(cfg: DictConfig, detector: Detector, frames: FrameCache) -> tuple[dict[str, Detections], list[str], int | None]:
+def _run_detector(cfg: DictConfig, detector: Detector, frames: FrameSource) -> tuple[dict[str, Detections], list[str], int | None]:
     post = hydra.utils.instantiate(cfg.postproc) if "postproc" in cfg and cfg.postproc is not None else None
     predict = OmegaConf.to_container(cfg.predict, resolve=True) or {}
     return detect_frames(detector, frames, predict, float(cfg.score_threshold), post, bool(cfg.progress))
 
 
 # ----------------------------------------------------------------------------- geometry
-def _image_attitude(frames: FrameCache, cam: CameraIntrinsics, progress: bool) -> np.ndarray:
+def _image_attitude(frames: FrameSource, cam: CameraIntrinsics, progress: bool) -> np.ndarray:
     from windowcount.mapping.attitude import estimate_attitude, line_segments
 
     n = len(frames)
@@ -219,7 +231,7 @@ def _image_attitude(frames: FrameCache, cam: CameraIntrinsics, progress: bool) -
     return est
 
 
-def attitude_candidates(frames: FrameCache, cam: CameraIntrinsics, candidates: list[str],
+def attitude_candidates(frames: FrameSource, cam: CameraIntrinsics, candidates: list[str],
                         progress: bool = False) -> dict[str, np.ndarray]:
     """The (F, 3) camera attitude of the flight under each pitch source in ``candidates``."""
     fl = frames.flight
@@ -228,9 +240,10 @@ def attitude_candidates(frames: FrameCache, cam: CameraIntrinsics, candidates: l
             for c in candidates}
 
 
-def match_pairs(frames: FrameCache, depth_opts: Mapping[str, Any], need_depth: bool, need_steps: bool,
+def match_pairs(frames: FrameSource, depth_opts: Mapping[str, Any], need_depth: bool, need_steps: bool,
                 progress: bool = False) -> dict[tuple[int, int], tuple]:
-    """Feature matches of the frame pairs depth estimation and height refinement use."""
+    """Feature matches of the frame pairs depth estimation and height refinement use, in pair
+    order: each frame decoded once, at most ``max_gap + 1`` of them in memory."""
     from windowcount.mapping.depth import match_features, pair_indices
 
     flight = frames.flight
@@ -239,10 +252,15 @@ def match_pairs(frames: FrameCache, depth_opts: Mapping[str, Any], need_depth: b
         pairs |= set(pair_indices(flight.height_m, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"]))
     if need_steps:
         pairs |= {(k, k + 1) for k in range(len(flight) - 1)}
-    out = {}
+    out, live = {}, {}
     for a, b in progress_bar(sorted(pairs), len(pairs), "matching frames", progress, unit="frame"):
-        if frames[a] is not None and frames[b] is not None:
-            out[(a, b)] = match_features(frames[a], frames[b])
+        for k in [k for k in live if k < a]:  # pairs in order: no later pair needs a frame before a
+            del live[k]
+        for k in (a, b):  # each frame decoded once; at most max_gap + 1 alive
+            if k not in live:
+                live[k] = frames[k]
+        if live[a] is not None and live[b] is not None:
+            out[(a, b)] = match_features(live[a], live[b])
     return out
 
 
@@ -378,7 +396,7 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     flight = read_count_flight(cfg)
     one_size, cam = fit_camera(flight, frame_sizes(flight))
     sized = np.flatnonzero(one_size)
-    frames = FrameCache(flight).select(sized)  # frames of another size are never decoded nor detected
+    frames = FrameSource(flight).select(sized)  # frames of another size are never decoded nor detected
 
     input_long_side, inputs = None, None
     if detections is not None or cfg.detections:
@@ -386,11 +404,13 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
         if detections is None:
             detections = read_given_detections(cfg.detections, flight)  # checked against every frame of the folder
             inputs = {"detections": Path(str(cfg.detections)).expanduser()}  # traced like a model file
-        unreadable = [n for i, n in enumerate(frames.flight.images) if frames[i] is None]  # skipped, named
+        unreadable = [n for i, n in enumerate(frames.flight.images) if frames[i] is None]  # decoded, dropped; named
         dets, model = dict(detections), None
     else:
         label = "model"
-        if detector is None:
+        if detector is None:  # imported here: torch alone is ~0.7 GB resident, not needed for given boxes
+            from windowcount.pipelines.detector_loading import load_detector
+
             detector, model = load_detector(cfg, "count", alternative=DETECTIONS_INSTEAD)
         dets, unreadable, input_long_side = _run_detector(cfg, detector, frames)
     dropped = set(unreadable) | {n for n, ok in zip(flight.images, one_size) if not ok}
@@ -431,7 +451,7 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
         summary=summary, provenance=_provenance(cfg, model, inputs), result=results[chosen], candidates=results, params=params,
         flight=used, frame_index=sized[idx], camera=cam, attitude=atts[chosen],
         centres=np.column_stack([camera_x_m, heights_m, np.full(len(used), depth)]), depth_m=float(depth),
-        detections={n: dets[n] for n in used.images}, frames=sub,
+        detections={n: dets[n] for n in used.images},
     )
 
 

@@ -35,3 +35,29 @@ def test_draw_windows_and_mosaic_coordinates():
     np.testing.assert_allclose(px, [[0, 0], [100, 50]])
     img = draw_windows(np.zeros((50, 100, 3), np.uint8), np.array([[2.0, 1.0, 4.0, 3.0]]), np.array([0]), extent, 10.0, "W = 1  S = 1")
     assert img[20:40, 20].any() and not img[45, 60].any()
+
+
+def test_panorama_reads_frames_one_at_a_time():
+    import weakref
+
+    rng = np.random.default_rng(1)
+    ppm, extent = 20.0, np.array([-3.0, 0.0, 3.0, 12.0])
+    intr = CameraIntrinsics(160, 120, 150.0, 150.0)
+    n = 12
+    centres = np.c_[rng.uniform(-0.5, 0.5, n), np.linspace(2, 10, n), np.full(n, 6.0)]
+    att = np.c_[np.full(n, -10.0), rng.uniform(-1, 1, (n, 2))]
+    stored = [rng.integers(0, 255, (120, 160, 3), dtype=np.uint8) for _ in range(n)]
+    refs, most = [], [0]
+
+    def frames():  # a fresh copy per frame, as read from disk
+        for img in stored:
+            out = img.copy()
+            refs.append(weakref.ref(out))
+            most[0] = max(most[0], sum(r() is not None for r in refs))
+            yield out
+            del out
+
+    streamed = build_panorama(frames(), intr, centres, att, extent, ppm)
+    assert most[0] == 1  # the last frame is dropped before the next is read
+    assert np.array_equal(streamed, build_panorama(stored, intr, centres, att, extent, ppm))  # a list as before
+    assert (streamed.sum(-1) > 0).mean() > 0.5

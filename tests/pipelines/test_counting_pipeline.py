@@ -222,3 +222,133 @@ def test_windows_of_unknown_images_are_a_recorded_warning(flight, tmp_path):
     assert any("2 of its" in w and "ghost_1.png" in w for w in rep.summary["warnings"])
     reference = _report(_gt_cfg(flight, tmp_path))
     assert (rep.windows, rep.storeys) == (reference.windows, reference.storeys)
+
+
+# ----------------------------------------------------------------------------- memory: frames streamed, never all kept
+@pytest.fixture(scope="module")
+def long_flight(tmp_path_factory):
+    """40 frames of 160x120 (a climb in small steps: depth pairs up to depth.max_gap apart) and its boxes."""
+    import dataclasses
+
+    from windowcount.pipelines.flight_counting import gt_detections_csv
+    from windowcount.synthetic.flight_plan import CameraConfig
+    from windowcount.synthetic.generator import build_facade, make_flight, small_config, write_flight
+
+    gen = small_config()
+    gen.flight = dataclasses.replace(gen.flight, camera=CameraConfig(160, 120, 153.0, 153.0, None, None),
+                                     step_m=(0.1, 0.15), max_frames=40)
+    facade, rng = build_facade(gen, (7, 0), "flight_0000")
+    fl, _ = make_flight(facade, gen.flight, rng, gen.render, flight_id="flight_0000")
+    root = tmp_path_factory.mktemp("long")
+    seq = write_flight(fl, root / "flight_0000")
+    return seq, gt_detections_csv(seq, root / "gt.csv")
+
+
+class _LiveFrames:
+    """Wraps ``load_frame``: every frame decoded, and the most alive at once (weak references)."""
+
+    def __init__(self):
+        from windowcount.flights.flight import load_frame
+
+        self.load, self.refs, self.decoded, self.peak = load_frame, [], 0, 0
+
+    def __call__(self, flight, i):
+        import weakref
+
+        img = self.load(flight, i)
+        if img is not None:
+            self.refs = [r for r in self.refs if r() is not None] + [weakref.ref(img)]
+            self.decoded += 1
+            self.peak = max(self.peak, len(self.refs))
+        return img
+
+    def alive(self) -> int:
+        import gc
+
+        gc.collect()
+        return sum(r() is not None for r in self.refs)
+
+
+class _FixedBoxes:
+    """A detector: two windows per frame; measures the input size on the frames it is given."""
+
+    measured: list = []
+
+    def predict(self, image, **_):
+        from windowcount.structures import Detections
+
+        h, w = image.shape[:2]
+        return Detections.from_boxes(np.array([[w * 0.2, h * 0.3, w * 0.35, h * 0.5], [w * 0.6, h * 0.3, w * 0.75, h * 0.5]]),
+                                     np.array([0.9, 0.8]), source="model")
+
+    def common_long_side(self, images, window_px, flip_tta=False):
+        _FixedBoxes.measured.append(len(images))
+        return 256
+
+
+@pytest.mark.parametrize("boxes", ["given", "model"])
+def test_frames_are_streamed_never_all_kept(long_flight, tmp_path, monkeypatch, boxes):
+    import dataclasses
+
+    import windowcount.pipelines.count_report as cr
+    import windowcount.pipelines.counting_pipeline as cp
+
+    live = _LiveFrames()
+    monkeypatch.setattr(cp, "load_frame", live)
+    monkeypatch.setattr(cr, "load_frame", live)
+    seq, det_csv = long_flight
+    over = {"depth_m": "auto", "pitch_source": "auto", "heights": "visual"}  # every stage that reads frames
+    cfg = _cfg(sequence=seq, output_dir=tmp_path)
+    most = cfg.depth.max_gap + 1  # feature matching holds the most: pairs up to max_gap apart
+    if boxes == "given":
+        rep = _report(_cfg(sequence=seq, detections=det_csv, output_dir=tmp_path, **over))
+    else:
+        _FixedBoxes.measured = []
+        rep = _report(_cfg(sequence=seq, output_dir=tmp_path, postproc="off", **{"+predict.window_px": 40}, **over),
+                      detector=_FixedBoxes())
+        from windowcount.models.detector import ADAPTIVE_MAX_IMAGES
+
+        assert _FixedBoxes.measured == [ADAPTIVE_MAX_IMAGES]  # the evenly spaced frames it measures, not all 40
+        most = max(most, ADAPTIVE_MAX_IMAGES)
+    assert len(rep.flight) == 40 and rep.summary["depth_source"] == "auto"
+    assert live.decoded >= 3 * 40  # boxes or readability, line segments, feature matches: frame by frame
+    assert live.peak <= most
+    assert live.alive() == 0  # nothing kept them: not the report, not a cache
+    assert "frames" not in {f.name for f in dataclasses.fields(CountReport)}
+    assert not [k for k, v in vars(rep).items() if isinstance(v, np.ndarray) and v.ndim == 3]
+
+    live.peak, live.decoded = 0, 0
+    written = write_count_report(rep, tmp_path / "out", detections_sheet={"cols": 4, "cell": 80, "max_frames": 8},
+                                 panorama={"px_per_m": 20.0, "max_side": 800})
+    assert {"detections.png", "panorama.png"} <= set(written)
+    assert live.peak == 1 and live.decoded == 40 + 8 and live.alive() == 0  # one frame at a time, read again
+    import cv2
+
+    from windowcount.drawing import detections_sheet, sheet_frames
+
+    sheet = cv2.imread(str(written["detections.png"]))
+    shown = sheet_frames(40, 8)
+    names = [rep.flight.images[k] for k in shown]
+    eight = detections_sheet(lambda k: rep.image(int(shown[k])), [rep.detections[n] for n in names], names, cols=4, cell=80)
+    assert np.array_equal(sheet[28:], eight)  # the 8 evenly spaced frames, the note on top
+
+
+def test_the_detections_sheet_is_capped_at_evenly_spaced_frames():
+    from windowcount.drawing import detections_sheet, sheet_frames
+    from windowcount.structures import Detections
+
+    assert sheet_frames(5, 8).tolist() == [0, 1, 2, 3, 4] and sheet_frames(5, None).tolist() == [0, 1, 2, 3, 4]
+    assert sheet_frames(2000, 5).tolist() == [0, 500, 1000, 1499, 1999]
+    assert len(sheet_frames(2000, 60)) == 60 and sheet_frames(3, 1).tolist() == [0]
+    asked = []
+
+    def frame(k):
+        asked.append(k)
+        return np.full((30, 40, 3), 200, np.uint8)
+
+    names = [f"f{k}.png" for k in range(100)]
+    capped = detections_sheet(frame, [Detections()] * 100, names, cols=3, cell=40, max_frames=6)
+    assert asked == [0, 20, 40, 59, 79, 99]  # only the frames shown are read
+    full = detections_sheet(frame, [Detections()] * 6, names[:6], cols=3, cell=40)
+    assert capped.shape == (28 + full.shape[0], full.shape[1], 3)  # the same grid, the note on top
+    assert (capped[:28] > 200).any()  # the note is written
