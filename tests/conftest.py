@@ -25,3 +25,14 @@ def shared_data() -> Path:
 @pytest.fixture(scope="session")
 def config_dir() -> Path:
     return CONFIG_DIR
+
+
+@pytest.fixture
+def one_thread():
+    """One torch thread for a training test: on this shared 2-core VM other processes keep the
+    cores busy, and 2 OpenMP threads then spin-wait each other (measured: a forward pass 50x
+    slower than with 1 thread)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

@@ -146,14 +146,6 @@ def _fit(cfg):
     return dm, model, trainer
 
 
-@pytest.fixture
-def one_thread():
-    """On this shared 2-core VM other processes keep the cores busy, and 2 OpenMP threads then
-    spin-wait each other (measured: a forward pass 50x slower than with 1 thread)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 @pytest.mark.slow

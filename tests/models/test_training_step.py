@@ -19,12 +19,6 @@ FPN = ["model=lite0_fpn", "model.backbone.weights=null", "model.codec.input_long
        "data.width=128", "datamodule.samples_per_epoch=2", "trainer.fast_dev_run=1", "logger=none", "callbacks=none"]
 
 
-@pytest.fixture
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def test_a_training_step_of_lite0_fpn_trains_the_offset_head(tmp_path: Path, one_thread) -> None:

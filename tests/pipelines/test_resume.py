@@ -24,13 +24,6 @@ TINY = ["data.n=4", "datamodule.samples_per_epoch=4", "model.head.channels=8", "
         "trainer.enable_progress_bar=false"]
 
 
-@pytest.fixture
-def one_thread():
-    """2 OpenMP threads on this shared 2-core VM spin-wait each other (see tests/test_train.py)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def _load(path: Path) -> dict:
