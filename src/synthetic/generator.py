@@ -39,14 +39,16 @@ from windowcount.image_io import write_image_atomic
 
 __all__ = [
     "CameraConfig", "CmpSourceConfig", "FacadeConfig", "FlightConfig", "GeneratorConfig", "RenderConfig", "RenderedFlight",
-    "TelemetryNoise", "STRIP_RULE", "build_facade", "generate_facade", "generate_flights", "generator_config",
+    "TelemetryNoise", "IN_VIEW_MIN", "STRIP_RULE", "build_facade", "generate_facade", "generate_flights", "generator_config",
     "make_flight", "render_flight", "small_config", "write_flight",
 ]
 
+# share of a window's image area that must be inside the image of some frame for it to count
+IN_VIEW_MIN = 0.5
 STRIP_RULE = (
-    "a window is within the swept strip when its whole box (all four corners) lies inside the "
-    "image of at least one frame; occluded windows count, windows only ever seen truncated do not; "
-    "storeys = storeys holding at least one such window"
+    "a window is within the swept strip when at least half of its area (in_frame_fraction >= 0.5) "
+    "lies inside the image of at least one frame; occluded windows count, windows only ever seen "
+    "less than half in view do not; storeys = storeys holding at least one such window"
 )
 
 
@@ -140,13 +142,14 @@ def _truth(flight_id: str, facade: Facade, intr: CameraIntrinsics, plan: FlightP
            anns: list[list[dict]], fcfg: FlightConfig) -> dict:
     lay = facade.layout
     n = len(lay.windows_m)
-    counted = np.zeros(n, bool)
-    occ_max = np.zeros(n)
-    for frame in anns:
-        for a in frame:
-            if not a["truncated"]:
-                counted[a["window_id"]] = True
-            occ_max[a["window_id"]] = max(occ_max[a["window_id"]], a["occluded_fraction"])
+    flat = [a for frame in anns for a in frame]
+    ids = np.array([a["window_id"] for a in flat], np.int64)
+    # best view over the frames: a window at least half in view counts (a detector finds it; the
+    # detection data set keeps the same windows as positives, min_in_frame 0.5)
+    in_max, occ_max = np.zeros(n), np.zeros(n)
+    np.maximum.at(in_max, ids, np.array([a["in_frame_fraction"] for a in flat], np.float64))
+    np.maximum.at(occ_max, ids, np.array([a["occluded_fraction"] for a in flat], np.float64))
+    counted = in_max >= IN_VIEW_MIN
     thr = facade.occluded_threshold
     st = lay.window_storey
     storeys = sorted({int(s) for s in st[counted]})
@@ -187,7 +190,8 @@ def _truth(flight_id: str, facade: Facade, intr: CameraIntrinsics, plan: FlightP
         "window_box_format": "[x_left, y_bottom, x_right, y_top] in facade metres (X right, Y up from the take-off ground)",
         "window_boxes_m": [
             {"id": i, "storey": int(st[i]), "box": [_r(v) for v in lay.windows_m[i]], "counted": bool(counted[i]),
-             "occluded": bool(occ_max[i] > thr), "occluded_fraction_max": _r(occ_max[i])}
+             "in_frame_fraction_max": _r(in_max[i]), "occluded": bool(occ_max[i] > thr),
+             "occluded_fraction_max": _r(occ_max[i])}
             for i in range(n)
         ],
         "distractors": [{"kind": e.kind, "box": [_r(v) for v in e.box]} for e in lay.elements

@@ -175,9 +175,26 @@ def test_truth_counts_agree_with_facade_description():
         assert len(t["poses"]) == len(flight.image_names)
 
 
+def _in_view_fraction(quads: np.ndarray, w: int, h: int, grid: int = 48) -> np.ndarray:
+    """(N,) share of each convex image quad (N, 4, 2) inside [-0.5, W-0.5] x [-0.5, H-0.5], by
+    sampling a grid over the quad's bounding box (independent of the annotation's polygon clip)."""
+    lo, hi = quads.min(1), quads.max(1)
+    t = (np.arange(grid) + 0.5) / grid
+    xs = lo[:, None, None, 0] + t[None, None, :] * (hi - lo)[:, None, None, 0]  # (N, 1, G)
+    ys = lo[:, None, None, 1] + t[None, :, None] * (hi - lo)[:, None, None, 1]  # (N, G, 1)
+    in_quad = np.ones((len(quads), grid, grid), bool)
+    for k in range(4):
+        a, b = quads[:, k], quads[:, (k + 1) % 4]
+        in_quad &= ((b[:, 0] - a[:, 0])[:, None, None] * (ys - a[:, None, None, 1])
+                    - (b[:, 1] - a[:, 1])[:, None, None] * (xs - a[:, None, None, 0])) >= 0
+    in_img = (xs >= -0.5) & (xs <= w - 0.5) & (ys >= -0.5) & (ys <= h - 0.5)
+    return (in_quad & in_img).sum((1, 2)) / np.maximum(in_quad.sum((1, 2)), 1)
+
+
 def test_strip_rule_recomputed_independently():
-    """On wide facades, counted windows = windows whose 4 corners project inside some frame
-    (recomputed with project_points, not the annotation code)."""
+    """On wide facades, counted windows = windows at least half inside some frame (recomputed
+    with project_points and grid sampling, not the annotation code); some of them are never
+    seen whole (the rule is not the old all-four-corners one)."""
     cfg = _test_cfg(width_m=(18.0, 24.0))
     cfg.flight = dataclasses.replace(cfg.flight, max_frames=0)
     flight, _ = _flight(cfg, 30, images=False)
@@ -185,16 +202,25 @@ def test_strip_rule_recomputed_independently():
     b = lay.windows_m
     corners = np.stack([b[:, [0, 3]], b[:, [2, 3]], b[:, [2, 1]], b[:, [0, 1]]], axis=1).reshape(-1, 2)
     pts = np.column_stack([corners, np.zeros(len(corners))])
-    counted = np.zeros(len(b), bool)
+    best = np.zeros(len(b))
+    whole = np.zeros(len(b), bool)
     for pose in flight.plan.poses:
-        uv, _ = project_points(pts, intr, pose)
-        ok = np.all((uv >= -0.5) & (uv <= [intr.width - 0.5, intr.height - 0.5]), axis=1).reshape(-1, 4).all(axis=1)
-        counted |= ok
+        uv, z = project_points(pts, intr, pose)
+        q = uv.reshape(-1, 4, 2)
+        ahead = (z.reshape(-1, 4) > 1e-3).all(1)
+        frac = np.where(ahead, _in_view_fraction(np.where(ahead[:, None, None], q, 0.0), intr.width, intr.height), 0)
+        best = np.maximum(best, frac)
+        whole |= ahead & np.all((q >= -0.5) & (q <= [intr.width - 0.5, intr.height - 0.5]), axis=(1, 2))
     truth = np.array([w["counted"] for w in flight.truth["window_boxes_m"]])
-    assert np.array_equal(truth, counted)
-    assert 0 < counted.sum() < len(b)  # a wide facade is only partly swept
-    assert flight.truth["windows"] == counted.sum()
-    assert flight.truth["storeys"] == len(set(lay.window_storey[counted].tolist()))
+    clear = np.abs(best - 0.5) > 0.03  # the grid estimate is a few per cent off at most
+    assert clear.mean() > 0.9
+    assert np.array_equal(truth[clear], best[clear] >= 0.5)
+    recorded = np.array([w["in_frame_fraction_max"] for w in flight.truth["window_boxes_m"]])
+    assert np.abs(recorded - best).max() < 0.03
+    assert 0 < truth.sum() < len(b)  # a wide facade is only partly swept
+    assert (truth & ~whole).any() and not (whole & ~truth).any()  # half-seen windows now count
+    assert flight.truth["windows"] == truth.sum()
+    assert flight.truth["storeys"] == len(set(lay.window_storey[truth].tolist()))
 
 
 def test_distractors_do_not_overlap_windows():
