@@ -13,7 +13,7 @@ task_name: count
 sequence: ???               # flight folder (images/ + telemetry, see docs/counting.md)
 detections: null            # CSV of per-frame boxes: skips the detector
 ckpt: null                  # detector checkpoint; null: the shipped model in ${paths.checkpoint_dir}
-output_dir: ${hydra:runtime.output_dir}   # checked writable first; a rerun removes the earlier count.json, unique_windows.csv, *.png
+output_dir: ${hydra:runtime.output_dir}   # checked writable first; a rerun removes the earlier count.json, unique_windows.csv, detections.csv, *.png
 
 method: null                # null: mapping.method
 pitch_source: null          # null: mapping.pitch_source
@@ -39,6 +39,8 @@ detector:
   # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict: {}
 score_threshold: 0.4          # operating point: the shipped model's best-F1 threshold on the val splits
+peak_threshold: 0.15          # weaker detector peaks (>= this, < score_threshold) kept from the same pass: the
+                              #   fusion looks them up where a window is expected but was not found (mapping.redetection)
 
 detections_sheet:           # OUT/detections.png: the frames with their windows, coloured by source
   enabled: true

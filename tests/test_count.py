@@ -118,8 +118,17 @@ def test_detector_path_with_postprocessing(small_flight, tmp_path):
         res = run_count(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o",
                              **{"detector._target_": "tests.test_count.FakeDetector", "panorama.enabled": False}))
     assert FakeDetector.calls == res["frames"] > 0
-    assert res["detections"] == "model" and res["windows"] >= 1  # the 0.3-score box is below score_threshold
     assert res["provenance"]["model"]["file"] == "model.safetensors" and len(res["provenance"]["model"]["sha256"]) == 64
+    # its boxes sit at the same pixels in every frame: on the plane they climb with the camera, so
+    # the fusion counts none of them and says why
+    assert res["detections"] == "model" and res["windows"] == 0
+    assert res["fusion"]["rejected"] or res["fusion"]["off_plane"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        old = run_count(_cfg(sequence=small_flight, ckpt=ck, output_dir=tmp_path / "o2",
+                             **{"detector._target_": "tests.test_count.FakeDetector", "panorama.enabled": False,
+                                "mapping.fusion": False}))
+    assert old["windows"] >= 1 and old["fusion"]["enabled"] is False  # the per-frame merge keeps them
 
 
 class ScaleAwareDetector(FakeDetector):
@@ -182,7 +191,9 @@ def test_real_flight_with_the_earlier_csv(shared_data, tmp_path):
 
 # count.py's defaults (pitch source auto, visual heights) on the earlier system's boxes: what it
 # gives today (flight: frames, W, S, windows per storey, pitch source chosen, window/facade ratio)
-BAKUL_CSV = {1: (29, 6, 3, [2, 2, 2], "image", 0.0744), 2: (26, 4, 4, [1, 1, 1, 1], "image", 0.0489),
+# (truth by our annotation: 8 / 4, 4 / 4, 8 / 4). The per-frame merge (mapping.fusion=false) gave
+# flight 1 W 6 / S 3: the fusion adds the windows seen only cut by the frame border.
+BAKUL_CSV = {1: (29, 7, 4, [2, 2, 2, 1], "image", 0.0878), 2: (26, 4, 4, [1, 1, 1, 1], "image", 0.0489),
              3: (20, 8, 4, [2, 2, 2, 2], "telemetry", 0.1109)}
 
 
@@ -268,7 +279,7 @@ def test_a_rerun_clears_the_previous_run_files_and_says_so(small_flight, tmp_pat
         warnings.simplefilter("ignore")
         run_count(_cfg(sequence=small_flight, detections=det, output_dir=out,
                        **{"panorama.enabled": False, "detections_sheet.enabled": False}))
-    assert sorted(p.name for p in out.iterdir()) == ["count.json", "mine.txt", "unique_windows.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["count.json", "detections.csv", "mine.txt", "unique_windows.csv"]
     assert "removed" in caplog.text and "panorama.png" in caplog.text
     assert json.loads((out / "count.json").read_text())["windows"] > 0
     # a rerun that fails leaves no count.json that looks like its own

@@ -14,3 +14,16 @@ border_px: 1.5              # a box this close to the image edge is "cut"
 register: false             # shift frames onto each other by their windows (experimental; off: it hurt on synthetic flights)
 register_max_shift: 0.5     # bound, fraction of the median window size
 storey_overlap: 0.3         # windows whose vertical extents overlap this much (of the smaller) share a storey
+# multi-view fusion (src/mapping/fusion.py, docs/counting.md): every window projected back into
+# every frame; counted by its visibility support. fusion: false reproduces the per-frame merge.
+fusion: true
+redetection: true           # low-score detector peaks (score >= peak_threshold of count.yaml) where a window is expected
+min_support: 0.3            # detections / expected views
+min_detections: 2           # ... and this many frames (fewer when fewer views were expected)
+view_fraction: 0.5          # a window is expected in a frame when this share of it is inside the image
+redetect_iou: 0.3           # a peak re-detects a window when their facade boxes overlap this much
+partial_min_fraction: 0.45  # a window only ever seen cut counts when this share of it was in view
+partial_size_tolerance: 0.35   # ... and its uncut sizes are within this of its row's windows
+offplane_max_slope: 0.25    # a window moving this many metres on the plane per metre of camera motion is not on the facade
+offplane_min_span_m: 0.6    # camera motion needed to judge it
+low_support_below: 0.5      # counted windows under this support are flagged low_support (and warned)

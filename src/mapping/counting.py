@@ -2,14 +2,16 @@
 facade measures (pure function over arrays; ``count.py`` does the I/O)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from windowcount.geometry import box_area
 from windowcount.camera import CameraIntrinsics
+from windowcount.mapping.fusion import FusedWindows, FusionParams, fuse_windows
 from windowcount.mapping.merge import MergeResult, merge_windows, register_frames
-from windowcount.mapping.plane import METHODS, frame_footprints, map_boxes_paper, map_boxes_pinhole, truncated_boxes
+from windowcount.mapping.plane import (METHODS, cut_sides, frame_footprints, map_boxes_paper,
+                                       map_boxes_pinhole, plane_boxes_in_frames)
 from windowcount.mapping.storeys import Storeys, count_storeys, swept_extent, window_to_facade_ratio
 
 
@@ -24,12 +26,29 @@ class CountParams:
     register: bool = False
     register_max_shift: float = 0.5
     storey_overlap: float = 0.3
+    # multi-view fusion (windowcount.mapping.fusion); fusion=false reproduces the per-frame merge
+    fusion: bool = True
+    redetection: bool = True
+    min_support: float = 0.3
+    min_detections: int = 2
+    view_fraction: float = 0.5
+    redetect_iou: float = 0.3
+    partial_min_fraction: float = 0.45
+    partial_size_tolerance: float = 0.35
+    offplane_max_slope: float = 0.25
+    offplane_min_span_m: float = 0.6
+    low_support_below: float = 0.5
+
+    @property
+    def fusion_params(self) -> FusionParams:
+        return FusionParams(**{f.name: getattr(self, f.name) for f in fields(FusionParams)})
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"mapping.method must be one of {METHODS}, got {self.method!r}")
         if not 0.0 <= self.merge_iou < 1.0:
             raise ValueError(f"mapping.merge_iou must be in [0, 1), got {self.merge_iou}")
+        self.fusion_params  # checks the fusion keys
 
 
 @dataclass
@@ -51,6 +70,16 @@ class FlightCount:
     labels: np.ndarray  # (M,) unique window of every input box
     shifts: np.ndarray  # (F, 2) registration offsets added to each frame
     extra: dict = field(default_factory=dict)
+    # multi-view fusion, per unique window (K,): see windowcount.mapping.fusion
+    visibility_support: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    detections: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    expected_views: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    partial: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    low_support: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    sources: list = field(default_factory=list)  # (K,) {source: boxes}
+    storey_partial: list = field(default_factory=list)  # (S,) every window of the storey partial
+    rejected: list = field(default_factory=list)  # clusters not counted: box, reason, support, ...
+    peak_labels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (P,) unique window re-detected, -1
 
 
 def paired_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -72,6 +101,37 @@ def flatten(per_frame_boxes: list[np.ndarray], per_frame_scores: list[np.ndarray
     return flat, frame, scores
 
 
+def _paper_beta(att: np.ndarray) -> np.ndarray:
+    """The paper's beta: pitch relative to the first frame, positive lowering the view."""
+    return -(att[:, 0] - att[0, 0]) if len(att) else np.zeros(0)
+
+
+def _map(boxes: np.ndarray, frame: np.ndarray, method: str, intrinsics: CameraIntrinsics, centres: np.ndarray,
+         att: np.ndarray, depth_m: float, heights_m: np.ndarray) -> np.ndarray:
+    """Image boxes -> facade boxes (metres) by ``method``."""
+    if method == "pinhole":
+        return map_boxes_pinhole(boxes, frame, intrinsics, centres, att)
+    plane = map_boxes_paper(boxes, frame, intrinsics.height, intrinsics.fy, depth_m, heights_m, _paper_beta(att))
+    # X stays pixels in Algorithm 1; metres (D/f about the principal point) only for output
+    plane[:, [0, 2]] = (plane[:, [0, 2]] - intrinsics.principal_point[0]) * depth_m / intrinsics.fx
+    return plane
+
+
+def _facade_boxes_to_images(boxes: np.ndarray, method: str, intrinsics: CameraIntrinsics, centres: np.ndarray,
+                            att: np.ndarray, depth_m: float) -> np.ndarray:
+    """(F, K, 4) facade boxes -> (F, K, 4) image boxes in each frame: the inverse of :func:`_map`."""
+    if method == "pinhole":
+        return plane_boxes_in_frames(boxes, intrinsics, centres, att)
+    f = depth_m / intrinsics.fy
+    y_c = -depth_m * np.tan(np.deg2rad(_paper_beta(att)))[:, None]
+    big_h = centres[:, 1][:, None]
+    x1 = boxes[..., 0] * intrinsics.fx / depth_m + intrinsics.principal_point[0]
+    x2 = boxes[..., 2] * intrinsics.fx / depth_m + intrinsics.principal_point[0]
+    y1 = intrinsics.height / 2.0 - (boxes[..., 3] - y_c - big_h) / f  # the facade top is the image's top
+    y2 = intrinsics.height / 2.0 - (boxes[..., 1] - y_c - big_h) / f
+    return np.stack([x1, y1, x2, y2], -1)
+
+
 def count_flight(
     boxes: np.ndarray,
     frame: np.ndarray,
@@ -83,12 +143,21 @@ def count_flight(
     params: CountParams = CountParams(),
     facade_size_m: tuple[float, float] | None = None,
     camera_x_m: np.ndarray | None = None,
+    *,
+    sources: np.ndarray | None = None,
+    peaks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    cut: np.ndarray | None = None,
 ) -> FlightCount:
     """Map, merge and count the windows of one flight.
 
     ``boxes`` (M, 4) image boxes of frames ``frame`` (M,); ``heights_m`` (F,), ``attitude`` (F, 3)
     camera pitch/roll/yaw in degrees; ``depth_m`` camera-to-facade distance. ``paper`` maps with
     Algorithm 1 (X in pixels, turned into metres with D/f for areas and the output).
+    ``sources`` (M,): where each box came from (model, template, given); ``peaks``: the
+    detector's low-score candidates ``(boxes (P, 4), frame (P,), scores (P,))``, looked up where
+    a fused window is expected but was not detected (``params.redetection``). ``cut`` (M, 4):
+    the facade-box sides the image border cut, when the boxes are not the image's own (e.g.
+    undistorted: the border test needs the boxes as detected); default from ``boxes``.
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     frame = np.asarray(frame, dtype=np.int64).reshape(-1)
@@ -98,26 +167,58 @@ def count_flight(
     xs = np.zeros(n_frames) if camera_x_m is None else np.asarray(camera_x_m, dtype=np.float64)
     centres = np.column_stack([xs, h, np.full(n_frames, float(depth_m))])
     cx, cy = intrinsics.principal_point
-    if params.method == "pinhole":
-        plane = map_boxes_pinhole(boxes, frame, intrinsics, centres, att)
-    else:
-        # the paper's beta: pitch relative to the first frame, positive lowering the view
-        beta = -(att[:, 0] - att[0, 0]) if n_frames else np.zeros(0)
-        plane = map_boxes_paper(boxes, frame, intrinsics.height, intrinsics.fy, depth_m, h, beta)
-        # X stays pixels in Algorithm 1; metres (D/f about the principal point) only for output
-        plane[:, [0, 2]] = (plane[:, [0, 2]] - cx) * depth_m / intrinsics.fx
-    trunc = truncated_boxes(boxes, intrinsics.width, intrinsics.height, params.border_px)
+    plane = _map(boxes, frame, params.method, intrinsics, centres, att, depth_m, h)
+    sides = cut_sides(boxes, intrinsics.width, intrinsics.height, params.border_px) if cut is None else np.asarray(cut, bool).reshape(-1, 4)
+    trunc = sides.any(1)  # truncated_boxes(boxes, ...), side by side
     centre = 0.5 * (boxes[:, :2] + boxes[:, 2:])
     centrality = np.hypot((centre[:, 0] - cx) / intrinsics.width, (centre[:, 1] - cy) / intrinsics.height)
     shifts = np.zeros((n_frames, 2))
     if params.register and len(plane):
         shifts = register_frames(plane, frame, n_frames, params.register_max_shift, truncated=trunc)
         plane = plane + np.tile(shifts[frame], 2)
+    # every cluster, cut-only ones included: the old rule (min_frames, whole windows) is applied below
     merged: MergeResult = merge_windows(
-        plane, frame, scores, trunc, centrality, params.merge_iou, params.contain_threshold,
-        params.min_frames, params.count_truncated_only,
+        plane, frame, scores, trunc, centrality, params.merge_iou, params.contain_threshold, 1, True,
     )
-    st: Storeys = count_storeys(merged.boxes, params.storey_overlap)
+    old_keep = (merged.support >= params.min_frames) & (params.count_truncated_only | ~merged.truncated_only)
+
+    def project(facade_boxes: np.ndarray) -> np.ndarray:  # (K, 4) -> (F, K, 4) image boxes in every frame
+        fb = np.asarray(facade_boxes, dtype=np.float64)[None] - np.tile(shifts, 2)[:, None, :]
+        return _facade_boxes_to_images(fb, params.method, intrinsics, centres, att, depth_m)
+
+    peak_plane = None
+    if peaks is not None:
+        pb, pf, ps = (np.asarray(a) for a in peaks)
+        pb = pb.astype(np.float64).reshape(-1, 4)
+        pf = pf.astype(np.int64).reshape(-1)
+        pp = _map(pb, pf, params.method, intrinsics, centres, att, depth_m, h)
+        peak_plane = (pp + np.tile(shifts[pf], 2) if len(pp) else pp, pf, ps.astype(np.float64).reshape(-1))
+    src = np.full(len(boxes), "given", "<U8") if sources is None else np.asarray(sources).astype(str).reshape(-1)
+    fused: FusedWindows = fuse_windows(
+        merged.boxes, merged.labels, plane, frame, sides,
+        src, centres[:, :2], boxes, project, (intrinsics.width, intrinsics.height), params.fusion_params, peak_plane, params.fusion and params.redetection,
+    )
+    if params.fusion:
+        keep = fused.accepted & (merged.support >= params.min_frames)
+        unique_boxes = fused.boxes[keep]
+    else:  # today's merge: whole windows (or every cluster with count_truncated_only), as merged
+        keep = old_keep
+        unique_boxes = merged.boxes[keep]
+    remap = np.full(len(merged.boxes), -1, np.int64)
+    remap[keep] = np.arange(keep.sum())
+    labels = np.where(merged.labels >= 0, remap[np.maximum(merged.labels, 0)], -1)
+    peak_labels = np.where(fused.peak_labels >= 0, remap[np.maximum(fused.peak_labels, 0)], -1)
+    rejected = [
+        {"box_m": [round(float(v), 4) for v in fused.boxes[j]], "reason": str(fused.reason[j]) or "not_counted",
+         "detections": int(fused.detections[j]), "expected_views": int(fused.expected_views[j]),
+         "visibility_support": round(float(fused.visibility_support[j]), 4), "partial": bool(fused.partial[j]),
+         "visible_fraction": round(float(fused.visible_fraction[j]), 4),
+         **({"slope": round(float(fused.slope[j]), 4)} if np.isfinite(fused.slope[j]) else {})}
+        for j in np.flatnonzero(~keep)
+    ]
+    st: Storeys = count_storeys(unique_boxes, params.storey_overlap)
+    part = fused.partial[keep]
+    storey_partial = [bool(part[st.labels == i].all()) for i in range(len(st.windows_per_storey))]
     if facade_size_m is not None:
         area = float(facade_size_m[0] * facade_size_m[1])
         extent = [float("nan")] * 4
@@ -127,26 +228,36 @@ def count_flight(
         area, ext = swept_extent(fp, 0.0)
         extent = [float(v) for v in ext]
     # agreement of the frames on the plane: mean IoU of whole member boxes with their window
-    member = (merged.labels >= 0) & ~trunc
-    consistency = float(paired_iou(plane[member], merged.boxes[merged.labels[member]]).mean()) if member.any() else 0.0
+    member = (labels >= 0) & ~trunc
+    consistency = float(paired_iou(plane[member], unique_boxes[labels[member]]).mean()) if member.any() else 0.0
     return FlightCount(
-        extra={"consistency": consistency},
-        windows=len(merged.boxes),
+        # merged_windows: today's merge count, whatever the fusion (the attitude is chosen by it)
+        extra={"consistency": consistency, "merged_windows": int(old_keep.sum())},
+        windows=len(unique_boxes),
         storeys=len(st.windows_per_storey),
         windows_per_storey=st.windows_per_storey,
         storey_heights_m=[float(v) for v in st.heights_m],
         top_window_height_m=st.top_row_height_m,
-        window_to_facade_ratio=window_to_facade_ratio(merged.boxes, area),
+        window_to_facade_ratio=window_to_facade_ratio(unique_boxes, area),
         facade_area_m2=area,
         facade_extent=extent,
-        unique=merged.boxes,
-        support=merged.support,
+        unique=unique_boxes,
+        support=merged.support[keep],
         storey_of=st.labels,
-        truncated_only=merged.truncated_only,
+        truncated_only=merged.truncated_only[keep],
         plane_boxes=plane,
         frame_of=frame,
-        labels=merged.labels,
+        labels=labels,
         shifts=shifts,
+        visibility_support=fused.visibility_support[keep],
+        detections=fused.detections[keep],
+        expected_views=fused.expected_views[keep],
+        partial=fused.partial[keep],
+        low_support=fused.visibility_support[keep] < params.low_support_below,
+        sources=[fused.sources[j] for j in np.flatnonzero(keep)],
+        storey_partial=storey_partial,
+        rejected=rejected,
+        peak_labels=peak_labels,
     )
 
 

@@ -166,3 +166,63 @@ def truncated_boxes(boxes: np.ndarray, width: int, height: int, margin_px: float
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     lo, hx, hy = -0.5 + margin_px, width - 0.5 - margin_px, height - 0.5 - margin_px
     return (b[:, 0] <= lo) | (b[:, 1] <= lo) | (b[:, 2] >= hx) | (b[:, 3] >= hy)
+
+
+def facade_to_pixels(
+    points: np.ndarray,
+    frame: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    centres: np.ndarray,
+    attitude: np.ndarray,
+) -> np.ndarray:
+    """Facade points (..., 2) seen from frames ``frame`` (...) -> pixels (..., 2): the inverse of
+    :func:`pixels_to_facade`. Points behind the camera give NaN."""
+    pts = np.asarray(points, dtype=np.float64)
+    frame = np.asarray(frame, dtype=np.int64)
+    rot = rotation_camera_to_world(attitude[:, 0], attitude[:, 1], attitude[:, 2])  # (F, 3, 3)
+    c = np.asarray(centres, dtype=np.float64)[frame]
+    d = np.concatenate([pts - c[..., :2], -c[..., 2:3]], axis=-1)  # the facade is the plane Z = 0
+    cam = np.einsum("...ji,...j->...i", rot[frame], d)  # R^T (P - C)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(cam[..., 2] > 1e-9, cam[..., 2], np.nan)
+        u = cam[..., 0] / z * intrinsics.fx + intrinsics.principal_point[0]
+        v = cam[..., 1] / z * intrinsics.fy + intrinsics.principal_point[1]
+    return np.stack([u, v], -1)
+
+
+def plane_boxes_in_frames(
+    boxes: np.ndarray, intrinsics: CameraIntrinsics, centres: np.ndarray, attitude: np.ndarray
+) -> np.ndarray:
+    """(K, 4) facade boxes (or (F, K, 4): one set per frame) -> (F, K, 4) image boxes
+    ``x1, y1, x2, y2`` in every frame: the hull of each box's four projected corners (NaN where a
+    corner is behind the camera)."""
+    f = len(centres)
+    b = np.asarray(boxes, dtype=np.float64)
+    b = np.broadcast_to(b.reshape(-1, 4), (f, b.reshape(-1, 4).shape[0], 4)) if b.ndim < 3 else b
+    k = b.shape[1]
+    corners = np.stack([b[..., [0, 3]], b[..., [2, 3]], b[..., [2, 1]], b[..., [0, 1]]], 2)  # TL, TR, BR, BL (F, K, 4, 2)
+    frame = np.broadcast_to(np.arange(f)[:, None, None], (f, k, 4))
+    px = facade_to_pixels(corners, frame, intrinsics, centres, attitude)
+    return np.concatenate([px.min(axis=2), px.max(axis=2)], axis=-1)
+
+
+def in_image_fraction(image_boxes: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(..., 4) image boxes -> (...) share of each box's area inside the image extent
+    ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` (0 for NaN or empty boxes)."""
+    b = np.asarray(image_boxes, dtype=np.float64)
+    lo = np.array([-0.5, -0.5])
+    hi = np.array([width - 0.5, height - 0.5])
+    wh = b[..., 2:] - b[..., :2]
+    inside = np.clip(np.minimum(b[..., 2:], hi) - np.maximum(b[..., :2], lo), 0, None)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = inside.prod(-1) / wh.prod(-1)
+    return np.where(np.isfinite(frac) & (wh > 0).all(-1), np.clip(frac, 0.0, 1.0), 0.0)
+
+
+def cut_sides(boxes: np.ndarray, width: int, height: int, margin_px: float = 1.5) -> np.ndarray:
+    """(M, 4) image boxes -> (M, 4) bool: which side of the window *on the facade plane*
+    (left, bottom, right, top, the order of facade boxes) the image border cut (image y runs
+    down, so the image's top edge is the facade box's top). See :func:`truncated_boxes`."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    lo, hx, hy = -0.5 + margin_px, width - 0.5 - margin_px, height - 0.5 - margin_px
+    return np.column_stack([b[:, 0] <= lo, b[:, 3] >= hy, b[:, 2] >= hx, b[:, 1] <= lo])

@@ -6,7 +6,8 @@
 :func:`build_count_report` runs the stages (read the flight, detect or read the boxes, the
 attitude candidates, depth, camera heights, counting under each attitude, choosing one, the
 summary) and writes nothing; ``windowcount.pipelines.count_report.write_count_report`` writes
-OUT/count.json, OUT/unique_windows.csv, OUT/detections.png and OUT/panorama.png
+OUT/count.json, OUT/unique_windows.csv, OUT/detections.csv (the boxes counted and the candidates,
+re-countable with ``detections=``), OUT/detections.png and OUT/panorama.png
 (docs/counting.md); :func:`run_count` (``count.py``) is the two, plus a printed line.
 :func:`count_flight_folder` is the library call: a folder (+ detector or boxes) -> the report,
 composing the config itself.
@@ -22,6 +23,7 @@ pixels, so memory does not grow with the flight's length.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import warnings
 from pathlib import Path
@@ -32,13 +34,13 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from windowcount.camera import CameraIntrinsics
+from windowcount.camera import CameraIntrinsics, undistort_boxes
 from windowcount.detections_csv import DetectionsCSVError, check_for_frames, is_legacy, parse_legacy, parse_plain, read_lines
 from windowcount.flights.flight import Flight, FlightError, FlightWarning, load_frame, read_detections, read_flight
 from windowcount.flights.validation import check_depth, check_frame_sizes
 from windowcount.image_io import image_size
 from windowcount.mapping.counting import CountParams, FlightCount, count_flight, flatten
-from windowcount.mapping.plane import PITCH_SOURCES, camera_attitude
+from windowcount.mapping.plane import PITCH_SOURCES, camera_attitude, cut_sides
 from windowcount.pipelines.count_report import CountReport, prepare_output_dir, write_count_report
 from windowcount.progress import progress_bar
 from windowcount.provenance import provenance
@@ -119,7 +121,8 @@ def _options(cfg: DictConfig) -> dict[str, Any]:
         check_depth(cfg.depth.fallback_m, "conf/count.yaml or the command line", key="depth.fallback_m")
     except ValueError as e:
         raise SystemExit(f"count: {e}") from None
-    return {"method": cfg.method or m.method, "source": source, "candidates": candidates, "heights": heights, "lateral": lateral}
+    return {"method": cfg.method or m.method, "source": source, "candidates": candidates, "heights": heights, "lateral": lateral,
+            "fusion": bool(m.get("fusion", True))}
 
 
 def frame_sizes(flight: Flight) -> np.ndarray:
@@ -188,16 +191,34 @@ def _flight_long_side(detector: Detector, frames: FrameSource, predict: dict) ->
     return detector.common_long_side([frames[i] for i in readable], float(wpx), bool(predict.get("flip_tta", False)))
 
 
+def _takes(fn: Callable, name: str) -> bool:
+    """Whether ``fn`` accepts keyword ``name`` (a detector without a decoding threshold gives no peaks)."""
+    import inspect
+
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == name or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+
+
 def detect_frames(detector: Detector, frames: FrameSource, predict: Mapping[str, Any], score_threshold: float,
-                  postproc: Callable[[np.ndarray, Detections], Detections] | None = None, progress: bool = False) -> tuple[dict[str, Detections], list[str], int | None]:
+                  postproc: Callable[[np.ndarray, Detections], Detections] | None = None, progress: bool = False,
+                  peak_threshold: float | None = None,
+                  ) -> tuple[dict[str, Detections], list[str], int | None, dict[str, Detections]]:
     """Every readable frame's windows (scores >= ``score_threshold``, then ``postproc``), the
-    unreadable frames' names, and the input long side used (None: the model's own)."""
+    unreadable frames' names, the input long side used (None: the model's own) and the low-score
+    peaks (``peak_threshold <= score < score_threshold``, source ``peak``) that the fusion looks
+    up where a window is expected but was not found: one network pass gives both."""
     flight = frames.flight
     predict = dict(predict)
     side = _flight_long_side(detector, frames, predict)
     if side is not None:
         predict["long_side"] = side
-    out, skipped = {}, []
+    low = None if peak_threshold is None else min(float(peak_threshold), float(score_threshold))
+    if low is not None and predict.get("score_threshold") is None and _takes(detector.predict, "score_threshold"):
+        predict["score_threshold"] = low  # decoded once at the lower threshold, split below
+    out, peaks, skipped = {}, {}, []
     for i in progress_bar(range(len(flight)), len(flight), "detecting", progress, unit="frame"):
         img = frames[i]
         name = flight.images[i]
@@ -205,17 +226,40 @@ def detect_frames(detector: Detector, frames: FrameSource, predict: Mapping[str,
             skipped.append(name)
             continue
         det = detector.predict(img, **predict)
-        det = det.select(det.scores >= float(score_threshold))
+        high = det.scores >= float(score_threshold)
+        if low is not None:
+            weak = det.select(~high & (det.scores >= low))
+            peaks[name] = Detections(weak.quads, weak.scores, "peak")
+        det = det.select(high)
         if postproc is not None:
             det = postproc(img, det)
         out[name] = det
-    return out, skipped, predict.get("long_side")
+    return out, skipped, predict.get("long_side"), peaks
 
 
-def _run_detector(cfg: DictConfig, detector: Detector, frames: FrameSource) -> tuple[dict[str, Detections], list[str], int | None]:
+def _run_detector(cfg: DictConfig, detector: Detector, frames: FrameSource
+                  ) -> tuple[dict[str, Detections], list[str], int | None, dict[str, Detections]]:
     post = hydra.utils.instantiate(cfg.postproc) if "postproc" in cfg and cfg.postproc is not None else None
     predict = OmegaConf.to_container(cfg.predict, resolve=True) or {}
-    return detect_frames(detector, frames, predict, float(cfg.score_threshold), post, bool(cfg.progress))
+    peak = cfg.get("peak_threshold") if bool(cfg.mapping.get("redetection", False)) else None
+    return detect_frames(detector, frames, predict, float(cfg.score_threshold), post, bool(cfg.progress),
+                         None if peak is None else float(peak))
+
+
+PEAK_SOURCES = ("peak", "redetect")  # rows of a detections file that are candidates, not windows
+
+
+def split_peaks(dets: Mapping[str, Detections]) -> tuple[dict[str, Detections], dict[str, Detections]]:
+    """Given boxes -> (windows, candidates): rows whose source is ``peak`` / ``redetect`` (what
+    count.py's own detections.csv holds besides the windows) are the fusion's candidates again."""
+    win, peaks = {}, {}
+    for n, d in dets.items():
+        cand = np.isin(d.sources, PEAK_SOURCES)
+        win[n] = d.select(~cand) if cand.any() else d
+        if cand.any():
+            c = d.select(cand)
+            peaks[n] = Detections(c.quads, c.scores, "peak")
+    return win, peaks
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -313,22 +357,72 @@ def camera_tracks(matches: Mapping[tuple[int, int], tuple], flight: Flight, reli
 
 # ----------------------------------------------------------------------------- counting
 def count_params(mapping: Mapping[str, Any], method: str) -> CountParams:
-    m = mapping
-    return CountParams(
-        method=method, merge_iou=m["merge_iou"], contain_threshold=m["contain_threshold"], min_frames=m["min_frames"],
-        count_truncated_only=m["count_truncated_only"], border_px=m["border_px"], register=m["register"],
-        register_max_shift=m["register_max_shift"], storey_overlap=m["storey_overlap"],
-    )
+    """CountParams from the ``mapping`` config group (a key it lacks keeps CountParams' default)."""
+    keys = {f.name for f in dataclasses.fields(CountParams)} - {"method"}
+    try:
+        return CountParams(method=method, **{k: mapping[k] for k in keys if k in mapping})
+    except (TypeError, ValueError) as e:
+        raise SystemExit(f"count: {e}") from None
 
 
 def choose_attitude(results: Mapping[str, FlightCount]) -> str:
-    """The attitude under which the frames agree best: fewest unique windows (wrong attitudes
-    split windows), then the highest mean IoU of the frames' boxes with their window."""
-    return min(results, key=lambda c: (results[c].windows, -results[c].extra["consistency"]))
+    """The attitude under which the frames agree best: fewest windows merged from the frames'
+    boxes (wrong attitudes split windows; the fusion's count is not used, as it drops the split
+    halves), then the highest mean IoU of the frames' boxes with their window."""
+    return min(results, key=lambda c: (results[c].extra.get("merged_windows", results[c].windows),
+                                       -results[c].extra["consistency"]))
 
 
 def _r(v: float | None, nd: int) -> float | None:
     return None if v is None else round(v, nd)
+
+
+def _window_evidence(res: FlightCount, i: int) -> dict[str, Any]:
+    """Why unique window ``i`` was counted (count.json): its support over the flight."""
+    if len(res.visibility_support) != len(res.unique):  # a FlightCount without fusion fields
+        return {}
+    return {"visibility_support": round(float(res.visibility_support[i]), 4), "detections": int(res.detections[i]),
+            "expected_views": int(res.expected_views[i]), "partial": bool(res.partial[i]),
+            "low_support": bool(res.low_support[i]), "sources": dict(res.sources[i])}
+
+
+def _fusion_summary(res: FlightCount, names: Sequence[str], frame_of_box: np.ndarray, opts: Mapping[str, Any]) -> dict[str, Any]:
+    """count.json's ``fusion``: what was not counted and why, re-detections, empty frames."""
+    per = np.bincount(frame_of_box, minlength=len(names)) if len(names) else np.zeros(0, np.int64)
+    return {
+        "enabled": bool(opts.get("fusion", True)),
+        "windows_merged": int(res.extra.get("merged_windows", res.windows)),  # today's per-frame merge, for comparison
+        "redetected_boxes": int((res.peak_labels >= 0).sum()),
+        "frames_without_detections": [n for n, c in zip(names, per) if c == 0],
+        "rejected": [r for r in res.rejected if r["reason"] != "off_plane"],
+        "off_plane": [r for r in res.rejected if r["reason"] == "off_plane"],
+    }
+
+
+def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -> list[str]:
+    """The flight's confidence warnings: a count that rests on low-support windows, a partial top
+    or bottom storey, many frames without a detection."""
+    out = []
+    low = np.flatnonzero(res.low_support) if len(res.low_support) == res.windows else np.zeros(0, np.int64)
+    if len(low):
+        out.append(f"count: {len(low)} of {res.windows} counted windows have low visibility support (ids "
+                   f"{low.tolist()[:20]}): found in under half the frames where they were in view; check them on panorama.png")
+    if len(res.sources) == res.windows:  # evidence only from template matching / re-detection, never the model's own
+        weak = [i for i, src in enumerate(res.sources) if not (set(src) - {"template", "redetect"})]
+        if weak:
+            out.append(f"count: {len(weak)} of {res.windows} counted windows (ids {weak[:20]}) rest only on template "
+                       "matching and re-detected low-score peaks, never a detection at the operating threshold")
+    part = [i for i, p in enumerate(res.storey_partial) if p]
+    if part and res.storeys:
+        ends = [name for i, name in ((0, "bottom"), (res.storeys - 1, "top")) if i in part]
+        if ends:
+            out.append(f"count: the {' and '.join(ends)} storey was seen only cut by the frame border (partial); "
+                       "its windows were completed to their row's size")
+    empty = n_frames - len(np.unique(frame_of_box))
+    if n_frames and empty / n_frames >= 0.25:
+        out.append(f"count: {empty} of {n_frames} frames have no detection; the count rests on the others "
+                   "(a detector weak on these frames, or frames off the facade)")
+    return out
 
 
 def summarize(res: FlightCount, results: Mapping[str, FlightCount], chosen: str, flight: Flight, used: Flight,
@@ -345,9 +439,12 @@ def summarize(res: FlightCount, results: Mapping[str, FlightCount], chosen: str,
         "top_window_height_m": _r(res.top_window_height_m, 4),
         "frames": len(used),
         "unique_windows": [
-            {"id": i, "storey": int(res.storey_of[i]), "box_m": [round(float(v), 4) for v in b], "frames": int(res.support[i])}
+            {"id": i, "storey": int(res.storey_of[i]), "box_m": [round(float(v), 4) for v in b], "frames": int(res.support[i]),
+             **_window_evidence(res, i)}
             for i, b in enumerate(res.unique)
         ],
+        "storeys_partial": [bool(v) for v in res.storey_partial],
+        "fusion": _fusion_summary(res, names, frame_of_box, opts),
         "storey_heights_m": [round(v, 4) for v in res.storey_heights_m],
         "depth_m": round(float(depth), 4),
         "depth_source": depth_source,
@@ -371,7 +468,7 @@ def summarize(res: FlightCount, results: Mapping[str, FlightCount], chosen: str,
         "per_frame_windows": {n: int((frame_of_box == k).sum()) for k, n in enumerate(names)},
         "sequence": str(flight.root),
         "telemetry": str(flight.telemetry_path) if flight.telemetry_path else flight.telemetry_kind,
-        "warnings": list(flight.warnings),
+        "warnings": list(flight.warnings) + fusion_warnings(res, len(names), frame_of_box),
     }
 
 
@@ -405,14 +502,15 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
             detections = read_given_detections(cfg.detections, flight)  # checked against every frame of the folder
             inputs = {"detections": Path(str(cfg.detections)).expanduser()}  # traced like a model file
         unreadable = [n for i, n in enumerate(frames.flight.images) if frames[i] is None]  # decoded, dropped; named
-        dets, model = dict(detections), None
+        dets, peaks = split_peaks(detections)
+        model = None
     else:
         label = "model"
         if detector is None:  # imported here: torch alone is ~0.7 GB resident, not needed for given boxes
             from windowcount.pipelines.detector_loading import load_detector
 
             detector, model = load_detector(cfg, "count", alternative=DETECTIONS_INSTEAD)
-        dets, unreadable, input_long_side = _run_detector(cfg, detector, frames)
+        dets, unreadable, input_long_side, peaks = _run_detector(cfg, detector, frames)
     dropped = set(unreadable) | {n for n, ok in zip(flight.images, one_size) if not ok}
     skipped = [n for n in flight.images if n in dropped]  # flight order
     keep = np.array([n in dets and n not in dropped for n in frames.flight.images])
@@ -422,6 +520,15 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     sub = frames.select(idx)
     used = sub.flight
     boxes, frame_of_box, scores = flatten([dets[n].boxes for n in used.images], [dets[n].scores for n in used.images])
+    sources = np.concatenate([dets[n].sources for n in used.images]) if len(used) else np.zeros(0, "<U8")
+    no_peak = Detections()
+    pk_boxes, pk_frame, pk_scores = flatten([peaks.get(n, no_peak).boxes for n in used.images],
+                                            [peaks.get(n, no_peak).scores for n in used.images])
+
+    cut = None
+    if used.distortion is not None:  # corners undistorted before mapping; the border test on the boxes as detected
+        cut = cut_sides(boxes, cam.width, cam.height, float(cfg.mapping.border_px))
+        boxes, pk_boxes = undistort_boxes(boxes, cam, used.distortion), undistort_boxes(pk_boxes, cam, used.distortion)
 
     candidates = opts["candidates"]
     atts = attitude_candidates(sub, cam, candidates, bool(cfg.progress))
@@ -440,7 +547,8 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
 
     params = count_params(cfg.mapping, opts["method"])
     facade = (float(cfg.facade.width_m), float(cfg.facade.height_m)) if cfg.facade.width_m and cfg.facade.height_m else used.facade_size_m
-    results = {c: count_flight(boxes, frame_of_box, scores, tracks[c][0], atts[c], cam, depth, params, facade, tracks[c][1])
+    results = {c: count_flight(boxes, frame_of_box, scores, tracks[c][0], atts[c], cam, depth, params, facade, tracks[c][1],
+                               sources=sources, peaks=(pk_boxes, pk_frame, pk_scores), cut=cut)
                for c in candidates}
     chosen = choose_attitude(results)
     heights_m, camera_x_m = tracks[chosen]
@@ -452,7 +560,21 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
         flight=used, frame_index=sized[idx], camera=cam, attitude=atts[chosen],
         centres=np.column_stack([camera_x_m, heights_m, np.full(len(used), depth)]), depth_m=float(depth),
         detections={n: dets[n] for n in used.images},
+        peaks=_labelled_peaks(peaks, used.images, results[chosen].peak_labels),
     )
+
+
+def _labelled_peaks(peaks: Mapping[str, Detections], names: Sequence[str], peak_labels: np.ndarray) -> dict[str, Detections]:
+    """The candidates per frame, source ``redetect`` where one re-detected a counted window
+    (``peak_labels``, in the order of ``names``), else ``peak``."""
+    out, k = {}, 0
+    for n in names:
+        d = peaks.get(n, Detections())
+        used = peak_labels[k:k + len(d)] >= 0
+        k += len(d)
+        if len(d):
+            out[n] = Detections(d.quads, d.scores, np.where(used, "redetect", "peak"))
+    return out
 
 
 def compose_count(overrides: Sequence[str] = ()) -> DictConfig:
@@ -492,7 +614,7 @@ def run_count(cfg: DictConfig) -> dict:
     ``W = .. S = ..``; returns the count.json document."""
     out_dir = Path(str(cfg.output_dir))
     try:  # before any work: an unwritable folder is found now, and no older count.json outlives a failed run
-        removed = prepare_output_dir(out_dir)
+        removed = prepare_output_dir(out_dir, keep=[cfg.detections] if cfg.detections else [])  # a recount in place
     except OSError as e:
         raise SystemExit(f"count: output_dir {out_dir} is not writable ({e.strerror or e}); give output_dir=DIR "
                          "a folder you can write") from None

@@ -60,3 +60,19 @@ def seen_whole(windows: np.ndarray, intr: CameraIntrinsics, poses) -> np.ndarray
         uv = uv.reshape(-1, 4, 2)
         out |= (uv >= -0.5).all((1, 2)) & (uv[..., 0] <= intr.width - 0.5).all(1) & (uv[..., 1] <= intr.height - 0.5).all(1)
     return out
+
+
+def seen_in_view(windows: np.ndarray, intr: CameraIntrinsics, poses, fraction: float = 0.5) -> np.ndarray:
+    """(N,) windows of which at least ``fraction`` was inside the image in some frame (the
+    synthetic generator's truth rule: half a window in view counts)."""
+    out = np.zeros(len(windows), bool)
+    xl, yb, xr, yt = windows.T
+    c = np.stack([np.stack([xl, yt], 1), np.stack([xr, yt], 1), np.stack([xr, yb], 1), np.stack([xl, yb], 1)], 1)
+    lo, hi = np.array([-0.5, -0.5]), np.array([intr.width - 0.5, intr.height - 0.5])
+    for p in poses:
+        uv, z = project_points(np.concatenate([c.reshape(-1, 2), np.zeros((c.size // 2, 1))], 1), intr, p)
+        uv = uv.reshape(-1, 4, 2)
+        b_lo, b_hi = uv.min(1), uv.max(1)
+        inside = np.clip(np.minimum(b_hi, hi) - np.maximum(b_lo, lo), 0, None).prod(1)
+        out |= (z.reshape(-1, 4) > 0).all(1) & (inside >= fraction * (b_hi - b_lo).prod(1))
+    return out

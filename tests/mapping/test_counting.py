@@ -6,10 +6,10 @@ import pytest
 from windowcount.camera import CameraIntrinsics
 from windowcount.mapping.counting import CountParams, count_flight, flatten
 from windowcount.mapping.plane import camera_attitude
-from tests.helpers.mapping_scenes import facade_windows, seen_whole, simulate_flight
+from tests.helpers.mapping_scenes import facade_windows, seen_in_view, seen_whole, simulate_flight
 
 
-def _run(seed: int, method: str = "pinhole", source: str = "telemetry", depth_error: float = 0.05):
+def _run(seed: int, method: str = "pinhole", source: str = "telemetry", depth_error: float = 0.05, fusion: bool = True):
     rng = np.random.default_rng(seed)
     win = facade_windows(storeys=int(rng.integers(2, 6)), per_storey=int(rng.integers(1, 4)),
                          storey_h=float(rng.uniform(2.8, 3.8)), x0=float(rng.uniform(-3.5, -1.0)))
@@ -18,15 +18,17 @@ def _run(seed: int, method: str = "pinhole", source: str = "telemetry", depth_er
     b, fr, s = flatten(boxes)
     att = camera_attitude(log_pitch, np.zeros(len(poses)), np.zeros(len(poses)), -11.5, False, source)
     depth = 7.5 * (1 + rng.choice([-1, 1]) * depth_error)
-    res = count_flight(b, fr, s, log_h, att, intr, depth, CountParams(method=method, border_px=0.0))
-    truth = seen_whole(win, intr, poses)
+    res = count_flight(b, fr, s, log_h, att, intr, depth, CountParams(method=method, border_px=0.0, fusion=fusion))
+    # the fusion counts windows half in view in some frame; the per-frame merge those seen whole
+    truth = seen_in_view(win, intr, poses) if fusion else seen_whole(win, intr, poses)
     storeys = len(np.unique(np.round(win[truth, 1], 3)))
     return res, int(truth.sum()), storeys
 
 
+@pytest.mark.parametrize("fusion", [True, False])
 @pytest.mark.parametrize("seed", range(12))
-def test_noisy_flights_count_exactly(seed):
-    res, windows, storeys = _run(seed)
+def test_noisy_flights_count_exactly(seed, fusion):
+    res, windows, storeys = _run(seed, fusion=fusion)
     assert (res.windows, res.storeys) == (windows, storeys)
     assert len(res.windows_per_storey) == storeys and sum(res.windows_per_storey) == windows
     assert all(2.5 < h < 4.0 for h in res.storey_heights_m)

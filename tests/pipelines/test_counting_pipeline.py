@@ -57,7 +57,7 @@ def test_the_writer_writes_count_json_csv_and_pictures(flight, tmp_path):
     out = tmp_path / "out"
     rep = _report(_gt_cfg(flight, out))
     written = write_count_report(rep, out, detections_sheet={"cols": 4, "cell": 100}, panorama={"px_per_m": 20.0, "max_side": 1500})
-    assert set(written) == {"count.json", "unique_windows.csv", "detections.png", "panorama.png"}
+    assert set(written) == {"count.json", "unique_windows.csv", "detections.csv", "detections.png", "panorama.png"}
     assert all(p.is_file() and p.parent == out for p in written.values())
     doc = json.loads((out / "count.json").read_text())
     assert doc == json.loads(json.dumps(rep.to_json()))
@@ -70,8 +70,8 @@ def test_the_writer_writes_count_json_csv_and_pictures(flight, tmp_path):
     assert not list(out.glob("*.tmp")) and not list(out.glob(".*"))
 
     only = tmp_path / "only"
-    assert set(write_count_report(rep, only, panorama={"enabled": False})) == {"count.json", "unique_windows.csv"}
-    assert sorted(p.name for p in only.iterdir()) == ["count.json", "unique_windows.csv"]
+    assert set(write_count_report(rep, only, panorama={"enabled": False})) == {"count.json", "detections.csv", "unique_windows.csv"}
+    assert sorted(p.name for p in only.iterdir()) == ["count.json", "detections.csv", "unique_windows.csv"]
 
 
 def test_run_count_is_build_plus_write(flight, tmp_path):
@@ -84,7 +84,7 @@ def test_run_count_is_build_plus_write(flight, tmp_path):
     assert (doc["windows"], doc["storeys"], doc["windows_per_storey"]) == (rep.windows, rep.storeys, rep.result.windows_per_storey)
     lib = rep.to_json()
     assert {k: v for k, v in doc.items() if k != "provenance"} == {k: v for k, v in lib.items() if k != "provenance"}
-    assert sorted(p.name for p in out.iterdir()) == ["count.json", "detections.png", "unique_windows.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["count.json", "detections.csv", "detections.png", "unique_windows.csv"]
 
 
 def test_given_detections_and_an_injected_detector(flight, tmp_path):
