@@ -132,3 +132,55 @@ def image_to_facade(pixels: np.ndarray, intrinsics: CameraIntrinsics, pose: Came
         t = -c[2] / rays[:, 2]
     t = np.where(t > 0, t, np.nan)
     return c[:2] + t[:, None] * rays[:, :2]
+
+
+# ----------------------------------------------------------------------------- lens distortion
+DISTORTION_KEYS: tuple[str, str, str, str, str] = ("k1", "k2", "p1", "p2", "k3")  # OpenCV's order
+
+
+def _no_distortion(distortion: np.ndarray | None) -> bool:
+    return distortion is None or not np.any(np.asarray(distortion, dtype=np.float64))
+
+
+def undistort_pixels(pixels: np.ndarray, intrinsics: CameraIntrinsics, distortion: np.ndarray | None) -> np.ndarray:
+    """Pixels (..., 2) seen through a lens with OpenCV ``distortion`` (k1, k2, p1, p2[, k3]) ->
+    where an ideal pinhole camera with the same ``intrinsics`` sees them (..., 2), still in
+    pixels (``cv2.undistortPoints`` with ``P = K``). None or all zero: the pixels as they are.
+    Non-finite pixels stay NaN. The coefficients act on normalised coordinates, so they hold
+    for intrinsics scaled to another frame size too."""
+    uv = np.asarray(pixels, dtype=np.float64)
+    if _no_distortion(distortion):
+        return uv.copy()
+    import cv2  # here: the rest of the camera model is numpy only
+
+    flat = uv.reshape(-1, 2)
+    out = np.full_like(flat, np.nan)
+    ok = np.isfinite(flat).all(axis=1)
+    if ok.any():
+        k = intrinsics.K
+        d = np.asarray(distortion, dtype=np.float64).reshape(-1)
+        # the default 5 fixed-point iterations leave ~5e-3 px at a wide lens's corners; iterating
+        # to convergence costs nothing for a few boxes per frame
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
+        out[ok] = cv2.undistortPoints(np.ascontiguousarray(flat[ok]).reshape(-1, 1, 2), k, d, P=k,
+                                      criteria=crit).reshape(-1, 2)
+    return out.reshape(uv.shape)
+
+
+def undistort_boxes(boxes: np.ndarray, intrinsics: CameraIntrinsics, distortion: np.ndarray | None) -> np.ndarray:
+    """Image boxes (M, 4) ``x1, y1, x2, y2`` -> the boxes an ideal pinhole camera would see (M, 4).
+
+    The four corners are undistorted; the new ``x1`` is the mean x of the two left corners, ``x2``
+    of the right ones, ``y1`` / ``y2`` the mean y of the top / bottom ones (as the mapping turns a
+    box into a facade box). Why not the hull: a box's corners come out of the lens model on a
+    slightly skewed quad (barrel distortion pulls them towards the centre by different amounts),
+    and the hull would grow every box by that skew, most at the image border where windows are
+    seen cut; the mean is the straight edge through both corners, unbiased."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    if _no_distortion(distortion):
+        return b.copy()
+    x1, y1, x2, y2 = b.T
+    corners = np.stack([np.c_[x1, y1], np.c_[x2, y1], np.c_[x2, y2], np.c_[x1, y2]], axis=1)  # TL, TR, BR, BL
+    c = undistort_pixels(corners, intrinsics, distortion)
+    return np.column_stack([c[:, [0, 3], 0].mean(axis=1), c[:, [0, 1], 1].mean(axis=1),
+                            c[:, [1, 2], 0].mean(axis=1), c[:, [2, 3], 1].mean(axis=1)])

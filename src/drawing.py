@@ -17,8 +17,11 @@ from windowcount.structures import Detections, FacadeSample
 # BGR colours for OpenCV.
 GT_COLOUR = (0, 200, 0)
 IGNORE_COLOUR = (160, 160, 160)
-SOURCE_COLOURS = {"model": (0, 0, 255), "template": (0, 165, 255), "given": (255, 0, 255)}
+SOURCE_COLOURS = {"model": (0, 0, 255), "template": (0, 165, 255), "given": (255, 0, 255),
+                  "redetect": (255, 128, 0), "peak": (0, 255, 255)}
 OTHER_SOURCE_COLOUR = (255, 255, 0)  # a source not named above
+SHEET_BG = (30, 30, 30)
+CAPTION_BG = (0, 0, 0)
 
 
 def source_colour(source: str) -> tuple[int, int, int]:
@@ -107,11 +110,93 @@ def sheet_frames(n: int, max_frames: int | None = None) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, max(1, int(max_frames)))).astype(np.int64))
 
 
+def _sources_in_order(sources) -> list[str]:
+    """The sources present, the named ones first in the order of :data:`SOURCE_COLOURS`."""
+    present = set(str(x) for x in sources)
+    return [x for x in SOURCE_COLOURS if x in present] + sorted(present - set(SOURCE_COLOURS))
+
+
+def _fit(text: str, width: int, fs: float, th: int, keep: int = 0) -> str:
+    """``text`` shortened from the left (``..`` in front) until it is at most ``width`` pixels
+    wide; the last ``keep`` characters (the counts) always stay."""
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    if cv2.getTextSize(text, font, fs, th)[0][0] <= width:
+        return text
+    head, tail = text[: len(text) - keep], text[len(text) - keep:]
+    while head and cv2.getTextSize(".." + head + tail, font, fs, th)[0][0] > width:
+        head = head[1:]
+    return ".." + head + tail
+
+
+def _caption(text: str, width: int, fs: float, th: int, keep: int = 0) -> np.ndarray:
+    """A dark band ``width`` wide with ``text`` in white: legible over any frame at 100 %."""
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    pad = max(3, int(round(6 * fs)))
+    text = _fit(text, width - 2 * pad, fs, th, keep)
+    (_, lh), base = cv2.getTextSize("Wg", font, fs, th)
+    band = np.full((lh + base + 2 * pad, width, 3), CAPTION_BG, np.uint8)
+    cv2.putText(band, text, (pad, pad + lh), font, fs, (255, 255, 255), th, cv2.LINE_AA)
+    return band
+
+
+def _source_legend(sources: list[str], counts: list[int], width: int, fs: float, th: int) -> np.ndarray:
+    """A band listing each source's colour and its windows on the sheet, wrapped to ``width``."""
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    pad = max(3, int(round(6 * fs)))
+    (_, lh), base = cv2.getTextSize("Wg", font, fs, th)
+    row = lh + base + 2 * pad
+    items = [(f"{s}: {c}", source_colour(s)) for s, c in zip(sources, counts)] or [("no windows", None)]
+    lines, x = [[]], pad
+    for text, col in items:
+        need = (lh + pad if col is not None else 0) + cv2.getTextSize(text, font, fs, th)[0][0]
+        if x + need > width - pad and lines[-1]:
+            lines.append([])
+            x = pad
+        lines[-1].append((text, col, x))
+        x += need + 3 * pad
+    band = np.full((row * len(lines), width, 3), SHEET_BG, np.uint8)
+    for r, line in enumerate(lines):
+        y = r * row + pad
+        for text, col, x in line:
+            if col is not None:
+                cv2.rectangle(band, (x, y), (x + lh, y + lh), col, -1)
+                x += lh + pad
+            cv2.putText(band, text, (x, y + lh), font, fs, (255, 255, 255), th, cv2.LINE_AA)
+    return band
+
+
+def sheet_text_scale(cell: int) -> tuple[float, int]:
+    """Font scale and thickness of a contact sheet's text for tiles ``cell`` pixels wide: about
+    11 px letters on the default 384 px tiles, never under ~8 px (readable at 100 %)."""
+    fs = max(0.35, cell / 800.0)
+    return fs, 1 if fs < 0.75 else 2
+
+
+def _sheet_tile(img: np.ndarray | None, det: Detections, name: str, cell: int, fs: float, th: int) -> np.ndarray:
+    """One frame of the sheet: scaled to ``cell`` wide first, then its windows drawn by source at
+    that size (lines and caption stay legible however large the frame), the caption above."""
+    srcs = det.sources.astype(str)
+    extra = [f"{int(np.sum(srcs == x))} {x}" for x in _sources_in_order(srcs) if x != "model"]
+    counts = f": {len(det)}" + (f" ({', '.join(extra)})" if extra else "")
+    if img is None:
+        body = np.full((cell * 3 // 4, cell, 3), 128, np.uint8)
+        counts = ": unreadable"
+    else:
+        bgr = _rgb_to_bgr(img)
+        k = cell / max(bgr.shape[1], 1)
+        body = cv2.resize(bgr, (cell, max(1, round(bgr.shape[0] * k))), interpolation=cv2.INTER_AREA)
+        _polylines_by_source(body, det.quads * k, srcs, max(1, int(round(cell / 200))))
+    return np.concatenate([_caption(name + counts, cell, fs, th, keep=len(counts)), body])
+
+
 def detections_sheet(images: Sequence[np.ndarray | None] | Callable[[int], np.ndarray | None],
                      detections: Sequence[Detections], names: Sequence[str], cols: int = 5, cell: int = 384,
                      max_frames: int | None = None) -> np.ndarray:
     """Contact sheet (BGR) of frames with their detections coloured by source (no ground truth):
-    how a user checks per-frame detections of a flight. Unreadable frames (None) are grey tiles.
+    how a user checks per-frame detections of a flight. Each tile has a caption on a dark band
+    (the frame's name, its windows, how many of them each source other than the model gave),
+    its text sized to the tile; a legend of the sources on the sheet sits on top. Unreadable
+    frames (None) are grey tiles.
 
     ``images``: the frames by position, a sequence or a function (only the frames shown are
     taken, one at a time). ``max_frames``: at most that many tiles (:func:`sheet_frames`), with
@@ -119,25 +204,26 @@ def detections_sheet(images: Sequence[np.ndarray | None] | Callable[[int], np.nd
     frame = images if callable(images) else images.__getitem__
     shown = sheet_frames(len(names), max_frames)
     cols = max(1, min(cols, len(shown)))
-    tiles = []
+    fs, th = sheet_text_scale(cell)
+    tiles, sources = [], []
     for k in shown:
-        img, det, name = frame(int(k)), detections[int(k)], names[int(k)]
-        if img is None:
-            tile = np.full((cell * 3 // 4, cell, 3), 128, np.uint8)
-        else:
-            empty = FacadeSample(np.zeros((0, 0, 0), np.uint8), np.zeros((0, 4, 2)), name, "", "")
-            n_t = int(np.sum(det.sources == "template"))
-            tile = draw_overlay(img, empty, det, title=f"{name}: {len(det)} ({n_t} template)", min_side=0)
-            tile = cv2.resize(tile, (cell, max(1, round(tile.shape[0] * cell / tile.shape[1]))), interpolation=cv2.INTER_AREA)
+        img, det = frame(int(k)), detections[int(k)]
+        tiles.append(_sheet_tile(img, det, names[int(k)], cell, fs, th))
         del img  # one decoded frame at a time
-        tiles.append(tile)
+        sources.append(det.sources.astype(str))
+    srcs = np.concatenate(sources) if sources else np.zeros(0, str)
+    order = _sources_in_order(srcs)
+    legend = _source_legend(order, [int(np.sum(srcs == x)) for x in order], cols * cell, fs, th)
+    if not tiles:
+        legend = np.concatenate([legend, _caption("no frames", cols * cell, fs, th)])
     row_h = [max(t.shape[0] for t in tiles[r: r + cols]) for r in range(0, len(tiles), cols)]
     top = 0 if len(shown) == len(names) else 28  # the note: which share of the flight this is
-    sheet = np.full((top + sum(row_h), cols * cell, 3), 30, np.uint8)
+    sheet = np.full((top + legend.shape[0] + sum(row_h), cols * cell, 3), SHEET_BG, np.uint8)
     if top:
         note = f"{len(shown)} of {len(names)} frames shown, evenly spaced"
         cv2.putText(sheet, note, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
-    y = top
+    sheet[top: top + legend.shape[0]] = legend
+    y = top + legend.shape[0]
     for r, h in enumerate(row_h):
         for c, tile in enumerate(tiles[r * cols: (r + 1) * cols]):
             sheet[y: y + tile.shape[0], c * cell: c * cell + tile.shape[1]] = tile

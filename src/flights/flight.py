@@ -14,7 +14,8 @@ A telemetry file of raw Tello SDK state strings with timestamps (``<time_s>,pitc
 per line, or a CSV with ``time_s,state``) is synchronised to frame timestamps (``frame_times``:
 a CSV ``image,time_s``) by linear interpolation.
 
-``sequence.yaml`` (optional): ``camera: {width, height, fx, fy, cx, cy}``, ``depth_m``,
+``sequence.yaml`` (optional): ``camera: {width, height, fx, fy, cx, cy}``, ``distortion: {k1, k2,
+p1, p2, k3}`` (OpenCV's lens coefficients, or a list of 4 or 5), ``depth_m``,
 ``pitch_offset_deg``, ``telemetry``, ``frame_times``, ``facade: {width_m, height_m}``.
 
 Frames are ordered by the numeric height suffix of their file name (``_00090`` < ``_000100``),
@@ -80,6 +81,9 @@ class Flight:
     the airframe's (Tello log; camera pitch = airframe pitch + ``pitch_offset_deg``).
     ``log_order``: image names in the order of the telemetry file's lines (the legacy detection
     CSVs are aligned to it). ``interpolated``: frames whose pose was (partly) interpolated.
+    ``distortion``: the lens's OpenCV coefficients ``k1, k2, p1, p2, k3`` (5,), None for a
+    pinhole lens (none given, or all zero); the frames and any boxes read from them are as the
+    lens saw them (``windowcount.camera.undistort_boxes``).
     """
 
     root: Path
@@ -101,6 +105,7 @@ class Flight:
     interpolated: np.ndarray
     facade_size_m: tuple[float, float] | None = None
     warnings: list[str] = field(default_factory=list)
+    distortion: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.images)
@@ -117,7 +122,7 @@ class Flight:
             camera=self.camera, depth_m=self.depth_m, pitch_offset_deg=self.pitch_offset_deg,
             pitch_is_camera=self.pitch_is_camera, telemetry_path=self.telemetry_path,
             telemetry_kind=self.telemetry_kind, log_order=self.log_order,
-            facade_size_m=self.facade_size_m, warnings=list(self.warnings),
+            facade_size_m=self.facade_size_m, warnings=list(self.warnings), distortion=self.distortion,
         )
 
 
@@ -398,9 +403,11 @@ def read_flight(
     depth_m: float | None = None,
     pitch_offset_deg: float | None = None,
     missing_telemetry: str = "interpolate",
+    distortion: dict | list | None = None,
 ) -> Flight:
     """Read the flight in folder ``path``. Arguments that are not None override ``sequence.yaml``,
-    which overrides the Tello defaults (960x720, f = 920 px, mount pitch -11.5 degrees)."""
+    which overrides the Tello defaults (960x720, f = 920 px, mount pitch -11.5 degrees, no lens
+    distortion)."""
     if missing_telemetry not in ("interpolate", "skip"):
         raise ValueError(f"missing_telemetry must be 'interpolate' or 'skip', got {missing_telemetry!r}")
     root = Path(str(path)).expanduser()
@@ -486,6 +493,8 @@ def read_flight(
         kinds = {"width": int, "height": int, "fx": float, "fy": float, "cx": float, "cy": float}  # a YAML "920" too
         intr = CameraIntrinsics.from_dict({k: v if v is None or k not in kinds else kinds[k](float(v)) for k, v in cam.items()})
         d = None if d in (None, "auto") else validation.check_depth(d, d_origin)
+        dist = validation.check_distortion(*((distortion, "the distortion= argument") if distortion is not None
+                                             else (seq.get("distortion"), f"sequence.yaml in {root}")))
     except ValueError as e:
         raise FlightError(str(e)) from None
     po = pitch_offset_deg if pitch_offset_deg is not None else seq.get("pitch_offset_deg", DEFAULT_PITCH_OFFSET_DEG)
@@ -579,7 +588,7 @@ def read_flight(
         root=root, image_dir=image_dir, images=names, **arrays, camera=intr,
         depth_m=None if d in (None, "auto") else float(d), pitch_offset_deg=float(po),
         pitch_is_camera=pitch_is_camera, telemetry_path=tel_path, telemetry_kind=kind,
-        log_order=log_order, interpolated=interpolated, facade_size_m=facade_size, warnings=notes,
+        log_order=log_order, interpolated=interpolated, facade_size_m=facade_size, warnings=notes, distortion=dist,
     )
 
 

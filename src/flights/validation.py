@@ -13,6 +13,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from windowcount.camera import DISTORTION_KEYS
+
 __all__ = [
     "MAX_DEPTH_M",
     "MAX_HEIGHT_M",
@@ -22,6 +24,7 @@ __all__ = [
     "check_camera",
     "check_heights",
     "check_frame_sizes",
+    "check_distortion",
     "looks_like_frame_numbers",
 ]
 
@@ -73,6 +76,36 @@ def check_camera(cam: Mapping[str, Any], origin: Mapping[str, str] | str) -> Non
             raise ValueError(f"camera.{k}={cam[k]!r} (from {src(k)}): the principal point lies outside the "
                              f"{int(cam['width'])}x{int(cam['height'])} image; expected 0 <= {k} < {size} "
                              f"(pixels; null: the centre)")
+
+
+DISTORTION_FORM = ("distortion: {k1: .., k2: .., p1: .., p2: .., k3: ..} (OpenCV's coefficients, missing ones 0) "
+                   "or a list [k1, k2, p1, p2] / [k1, k2, p1, p2, k3]")
+
+
+def check_distortion(value: Any, where: str) -> np.ndarray | None:
+    """OpenCV lens distortion ``value`` (a mapping of k1, k2, p1, p2, k3, missing ones 0, or a list
+    of 4 or 5 numbers; ``where``: where it came from) -> (5,) float64 ``k1, k2, p1, p2, k3``, or
+    None when absent or all zero (a pinhole lens: every undistortion skipped)."""
+    if value is None:
+        return None
+    if isinstance(value, Mapping):
+        unknown = sorted(str(k) for k in value if k not in DISTORTION_KEYS)
+        if unknown:  # k4..k6, s1..: OpenCV's rational/thin-prism models, not read here
+            raise ValueError(f"distortion: unknown keys {unknown} (from {where}); expected {DISTORTION_FORM}")
+        items = [(f"distortion.{k}", value.get(k, 0.0)) for k in DISTORTION_KEYS]
+    elif isinstance(value, Sequence) and not isinstance(value, (str, bytes)) and len(value) in (4, 5):  # ListConfig too
+        items = [(f"distortion[{i}] ({k})", v) for i, (k, v) in enumerate(zip(DISTORTION_KEYS, value))]
+        items += [("distortion.k3", 0.0)] * (5 - len(value))
+    else:
+        raise ValueError(f"distortion={value!r:.80} (from {where}) is not a mapping or a list of 4 or 5 numbers; "
+                         f"expected {DISTORTION_FORM}")
+    out = np.zeros(5)
+    for i, (key, v) in enumerate(items):
+        x = math.nan if isinstance(v, bool) else _number(v)  # YAML's yes/no are no coefficients
+        if not math.isfinite(x):
+            raise ValueError(f"{key}={v!r:.40} (from {where}) must be a finite number; expected {DISTORTION_FORM}")
+        out[i] = x
+    return out if out.any() else None
 
 
 def check_heights(height_m: np.ndarray, names: Sequence[str], where: str) -> list[str]:

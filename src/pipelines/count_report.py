@@ -2,6 +2,7 @@
 
 ``windowcount.pipelines.counting_pipeline.build_count_report`` builds the report without writing
 anything; :func:`write_count_report` writes ``count.json``, ``unique_windows.csv``,
+``detections.csv`` (the run's per-frame boxes, re-countable with ``count.py detections=``),
 ``detections.png`` and ``panorama.png`` from it (every file atomically).
 """
 from __future__ import annotations
@@ -11,7 +12,7 @@ import io
 import json
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -19,6 +20,7 @@ import numpy as np
 
 from windowcount.atomic_io import atomic_write_bytes
 from windowcount.camera import CameraIntrinsics
+from windowcount.detections_csv import write_detections_csv
 from windowcount.drawing import detections_sheet as draw_sheet  # the parameter below has the plain name
 from windowcount.flights.flight import Flight, load_frame
 from windowcount.image_io import write_image_atomic
@@ -28,9 +30,10 @@ from windowcount.provenance import SCHEMA_VERSION
 from windowcount.structures import Detections
 
 __all__ = ["CountReport", "OUTPUT_FILES", "prepare_output_dir", "write_count_report", "unique_windows_csv",
-           "render_panorama"]
+           "run_detections", "render_panorama"]
 
-OUTPUT_FILES = ("count.json", "unique_windows.csv", "detections.png", "panorama.png")  # what a run owns in its folder
+# what a run owns in its folder
+OUTPUT_FILES = ("count.json", "unique_windows.csv", "detections.csv", "detections.png", "panorama.png")
 
 
 @dataclass(frozen=True, repr=False, eq=False)  # eq: arrays inside; compared by identity
@@ -43,8 +46,10 @@ class CountReport:
     ``frame_index`` their positions in the flight folder. ``attitude`` / ``centres``: the chosen
     (F, 3) camera attitude and camera centres (lateral, height, depth) in metres, what the
     panorama needs; ``depth_m``: the facade distance used. ``detections``: the per-frame boxes
-    that were counted, by image name. No decoded frame is held (a long flight's would not fit
-    in memory): the writer reads again the frames it draws (:meth:`image`).
+    that were counted, by image name, in the frames' own pixels (as the lens saw them);
+    ``peaks``: the detector's low-score candidates per image (sources ``peak`` / ``redetect``),
+    kept so that ``detections.csv`` can be counted again. No decoded frame is held (a long
+    flight's would not fit in memory): the writer reads again the frames it draws (:meth:`image`).
     """
 
     summary: dict[str, Any]
@@ -59,6 +64,7 @@ class CountReport:
     centres: np.ndarray
     depth_m: float
     detections: dict[str, Detections]
+    peaks: dict[str, Detections] = field(default_factory=dict)
 
     def __repr__(self) -> str:  # the summary is long: the counts and where they came from
         s = self.summary
@@ -97,6 +103,15 @@ def unique_windows_csv(res: FlightCount) -> bytes:
     return s.getvalue().encode("utf-8")
 
 
+def run_detections(report: CountReport) -> dict[str, Detections]:
+    """What ``detections.csv`` holds: per image (flight order, then any other image named), the
+    boxes counted (``report.detections``) followed by the candidates (``report.peaks``), each with
+    its source, so ``count.py detections=OUT/detections.csv`` sees what this run saw."""
+    names = list(dict.fromkeys([*report.flight.images, *report.detections, *report.peaks]))
+    return {n: Detections.concat([report.detections.get(n, Detections()), report.peaks.get(n, Detections())])
+            for n in names}
+
+
 def render_panorama(report: CountReport, images: Iterable[np.ndarray | None], px_per_m: float = 40.0,
                     max_side: int = 6000) -> np.ndarray:
     """The frames warped onto the facade plane (RGB), unique windows drawn by storey, W/S written.
@@ -113,15 +128,21 @@ def render_panorama(report: CountReport, images: Iterable[np.ndarray | None], px
     lo[1] = max(lo[1], 0.0)  # nothing below the take-off ground
     extent = np.r_[lo, hi]
     ppm = min(float(px_per_m), float(max_side) / max(float((hi - lo).max()), 1e-6))
-    pano = build_panorama(images, cam, centres, att, extent, ppm, res.shifts if report.params.register else None)
-    return draw_windows(pano, res.unique, res.storey_of, extent, ppm, report.text)
+    pano = build_panorama(images, cam, centres, att, extent, ppm, res.shifts if report.params.register else None,
+                          distortion=getattr(report.flight, "distortion", None))
+    # per-window flags of the multi-view fusion (absent before it: every window confident)
+    return draw_windows(pano, res.unique, res.storey_of, extent, ppm, report.text,
+                        partial=getattr(res, "partial", None), low_support=getattr(res, "low_support", None))
 
 
-def prepare_output_dir(out_dir: str | Path) -> list[str]:
+def prepare_output_dir(out_dir: str | Path, keep: Iterable[str | Path | None] = ()) -> list[str]:
     """Make ``out_dir`` (OSError when it cannot be written) and remove the :data:`OUTPUT_FILES`
     of an earlier run there, so none of them passes for this run's; returns the names removed.
-    Other files in the folder are left alone."""
+    Other files in the folder are left alone, and so are the paths in ``keep``: this run's inputs
+    (``count.py detections=OUT/detections.csv output_dir=OUT`` recounts an earlier run in place;
+    its ``detections.csv`` is read first and replaced when the new one is written)."""
     out_dir = Path(out_dir)
+    inputs = {Path(str(k)).expanduser().resolve() for k in keep if k is not None}
     out_dir.mkdir(parents=True, exist_ok=True)
     fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".count-write-test-")  # os.access says yes to root
     os.close(fd)
@@ -129,6 +150,8 @@ def prepare_output_dir(out_dir: str | Path) -> list[str]:
     removed = []
     for name in OUTPUT_FILES:
         p = out_dir / name
+        if p.resolve() in inputs:
+            continue
         if p.is_file() or p.is_symlink():
             p.unlink()
             removed.append(name)
@@ -143,7 +166,8 @@ def write_count_report(report: CountReport, out_dir: str | Path,
                        images: Sequence[np.ndarray | None] | Callable[[int], np.ndarray | None] | None = None, *,
                        detections_sheet: Mapping[str, Any] | None = None, panorama: Mapping[str, Any] | None = None,
                        progress: bool = False) -> dict[str, Path]:
-    """Write ``out_dir/count.json`` and ``unique_windows.csv``, and, when asked,
+    """Write ``out_dir/count.json``, ``unique_windows.csv`` and ``detections.csv``
+    (:func:`run_detections`, by the one detections-CSV writer), and, when asked,
     ``detections.png`` (``detections_sheet``: ``{cols, cell, max_frames}``) and ``panorama.png``
     (``panorama``: ``{px_per_m, max_side}``); an options mapping with ``enabled: false`` is off,
     as the ``detections_sheet:`` / ``panorama:`` nodes of ``conf/count.yaml``. ``images``: the
@@ -154,6 +178,7 @@ def write_count_report(report: CountReport, out_dir: str | Path,
     written = {"count.json": out_dir / "count.json", "unique_windows.csv": out_dir / "unique_windows.csv"}
     atomic_write_bytes(written["count.json"], json.dumps(report.to_json(), indent=1).encode("utf-8"))
     atomic_write_bytes(written["unique_windows.csv"], unique_windows_csv(report.result))
+    written["detections.csv"] = write_detections_csv(out_dir / "detections.csv", run_detections(report))
     want_sheet, want_pano = _enabled(detections_sheet), _enabled(panorama)
     if not (want_sheet or want_pano):
         return written

@@ -1,5 +1,6 @@
 """Evaluation outputs: Tables I and II (Markdown, CSV), metrics.json, the COCO files
-(``coco_ground_truth.json``, ``predictions_<checkpoint>.json``), PR-curve PNG, worst-image overlays.
+(``coco_ground_truth.json``, ``predictions_<checkpoint>.json``), PR-curve PNG, worst-image overlays,
+and with ``sequences=[...]`` the per-flight counting table (``counting.md`` / ``counting.csv``).
 
 Every file is written atomically (temporary file in the same folder, then ``os.replace``), so
 an interrupted run never leaves a half-written table. Drawing uses OpenCV only.
@@ -27,7 +28,7 @@ from windowcount.pipelines.eval_run import EvalResult, RunMetrics, json_safe, me
 # What a run owns in its output folder (write_report's files): removed from a reused folder before
 # the next run, so no earlier table or overlay passes for the new run's
 OUTPUT_FILES = ("metrics.json", "metrics_detail.json", "table1.md", "table1.csv", "table2.md", "table2.csv",
-                "coco_ground_truth.json", "pr_curve.png")
+                "coco_ground_truth.json", "pr_curve.png", "counting.md", "counting.csv")
 OUTPUT_PATTERNS = ("predictions_*.json", "worst/[0-9][0-9]_*.png")  # per checkpoint; the ranked overlays
 
 # BGR colours of the checkpoints' PR curves
@@ -193,6 +194,47 @@ def draw_pr_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray, float, tu
     return img
 
 
+def counting_table(counting: Mapping) -> tuple[list[str], list[list], list[list[str]]]:
+    """Per flight, then all flights: windows and storeys counted against the truth, the windows
+    per storey (bottom to top) when the truth gives them, the ratio error."""
+    header = ["Flight", "W", "W true", "W error", "S", "S true", "S error", "Per storey", "Per storey true",
+              "Per storey exact", "Ratio error"]
+    rows, md = [], []
+
+    def storeys(v) -> str:
+        return "" if v is None else " ".join(str(int(x)) for x in v)
+
+    for name, f in counting.get("per_flight", {}).items():
+        exact = f.get("per_storey_exact")
+        cells = [name, f["windows_pred"], f["windows_true"], f["window_error"], f["storeys_pred"], f["storeys_true"],
+                 f["storey_error"], storeys(f.get("windows_per_storey_pred")), storeys(f.get("windows_per_storey_true")),
+                 "" if exact is None else ("yes" if exact else "no"), f.get("ratio_error")]
+        rows.append(cells)
+        md.append([str(c) for c in cells[:7]] + [c or "n/a" for c in cells[7:10]] + [_fmt(cells[10], "f")])
+    a = counting.get("all", {})
+    if a.get("n_flights"):
+        summary = [f"All ({a['n_flights']})", "", "", f"MAE {_fmt(a['window_mae'], 'f')}", "", "",
+                   f"MAE {_fmt(a['storey_mae'], 'f')}", "", "",
+                   f"{_fmt(a.get('per_storey_exact_rate'), 'pct')} % of {a.get('n_flights_per_storey', 0)}",
+                   f"MAE {_fmt(a['ratio_mae'], 'f')}"]
+        rows.append(summary)
+        md.append(summary)
+    return header, rows, md
+
+
+def write_counting_tables(output_dir: str | Path, counting: Mapping) -> str:
+    """``counting.md`` and ``counting.csv`` (:func:`counting_table`) in ``output_dir``; returns the Markdown."""
+    header, rows, md = counting_table(counting)
+    a = counting.get("all", {})
+    text = (f"**Counting.** {a.get('n_flights', 0)} flights; exact W: {_fmt(a.get('window_exact_rate'), 'pct')} %, "
+            f"exact S: {_fmt(a.get('storey_exact_rate'), 'pct')} %, both: {_fmt(a.get('both_exact_rate'), 'pct')} %\n\n"
+            + _markdown(header, md))
+    out = Path(output_dir)
+    atomic_write_text(out / "counting.md", text)
+    atomic_write_text(out / "counting.csv", _csv(header, rows))
+    return text
+
+
 def _safe_name(s: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", s)[:80] or "image"
 
@@ -224,6 +266,7 @@ def write_report(
     doc = metrics_document(metrics, config, provenance)
     if counting is not None:
         doc["counting"] = counting  # issue 7: counting metrics over flights, when evaluated
+        write_counting_tables(out, json_safe(counting))
     atomic_write_text(out / "metrics.json", json.dumps(json_safe(doc), indent=2) + "\n")
     detail = {name: m.detail for name, m in metrics.items()}
     atomic_write_text(out / "metrics_detail.json", json.dumps(json_safe(detail), indent=2) + "\n")

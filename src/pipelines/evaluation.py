@@ -14,6 +14,7 @@ import numpy as np
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from windowcount.structures import Detections, Detector
+from windowcount.pipelines.eval_report import write_counting_tables
 
 log = logging.getLogger(__name__)
 
@@ -122,6 +123,7 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
     if not ckpts:
         doc = json_safe({"counting": counting, "config": config_doc, "schema_version": SCHEMA_VERSION, "provenance": prov})
         atomic_write_text(out_dir / "metrics.json", json.dumps(doc, indent=2) + "\n")
+        write_counting_tables(out_dir, json_safe(counting))
         print(json.dumps(counting["all"], indent=2))
         return doc
 
