@@ -11,7 +11,7 @@ from windowcount.camera import CameraIntrinsics
 from windowcount.mapping.fusion import FusedWindows, FusionParams, fuse_windows
 from windowcount.mapping.merge import MergeResult, merge_windows, register_frames
 from windowcount.mapping.plane import (METHODS, cut_sides, frame_footprints, map_boxes_paper,
-                                       map_boxes_pinhole, plane_boxes_in_frames)
+                                       map_boxes_pinhole, plane_quads_in_frames)
 from windowcount.mapping.storeys import Storeys, count_storeys, swept_extent, window_to_facade_ratio
 
 
@@ -29,7 +29,7 @@ class CountParams:
     # multi-view fusion (windowcount.mapping.fusion); fusion=false reproduces the per-frame merge
     fusion: bool = True
     redetection: bool = True
-    min_support: float = 0.3
+    min_support: float = 0.4
     min_detections: int = 2
     view_fraction: float = 0.5
     redetect_iou: float = 0.3
@@ -38,6 +38,7 @@ class CountParams:
     offplane_max_slope: float = 0.25
     offplane_min_span_m: float = 0.6
     low_support_below: float = 0.5
+    duplicate_iou: float = 0.3
 
     @property
     def fusion_params(self) -> FusionParams:
@@ -75,6 +76,7 @@ class FlightCount:
     detections: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     expected_views: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     partial: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    visible_fraction: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (K,) most of it any frame saw
     low_support: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     sources: list = field(default_factory=list)  # (K,) {source: boxes}
     storey_partial: list = field(default_factory=list)  # (S,) every window of the storey partial
@@ -119,9 +121,10 @@ def _map(boxes: np.ndarray, frame: np.ndarray, method: str, intrinsics: CameraIn
 
 def _facade_boxes_to_images(boxes: np.ndarray, method: str, intrinsics: CameraIntrinsics, centres: np.ndarray,
                             att: np.ndarray, depth_m: float) -> np.ndarray:
-    """(F, K, 4) facade boxes -> (F, K, 4) image boxes in each frame: the inverse of :func:`_map`."""
+    """(F, K, 4) facade boxes -> (F, K, 4, 2) their quads (TL, TR, BR, BL) in each frame's image:
+    the inverse of :func:`_map`."""
     if method == "pinhole":
-        return plane_boxes_in_frames(boxes, intrinsics, centres, att)
+        return plane_quads_in_frames(boxes, intrinsics, centres, att)
     f = depth_m / intrinsics.fy
     y_c = -depth_m * np.tan(np.deg2rad(_paper_beta(att)))[:, None]
     big_h = centres[:, 1][:, None]
@@ -129,7 +132,7 @@ def _facade_boxes_to_images(boxes: np.ndarray, method: str, intrinsics: CameraIn
     x2 = boxes[..., 2] * intrinsics.fx / depth_m + intrinsics.principal_point[0]
     y1 = intrinsics.height / 2.0 - (boxes[..., 3] - y_c - big_h) / f  # the facade top is the image's top
     y2 = intrinsics.height / 2.0 - (boxes[..., 1] - y_c - big_h) / f
-    return np.stack([x1, y1, x2, y2], -1)
+    return np.stack([np.stack([x1, y1], -1), np.stack([x2, y1], -1), np.stack([x2, y2], -1), np.stack([x1, y2], -1)], -2)
 
 
 def count_flight(
@@ -182,7 +185,7 @@ def count_flight(
     )
     old_keep = (merged.support >= params.min_frames) & (params.count_truncated_only | ~merged.truncated_only)
 
-    def project(facade_boxes: np.ndarray) -> np.ndarray:  # (K, 4) -> (F, K, 4) image boxes in every frame
+    def project(facade_boxes: np.ndarray) -> np.ndarray:  # (K, 4) -> (F, K, 4, 2) image quads in every frame
         fb = np.asarray(facade_boxes, dtype=np.float64)[None] - np.tile(shifts, 2)[:, None, :]
         return _facade_boxes_to_images(fb, params.method, intrinsics, centres, att, depth_m)
 
@@ -206,6 +209,9 @@ def count_flight(
         unique_boxes = merged.boxes[keep]
     remap = np.full(len(merged.boxes), -1, np.int64)
     remap[keep] = np.arange(keep.sum())
+    if params.fusion:  # a piece's boxes belong to the window it duplicates
+        piece = fused.duplicate_of >= 0
+        remap[piece] = remap[fused.duplicate_of[piece]]
     labels = np.where(merged.labels >= 0, remap[np.maximum(merged.labels, 0)], -1)
     peak_labels = np.where(fused.peak_labels >= 0, remap[np.maximum(fused.peak_labels, 0)], -1)
     rejected = [
@@ -253,6 +259,7 @@ def count_flight(
         detections=fused.detections[keep],
         expected_views=fused.expected_views[keep],
         partial=fused.partial[keep],
+        visible_fraction=fused.visible_fraction[keep],
         low_support=fused.visibility_support[keep] < params.low_support_below,
         sources=[fused.sources[j] for j in np.flatnonzero(keep)],
         storey_partial=storey_partial,

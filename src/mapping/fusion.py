@@ -28,16 +28,16 @@ from typing import Callable
 import numpy as np
 
 from windowcount.geometry import box_area, box_iou
-from windowcount.mapping.plane import in_image_fraction
+from windowcount.mapping.plane import in_image_fraction, quad_in_image_fraction
 
-REASONS = ("low_support", "off_plane", "partial_too_small", "partial_inconsistent")
+REASONS = ("low_support", "off_plane", "partial_too_small", "partial_inconsistent", "duplicate")
 
 
 @dataclass
 class FusionParams:
     """The acceptance rule (chosen on synthetic flights: ``benchmarks/counting_fusion.py``)."""
 
-    min_support: float = 0.3  # detections / expected views
+    min_support: float = 0.4  # detections / expected views
     min_detections: int = 2  # ... and at least this many frames (fewer when fewer views were expected)
     view_fraction: float = 0.5  # a window is expected in a frame when this share of it projects inside the image
     redetect_iou: float = 0.3  # a low-score peak re-detects a window when their plane boxes overlap this much
@@ -46,9 +46,11 @@ class FusionParams:
     offplane_max_slope: float = 0.25  # |d(plane position) / d(camera position)| allowed on the facade
     offplane_min_span_m: float = 0.6  # the camera must move this much among a window's frames to judge
     low_support_below: float = 0.5  # an accepted window under this support is flagged low_support
+    duplicate_iou: float = 0.3  # accepted windows overlapping this much, never in one frame together, are one
 
     def __post_init__(self) -> None:
-        for name in ("min_support", "view_fraction", "redetect_iou", "partial_min_fraction", "low_support_below"):
+        for name in ("min_support", "view_fraction", "redetect_iou", "partial_min_fraction", "low_support_below",
+                     "duplicate_iou"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"mapping.{name} must be in [0, 1], got {v}")
@@ -71,6 +73,7 @@ class FusedWindows:
     visible_fraction: np.ndarray  # (K,) the largest share of the window seen (1 for whole ones)
     slope: np.ndarray  # (K,) plane drift per metre of camera motion (NaN: not measurable)
     redetected: np.ndarray  # (K,) frames added by re-detection
+    duplicate_of: np.ndarray  # (K,) the window a piece belongs to (-1: none)
     peak_labels: np.ndarray  # (P,) the cluster each peak re-detected (-1: none)
     sources: list[dict] = field(default_factory=list)  # (K,) {source: frames}
 
@@ -173,14 +176,22 @@ def partial_extents(boxes: np.ndarray, partial: np.ndarray, plane: np.ndarray, l
     return b
 
 
+def _overlap(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray, share: float) -> np.ndarray:
+    """(A, B) bool: intervals overlapping by more than ``share`` of the shorter one."""
+    ov = np.minimum(hi_a[:, None], hi_b[None, :]) - np.maximum(lo_a[:, None], lo_b[None, :])
+    return ov > share * np.minimum((hi_a - lo_a)[:, None], (hi_b - lo_b)[None, :])
+
+
 def complete_partial(boxes: np.ndarray, unknown: np.ndarray, full: np.ndarray, tolerance: float
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Partial windows (rows of ``unknown`` (K, 4) with a True) against the ``full`` (K,) windows of
-    their row (vertical overlap; all full windows when none shares the row).
+    """Partial windows (rows of ``unknown`` (K, 4) with a True) against a reference among the
+    ``full`` (K,) windows: of those that share its known extent (the same column for a window
+    whose height is unknown, the same row for one whose width is unknown; all of them when none
+    does), the one whose known sizes are nearest its own (facades mix window sizes).
 
-    Returns the completed boxes (K, 4) (an unknown side moved out to the row's window size), the
-    visible fraction (K,) (1 for full windows) and ``consistent`` (K,): the known sizes within
-    ``tolerance`` of the row's, the visible ones not larger."""
+    Returns the completed boxes (K, 4) (an unknown side moved out to the reference's size), the
+    visible fraction (K,) on the plane (1 for full windows) and ``consistent`` (K,): the known
+    sizes within ``tolerance`` of the reference's, the visible ones not larger."""
     b = np.asarray(boxes, dtype=np.float64).copy()
     k = len(b)
     frac = np.ones(k)
@@ -190,19 +201,23 @@ def complete_partial(boxes: np.ndarray, unknown: np.ndarray, full: np.ndarray, t
     if not part.any() or len(fb) == 0:
         return b, np.where(part, 0.0, 1.0), ~part
     pb = b[part]
-    fw, fh = fb[:, 2] - fb[:, 0], fb[:, 3] - fb[:, 1]
-    overlap = np.minimum(pb[:, None, 3], fb[None, :, 3]) - np.maximum(pb[:, None, 1], fb[None, :, 1])
-    rows = overlap > 0.3 * np.minimum(pb[:, None, 3] - pb[:, None, 1], fh[None, :])
-    w_typ = _row_median(fw, rows, float(np.median(fw)))
-    h_typ = _row_median(fh, rows, float(np.median(fh)))
     u = unknown[part]
+    fw, fh = fb[:, 2] - fb[:, 0], fb[:, 3] - fb[:, 1]
     vw, vh = pb[:, 2] - pb[:, 0], pb[:, 3] - pb[:, 1]
     w_unknown, h_unknown = u[:, 0] | u[:, 2], u[:, 1] | u[:, 3]
-    fw_part = np.where(w_unknown, np.clip(vw / w_typ, 0, 1), 1.0)
-    fh_part = np.where(h_unknown, np.clip(vh / h_typ, 0, 1), 1.0)
-    ok_w = np.where(w_unknown, vw <= (1 + tolerance) * w_typ, np.abs(vw / w_typ - 1) <= tolerance)
-    ok_h = np.where(h_unknown, vh <= (1 + tolerance) * h_typ, np.abs(vh / h_typ - 1) <= tolerance)
-    # an unknown side moves out to the row's size (both unknown: grow about the centre)
+    column = _overlap(pb[:, 0], pb[:, 2], fb[:, 0], fb[:, 2], 0.3)
+    row = _overlap(pb[:, 1], pb[:, 3], fb[:, 1], fb[:, 3], 0.3)
+    near = np.where((h_unknown & ~w_unknown)[:, None], column, np.where((w_unknown & ~h_unknown)[:, None], row, column | row))
+    near |= ~near.any(1, keepdims=True)  # nothing shares its extent: every full window
+    # size mismatch on the known dimensions (0 where both are unknown); the closest reference
+    dw = np.where(w_unknown[:, None], np.maximum(vw[:, None] / fw[None, :] - 1, 0), np.abs(vw[:, None] / fw[None, :] - 1))
+    dh = np.where(h_unknown[:, None], np.maximum(vh[:, None] / fh[None, :] - 1, 0), np.abs(vh[:, None] / fh[None, :] - 1))
+    cost = np.where(near, np.maximum(dw, dh), np.inf)
+    ref = cost.argmin(1)
+    w_typ, h_typ = fw[ref], fh[ref]
+    consistent[part] = cost[np.arange(len(pb)), ref] <= tolerance
+    frac[part] = np.where(w_unknown, np.clip(vw / w_typ, 0, 1), 1.0) * np.where(h_unknown, np.clip(vh / h_typ, 0, 1), 1.0)
+    # an unknown side moves out to the reference's size (both unknown: grow about the centre)
     gw, gh = np.maximum(w_typ - vw, 0), np.maximum(h_typ - vh, 0)
     both_w, both_h = u[:, 0] & u[:, 2], u[:, 1] & u[:, 3]
     pb[:, 0] -= np.where(both_w, gw / 2, np.where(u[:, 0], gw, 0))
@@ -210,9 +225,34 @@ def complete_partial(boxes: np.ndarray, unknown: np.ndarray, full: np.ndarray, t
     pb[:, 1] -= np.where(both_h, gh / 2, np.where(u[:, 1], gh, 0))
     pb[:, 3] += np.where(both_h, gh / 2, np.where(u[:, 3], gh, 0))
     b[part] = pb
-    frac[part] = fw_part * fh_part
-    consistent[part] = ok_w & ok_h
     return b, frac, consistent
+
+
+def duplicate_of(boxes: np.ndarray, accepted: np.ndarray, rank: np.ndarray, det: np.ndarray,
+                 iou_threshold: float) -> np.ndarray:
+    """(K,) for each accepted window another accepted one it duplicates (-1: none): two windows
+    whose (completed) boxes overlap by IoU > ``iou_threshold`` and were never detected in the same
+    frame are one window seen in pieces (a cut window's views that the merge did not join); the
+    one of higher ``rank`` keeps the name. Greedy, like NMS, over the few accepted windows."""
+    k = len(boxes)
+    out = np.full(k, -1, np.int64)
+    idx = np.flatnonzero(accepted)
+    if len(idx) < 2:
+        return out
+    iou = box_iou(boxes[idx], boxes[idx])
+    together = (det[idx].astype(np.int64) @ det[idx].T.astype(np.int64)) > 0  # seen side by side in a frame
+    same = (iou > iou_threshold) & ~together
+    np.fill_diagonal(same, False)
+    order = np.argsort(-rank[idx], kind="stable")
+    alive = np.ones(len(idx), bool)
+    for i in order:  # accepted windows: tens
+        if not alive[i]:
+            continue
+        hit = same[i] & alive
+        hit[i] = False
+        out[idx[hit]] = idx[i]
+        alive[hit] = False
+    return out
 
 
 def fuse_windows(
@@ -236,8 +276,8 @@ def fuse_windows(
     ``plane`` (M, 4) of frames ``frame`` (M,) (their image boxes ``image_boxes`` (M, 4)); ``cut``
     (M, 4) the facade-box sides the image border cut (:func:`windowcount.mapping.plane.cut_sides`);
     ``sources`` (M,) where each box came from; ``camera_xy`` (F, 2) camera X and height;
-    ``project(boxes (K, 4)) -> (F, K, 4)`` facade boxes into every frame's image, of
-    ``image_size`` (width, height); ``peaks``: the detector's low-score
+    ``project(boxes (K, 4)) -> (F, K, 4, 2)`` facade boxes into every frame's image as quads
+    (TL, TR, BR, BL), of ``image_size`` (width, height); ``peaks``: the detector's low-score
     candidates ``(plane boxes (P, 4), frame (P,), scores (P,))``.
     """
     boxes0 = np.asarray(cluster_boxes, dtype=np.float64).reshape(-1, 4)
@@ -252,7 +292,7 @@ def fuse_windows(
     if k == 0:
         z = np.zeros(0)
         return FusedWindows(boxes0, np.zeros(0, bool), np.zeros(0, "<U20"), z.astype(np.int64), z.astype(np.int64), z,
-                            np.zeros(0, bool), np.zeros((0, 4), bool), z, z, z.astype(np.int64),
+                            np.zeros(0, bool), np.zeros((0, 4), bool), z, z, z.astype(np.int64), z.astype(np.int64),
                             np.full(len(pk_plane), -1, np.int64), [])
 
     # sides never seen: no member of the window has that side uncut
@@ -273,8 +313,11 @@ def fuse_windows(
     # whole windows first: their sizes are the reference the partial ones are checked against
     width, height = image_size
 
+    def hulls(quads: np.ndarray) -> np.ndarray:  # (..., 4, 2) -> (..., 4) image boxes
+        return np.concatenate([quads.min(-2), quads.max(-2)], -1)
+
     def view_fractions(b: np.ndarray) -> np.ndarray:  # (K, 4) -> (K, F) share inside each image
-        return in_image_fraction(project(b), width, height).T
+        return in_image_fraction(hulls(project(b)), width, height).T
 
     vis0 = view_fractions(boxes0) >= params.view_fraction  # (K, F)
     full_support = det.sum(1) / np.maximum((vis0 | det).sum(1), 1)
@@ -283,16 +326,19 @@ def fuse_windows(
     if not full_ok.any():  # nothing to compare a cut window with: its visible part as it is
         boxes, vis_frac, consistent = boxes0.copy(), np.ones(k), np.ones(k, bool)
     if partial.any():
-        img = project(boxes)  # (F, K, 4)
-        vis = in_image_fraction(img, width, height).T >= params.view_fraction
-        # the most of a cut window any frame saw: each member's own image box over the completed
-        # window projected into that frame (mapping and projection share the depth, so its error
-        # cancels; on the plane it does not, and attitude noise moves a median edge)
-        whole = box_area(img[frame[ok], labels[ok]])
-        share = np.zeros(len(labels))
-        share[ok] = np.clip(box_area(np.asarray(image_boxes, dtype=np.float64)[ok]) / np.maximum(whole, 1e-9), 0, 1)
+        quads = project(boxes)  # (F, K, 4, 2)
+        vis = in_image_fraction(hulls(quads), width, height).T >= params.view_fraction
+        # the most of a cut window any frame saw (the truth's rule): in each member's frame, the
+        # completed window's quad moved onto the member's uncut edges (attitude noise shifts a
+        # frame's projection; the edges it saw are exact), its area's share inside the image
+        mem = np.flatnonzero(ok & partial[np.maximum(labels, 0)])
+        q = quads[frame[mem], labels[mem]]  # (Mp, 4, 2)
+        hb, ib, c = hulls(q), np.asarray(image_boxes, dtype=np.float64)[mem], cut[mem]
+        dx = np.where(~c[:, 0], ib[:, 0] - hb[:, 0], np.where(~c[:, 2], ib[:, 2] - hb[:, 2], 0.0))
+        dy = np.where(~c[:, 3], ib[:, 1] - hb[:, 1], np.where(~c[:, 1], ib[:, 3] - hb[:, 3], 0.0))
+        share = quad_in_image_fraction(q + np.stack([dx, dy], -1)[:, None, :], width, height)
         best = np.zeros(k)
-        np.maximum.at(best, labels[ok], np.nan_to_num(share[ok]))
+        np.maximum.at(best, labels[mem], np.nan_to_num(share))
         vis_frac = np.where(partial, best, 1.0)
     else:
         vis = vis0
@@ -314,6 +360,16 @@ def fuse_windows(
     reason[partial & ~consistent] = "partial_inconsistent"
     reason[partial & consistent & (vis_frac < params.partial_min_fraction - 1e-9)] = "partial_too_small"
     reason[off_plane] = "off_plane"
+    # pieces of one window (cut views the merge did not join): one window, the pieces' frames joined
+    rank = (~partial).astype(np.float64) * 1e6 + detections + support
+    dup = duplicate_of(boxes, reason == "", rank, found, params.duplicate_iou)
+    if (dup >= 0).any():
+        pieces = np.flatnonzero(dup >= 0)
+        np.logical_or.at(found, dup[pieces], found[pieces])
+        detections = found.sum(1)
+        expected = (vis | found).sum(1)
+        support = detections / np.maximum(expected, 1)
+        reason[pieces] = "duplicate"
 
     # per window {source: boxes}: one unique over (window, source) pairs
     src = np.asarray(sources).astype(str).reshape(-1)
@@ -326,6 +382,7 @@ def fuse_windows(
     return FusedWindows(
         boxes=boxes, accepted=reason == "", reason=reason, detections=detections.astype(np.int64),
         expected_views=expected.astype(np.int64), visibility_support=support, partial=partial, unknown_sides=unknown,
-        visible_fraction=vis_frac, slope=slope, redetected=red.sum(1).astype(np.int64), peak_labels=peak_labels,
+        visible_fraction=vis_frac, slope=slope, redetected=red.sum(1).astype(np.int64), duplicate_of=dup,
+        peak_labels=np.where(peak_labels >= 0, np.where(dup[np.maximum(peak_labels, 0)] >= 0, dup[np.maximum(peak_labels, 0)], peak_labels), -1),
         sources=srcs,
     )

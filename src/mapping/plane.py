@@ -190,19 +190,26 @@ def facade_to_pixels(
     return np.stack([u, v], -1)
 
 
-def plane_boxes_in_frames(
+def plane_quads_in_frames(
     boxes: np.ndarray, intrinsics: CameraIntrinsics, centres: np.ndarray, attitude: np.ndarray
 ) -> np.ndarray:
-    """(K, 4) facade boxes (or (F, K, 4): one set per frame) -> (F, K, 4) image boxes
-    ``x1, y1, x2, y2`` in every frame: the hull of each box's four projected corners (NaN where a
-    corner is behind the camera)."""
+    """(K, 4) facade boxes (or (F, K, 4): one set per frame) -> (F, K, 4, 2) their corners TL, TR,
+    BR, BL projected into every frame (NaN where a corner is behind the camera)."""
     f = len(centres)
     b = np.asarray(boxes, dtype=np.float64)
     b = np.broadcast_to(b.reshape(-1, 4), (f, b.reshape(-1, 4).shape[0], 4)) if b.ndim < 3 else b
     k = b.shape[1]
     corners = np.stack([b[..., [0, 3]], b[..., [2, 3]], b[..., [2, 1]], b[..., [0, 1]]], 2)  # TL, TR, BR, BL (F, K, 4, 2)
     frame = np.broadcast_to(np.arange(f)[:, None, None], (f, k, 4))
-    px = facade_to_pixels(corners, frame, intrinsics, centres, attitude)
+    return facade_to_pixels(corners, frame, intrinsics, centres, attitude)
+
+
+def plane_boxes_in_frames(
+    boxes: np.ndarray, intrinsics: CameraIntrinsics, centres: np.ndarray, attitude: np.ndarray
+) -> np.ndarray:
+    """(K, 4) facade boxes (or (F, K, 4)) -> (F, K, 4) image boxes ``x1, y1, x2, y2`` in every
+    frame: the hull of each box's four projected corners."""
+    px = plane_quads_in_frames(boxes, intrinsics, centres, attitude)
     return np.concatenate([px.min(axis=2), px.max(axis=2)], axis=-1)
 
 
@@ -226,3 +233,50 @@ def cut_sides(boxes: np.ndarray, width: int, height: int, margin_px: float = 1.5
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     lo, hx, hy = -0.5 + margin_px, width - 0.5 - margin_px, height - 0.5 - margin_px
     return np.column_stack([b[:, 0] <= lo, b[:, 3] >= hy, b[:, 2] >= hx, b[:, 1] <= lo])
+
+
+def _clip_half_plane(poly: np.ndarray, axis: int, bound: float, keep_below: bool) -> np.ndarray:
+    """One Sutherland-Hodgman pass of polygons (N, V, 2) (padded by repeating a vertex, which adds
+    no area) against ``x[axis] <= bound`` (or ``>=``): (N, 2V, 2), padded the same way."""
+    cur, nxt = poly, np.roll(poly, -1, axis=1)
+    c, n = cur[..., axis], nxt[..., axis]
+    cin = c <= bound if keep_below else c >= bound
+    nin = n <= bound if keep_below else n >= bound
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(n != c, (bound - c) / (n - c), 0.0)
+    cross = cur + t[..., None] * (nxt - cur)
+    pts = np.stack([cur, cross], 2).reshape(len(poly), -1, 2)  # per edge: its start, the crossing
+    keep = np.stack([cin, cin != nin], 2).reshape(len(poly), -1)
+    # valid points first (stable: their order is the polygon's), the rest repeat the last valid one
+    order = np.argsort(~keep, axis=1, kind="stable")
+    pts = np.take_along_axis(pts, order[..., None], 1)
+    count = keep.sum(1)
+    last = np.take_along_axis(pts, np.maximum(count - 1, 0)[:, None, None], 1)
+    slot = np.arange(pts.shape[1])[None, :]
+    pts = np.where((slot < count[:, None])[..., None], pts, last)
+    width = max(int(count.max(initial=0)), 1)
+    return pts[:, :width]
+
+
+def quad_in_image_fraction(quads: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(N, 4, 2) image quads -> (N,) share of each quad's area inside the image extent
+    ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` (exact polygon clipping; 0 for NaN or empty quads).
+    This is the synthetic truth's ``in_frame_fraction``: a box hull's share differs from it
+    on a tilted camera's trapezoids."""
+    q = np.asarray(quads, dtype=np.float64).reshape(-1, 4, 2)
+    ok = np.isfinite(q).all((1, 2))
+    out = np.zeros(len(q))
+    if not ok.any():
+        return out
+
+    def area(p: np.ndarray) -> np.ndarray:
+        x, y = p[..., 0], p[..., 1]
+        return 0.5 * np.abs((x * np.roll(y, -1, 1) - np.roll(x, -1, 1) * y).sum(1))
+
+    poly = q[ok]
+    for axis, bound, below in ((0, -0.5, False), (0, width - 0.5, True), (1, -0.5, False), (1, height - 0.5, True)):
+        poly = _clip_half_plane(poly, axis, bound, below)
+    full = area(q[ok])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out[ok] = np.where(full > 0, np.clip(area(poly) / full, 0, 1), 0.0)
+    return out

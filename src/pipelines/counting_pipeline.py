@@ -383,6 +383,7 @@ def _window_evidence(res: FlightCount, i: int) -> dict[str, Any]:
         return {}
     return {"visibility_support": round(float(res.visibility_support[i]), 4), "detections": int(res.detections[i]),
             "expected_views": int(res.expected_views[i]), "partial": bool(res.partial[i]),
+            "visible_fraction": round(float(res.visible_fraction[i]), 4),
             "low_support": bool(res.low_support[i]), "sources": dict(res.sources[i])}
 
 

@@ -160,3 +160,45 @@ def test_fusion_params_are_checked():
         FusionParams(min_support=1.5)
     with pytest.raises(ValueError, match="min_detections"):
         CountParams(min_detections=0)
+
+
+def test_quad_in_image_fraction_is_exact_polygon_clipping():
+    import cv2
+
+    from windowcount.mapping.plane import quad_in_image_fraction
+
+    rng = np.random.default_rng(4)
+    rect = np.array([[-0.5, -0.5], [959.5, -0.5], [959.5, 719.5], [-0.5, 719.5]], np.float32)
+    quads, want = [], []
+    while len(quads) < 100:
+        c, r = rng.uniform(-200, 1200, 2), rng.uniform(20, 300)
+        ang = np.sort(rng.uniform(0, 2 * np.pi, 4))
+        q = cv2.convexHull(np.stack([c[0] + r * np.cos(ang), c[1] + r * np.sin(ang)], 1).astype(np.float32)).reshape(-1, 2)
+        if len(q) == 4:
+            quads.append(q.astype(np.float64))
+            want.append(cv2.intersectConvexConvex(q, rect)[0] / cv2.contourArea(q))
+    assert np.abs(quad_in_image_fraction(np.array(quads), 960, 720) - want).max() < 1e-5
+    assert quad_in_image_fraction(np.full((1, 4, 2), np.nan), 960, 720).tolist() == [0.0]
+
+
+def test_pieces_of_one_window_are_one_but_neighbours_seen_together_are_not():
+    from windowcount.mapping.fusion import duplicate_of
+
+    boxes = np.array([[0, 0, 1, 1.0], [0.5, 0, 1.5, 1.0], [3, 0, 4, 1], [3.5, 0, 4.5, 1]])
+    det = np.array([[1, 1, 0], [0, 0, 1], [1, 0, 0], [1, 0, 0]], bool)  # 2 and 3 share frame 0
+    dup = duplicate_of(boxes, np.ones(4, bool), np.array([5.0, 1, 3, 2]), det, 0.3)
+    assert dup.tolist() == [-1, 0, -1, -1]
+
+
+def test_a_cut_window_is_completed_from_the_window_of_its_own_column():
+    from windowcount.mapping.fusion import complete_partial
+
+    # two columns of different widths; the top window of the narrow one is cut at its top
+    boxes = np.array([[0, 0, 1.0, 1.5], [2, 0, 4.0, 1.5], [0, 3, 1.0, 3.6], [2, 3, 4.0, 4.5]])
+    unknown = np.zeros((4, 4), bool)
+    unknown[2, 3] = True
+    out, frac, ok = complete_partial(boxes, unknown, np.array([True, True, False, True]), 0.35)
+    assert out[2].tolist() == pytest.approx([0, 3, 1.0, 4.5]) and frac[2] == pytest.approx(0.4) and ok[2]
+    unknown[2, 3] = False
+    unknown[2, 2] = True  # cut at its right: its height (0.6) fits no window (1.5)
+    assert not complete_partial(boxes, unknown, np.array([True, True, False, True]), 0.35)[2][2]
