@@ -18,7 +18,7 @@ storey_overlap: 0.3         # windows whose vertical extents overlap this much (
 # every frame; counted by its visibility support. fusion: false reproduces the per-frame merge.
 fusion: true
 redetection: true           # low-score detector peaks (score >= peak_threshold of count.yaml) where a window is expected
-min_support: 0.4            # detections / expected views (chosen on synthetic seeds 0-49: benchmarks/counting_fusion.py)
+min_support: 0.5            # detections / expected views (chosen on synthetic seeds 0-49: benchmarks/counting_fusion.py)
 min_detections: 2           # ... and this many frames (fewer when fewer views were expected)
 view_fraction: 0.5          # a window is expected in a frame when this share of it is inside the image
 redetect_iou: 0.3           # a peak re-detects a window when their facade boxes overlap this much
@@ -26,5 +26,5 @@ partial_min_fraction: 0.45  # a window only ever seen cut counts when this share
 partial_size_tolerance: 0.35   # ... and its uncut sizes are within this of its row's windows
 offplane_max_slope: 0.25    # a window moving this many metres on the plane per metre of camera motion is not on the facade
 offplane_min_span_m: 0.6    # camera motion needed to judge it
-low_support_below: 0.5      # counted windows under this support are flagged low_support (and warned)
+low_support_below: 0.65     # counted windows under this support are flagged low_support (and warned)
 duplicate_iou: 0.3          # counted windows overlapping this much and never in one frame together are one (pieces of a cut window)

@@ -29,7 +29,7 @@ class CountParams:
     # multi-view fusion (windowcount.mapping.fusion); fusion=false reproduces the per-frame merge
     fusion: bool = True
     redetection: bool = True
-    min_support: float = 0.4
+    min_support: float = 0.5
     min_detections: int = 2
     view_fraction: float = 0.5
     redetect_iou: float = 0.3
@@ -37,7 +37,7 @@ class CountParams:
     partial_size_tolerance: float = 0.35
     offplane_max_slope: float = 0.25
     offplane_min_span_m: float = 0.6
-    low_support_below: float = 0.5
+    low_support_below: float = 0.65
     duplicate_iou: float = 0.3
 
     @property

@@ -37,7 +37,7 @@ REASONS = ("low_support", "off_plane", "partial_too_small", "partial_inconsisten
 class FusionParams:
     """The acceptance rule (chosen on synthetic flights: ``benchmarks/counting_fusion.py``)."""
 
-    min_support: float = 0.4  # detections / expected views
+    min_support: float = 0.5  # detections / expected views
     min_detections: int = 2  # ... and at least this many frames (fewer when fewer views were expected)
     view_fraction: float = 0.5  # a window is expected in a frame when this share of it projects inside the image
     redetect_iou: float = 0.3  # a low-score peak re-detects a window when their plane boxes overlap this much
@@ -45,7 +45,7 @@ class FusionParams:
     partial_size_tolerance: float = 0.35  # its uncut sizes within this fraction of its row's windows
     offplane_max_slope: float = 0.25  # |d(plane position) / d(camera position)| allowed on the facade
     offplane_min_span_m: float = 0.6  # the camera must move this much among a window's frames to judge
-    low_support_below: float = 0.5  # an accepted window under this support is flagged low_support
+    low_support_below: float = 0.65  # an accepted window under this support is flagged low_support
     duplicate_iou: float = 0.3  # accepted windows overlapping this much, never in one frame together, are one
 
     def __post_init__(self) -> None:
@@ -139,6 +139,56 @@ def plane_slopes(plane: np.ndarray, cut: np.ndarray, camera_xy: np.ndarray, labe
         x = np.nanmin(per_side[:, [0, 2]], axis=1)
         y = np.nanmin(per_side[:, [1, 3]], axis=1)
         return np.nanmax(np.column_stack([x, y]), axis=1)
+
+
+def local_slopes(plane: np.ndarray, cut: np.ndarray, camera_xy: np.ndarray, labels: np.ndarray, frame: np.ndarray,
+                 k: int, max_gap: int = 8, min_step_m: float = 0.5, min_pairs: int = 4) -> np.ndarray:
+    """(K,) |median| plane drift per metre of camera motion over pairs of a window's members a few
+    frames apart (``max_gap``), the larger of X and Y; NaN with fewer than ``min_pairs``.
+
+    :func:`plane_slopes` fits one line through all members; a regular grid of windows on a
+    farther plane slides through its own neighbours' places as the camera climbs, so one cluster
+    holds several of them and the fit sees a sawtooth of slope ~0. Pairs close in time mostly
+    belong to one of them: their median keeps the slope. Vectorised: members sorted by window and
+    frame, then compared with the next ``max_gap`` ones."""
+    ok = np.flatnonzero(labels >= 0)
+    out = np.full(k, np.nan)
+    if len(ok) < 2:
+        return out
+    order = ok[np.lexsort((frame[ok], labels[ok]))]
+    lab, fr = labels[order], frame[order]
+    pl, ct, cam = plane[order], cut[order], camera_xy[frame[order]]
+    pair_lab, pair_slope = [], []
+    for g in range(1, max_gap + 1):  # a few shifts, each over every member at once
+        i, j = np.arange(len(order) - g), np.arange(g, len(order))
+        same = (lab[i] == lab[j]) & (fr[j] - fr[i] <= max_gap)
+        for axis, sides in ((0, (0, 2)), (1, (1, 3))):
+            d_cam = cam[j, axis] - cam[i, axis]
+            move = same & (np.abs(d_cam) >= min_step_m)
+            # the first side both views saw uncut (a cut side is the border, moving with the camera)
+            s0, s1 = sides
+            use0 = ~ct[i, s0] & ~ct[j, s0]
+            use1 = ~ct[i, s1] & ~ct[j, s1]
+            d_pos = np.where(use0, pl[j, s0] - pl[i, s0], np.where(use1, pl[j, s1] - pl[i, s1], np.nan))
+            m = move & np.isfinite(d_pos)
+            pair_lab.append(lab[i][m] * 2 + axis)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                pair_slope.append(d_pos[m] / d_cam[m])  # signed: attitude noise scatters both ways, parallax one
+    pl_lab = np.concatenate(pair_lab)
+    sl = np.concatenate(pair_slope)
+    if len(sl) == 0:
+        return out
+    o = np.lexsort((sl, pl_lab))
+    pl_lab, sl = pl_lab[o], sl[o]
+    keys, start, count = np.unique(pl_lab, return_index=True, return_counts=True)
+    med = 0.5 * (sl[start + (count - 1) // 2] + sl[start + count // 2])  # the median of each sorted run
+    med = np.where(count >= min_pairs, np.abs(med), np.nan)
+    per = np.full(2 * k, np.nan)
+    per[keys] = med
+    per = per.reshape(k, 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmax(per, axis=1)
 
 
 def _row_median(values: np.ndarray, rows_of: np.ndarray, fallback: float) -> np.ndarray:
@@ -308,7 +358,9 @@ def fuse_windows(
 
     det = detection_matrix(labels, frame, k, n_frames)
     slope = plane_slopes(plane, cut, camera_xy, labels, frame, k, params.offplane_min_span_m)
-    off_plane = np.isfinite(slope) & (slope > params.offplane_max_slope)
+    local = local_slopes(plane, cut, camera_xy, labels, frame, k)
+    off_plane = (np.isfinite(slope) & (slope > params.offplane_max_slope)) | (np.isfinite(local) & (local > params.offplane_max_slope))
+    slope = np.fmax(slope, local)
 
     # whole windows first: their sizes are the reference the partial ones are checked against
     width, height = image_size

@@ -407,7 +407,7 @@ def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -
     low = np.flatnonzero(res.low_support) if len(res.low_support) == res.windows else np.zeros(0, np.int64)
     if len(low):
         out.append(f"count: {len(low)} of {res.windows} counted windows have low visibility support (ids "
-                   f"{low.tolist()[:20]}): found in under half the frames where they were in view; check them on panorama.png")
+                   f"{low.tolist()[:20]}): found in few of the frames where they were in view; check them on panorama.png")
     if len(res.sources) == res.windows:  # evidence only from template matching / re-detection, never the model's own
         weak = [i for i, src in enumerate(res.sources) if not (set(src) - {"template", "redetect"})]
         if weak:

@@ -352,3 +352,26 @@ def test_the_detections_sheet_is_capped_at_evenly_spaced_frames():
     full = detections_sheet(frame, [Detections()] * 6, names[:6], cols=3, cell=40)
     assert capped.shape == (28 + full.shape[0], full.shape[1], 3)  # the same grid, the note on top
     assert (capped[:28] > 200).any()  # the note is written
+
+
+def test_lens_distortion_in_sequence_yaml_undistorts_the_boxes_before_mapping(flight, tmp_path):
+    import shutil
+
+    import yaml
+
+    seq = tmp_path / "distorted"
+    shutil.copytree(flight[0], seq)
+    doc = yaml.safe_load((seq / "sequence.yaml").read_text())
+    doc["distortion"] = {"k1": -0.08, "k2": 0.01}
+    (seq / "sequence.yaml").write_text(yaml.safe_dump(doc))
+    plain = _report(_gt_cfg(flight, tmp_path / "a", **{"pitch_source": "fixed", "heights": "telemetry"}))
+    bent = _report(_gt_cfg((seq, flight[1]), tmp_path / "b", **{"pitch_source": "fixed", "heights": "telemetry"}))
+    assert bent.flight.distortion is not None and plain.flight.distortion is None
+    # barrel coefficients: undistorted corners move outwards, most at the frame border
+    d = np.abs(bent.result.plane_boxes - plain.result.plane_boxes)
+    assert d.max() > 0.01 and np.isfinite(bent.result.plane_boxes).all()
+    # the border test uses the boxes as detected: the same windows are seen cut
+    assert bent.result.partial.sum() == plain.result.partial.sum()
+    assert bent.detections.keys() == plain.detections.keys()  # report keeps the frames' own pixels
+    first = next(iter(plain.detections))
+    assert np.array_equal(bent.detections[first].boxes, plain.detections[first].boxes)
