@@ -166,3 +166,35 @@ def test_load_frame_returns_rgb(tmp_path: Path, suffix: str) -> None:
     tol = 0 if suffix == ".png" else 12  # JPEG: near, not exact
     assert np.abs(left - [255, 0, 0]).max() <= tol, left.tolist()
     assert np.abs(right - [0, 0, 255]).max() <= tol, right.tolist()
+
+
+class WeakOnEveryOther(EveryOtherWindow):
+    """Every true window, every other one (by x) at a score below count's threshold (0.3 < 0.4),
+    so the first pass misses them and only the fusion's re-detection finds them."""
+
+    def predict(self, image: np.ndarray, score_threshold=None, **kwargs) -> Detections:
+        key = _digest(image)
+        det = self.rgb.get(key)
+        if det is None:
+            return Detections()
+        b = det.boxes[np.argsort(det.boxes[:, 0])]
+        s = np.where(np.arange(len(b)) % 2 == 0, 0.9, 0.3)
+        keep = s >= (0.3 if score_threshold is None else float(score_threshold))
+        return Detections.from_boxes(b[keep], s[keep], source="model")
+
+
+def test_redetected_peaks_are_written_and_recounted_the_same(flight: Path, tmp_path: Path) -> None:
+    over = {"detector._target_": "tests.pipelines.test_count_behaviour.WeakOnEveryOther", "postproc": "off"}
+    res = _count(flight, tmp_path, "weak", **over)
+    assert res["fusion"]["redetected_boxes"] > 0
+    assert any(u["sources"].get("redetect") for u in res["unique_windows"])
+    no_peaks = _count(flight, tmp_path, "nopeaks", peak_threshold="null", **over)
+    assert sum(u["detections"] for u in res["unique_windows"]) > sum(u["detections"] for u in no_peaks["unique_windows"])
+    # the run's detections.csv holds the windows and the candidates; counted again without the
+    # detector it gives the same windows, storeys and support
+    csv_path = tmp_path / "weak" / "detections.csv"
+    rows = csv_path.read_text().splitlines()
+    assert rows[0].startswith("image,x1,y1,x2,y2,score,source") and any(r.endswith(",redetect") for r in rows)
+    again = _count(flight, tmp_path, "again", detections=str(csv_path))
+    assert (again["windows"], again["storeys"], again["windows_per_storey"]) == (res["windows"], res["storeys"], res["windows_per_storey"])
+    assert [u["visibility_support"] for u in again["unique_windows"]] == [u["visibility_support"] for u in res["unique_windows"]]
