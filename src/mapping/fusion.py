@@ -45,6 +45,7 @@ class FusionParams:
     partial_size_tolerance: float = 0.35  # its uncut sizes within this fraction of its row's windows
     offplane_max_slope: float = 0.25  # |d(plane position) / d(camera position)| allowed on the facade
     offplane_min_span_m: float = 0.6  # the camera must move this much among a window's frames to judge
+    offplane_band_m: float = 3.0  # ... its drift against the windows within this height (mapping errors drift bands alike)
     low_support_below: float = 0.65  # an accepted window under this support is flagged low_support
     duplicate_iou: float = 0.3  # accepted windows overlapping this much, never in one frame together, are one
 
@@ -113,11 +114,11 @@ def redetect(peak_plane: np.ndarray, peak_frame: np.ndarray, peak_scores: np.nda
 
 def plane_slopes(plane: np.ndarray, cut: np.ndarray, camera_xy: np.ndarray, labels: np.ndarray, frame: np.ndarray,
                  k: int, min_span_m: float) -> np.ndarray:
-    """(K,) how far a window's members move on the plane per metre the camera moves: the
-    least-squares slope of each side's position (left, right against camera X; bottom, top
+    """(K, 2) how far a window's members move on the plane per metre the camera moves, X and Y:
+    the least-squares slope of each side's position (left, right against camera X; bottom, top
     against camera height) over the members that saw that side uncut (a cut side is the image
-    border and moves with the camera); per axis the smaller of its two sides', the larger axis.
-    NaN when no side has 3 members over a camera span of ``min_span_m``. A point on the facade
+    border and moves with the camera); per axis the one of its two sides of smaller magnitude,
+    signed. NaN where no side has 3 members over a camera span of ``min_span_m``. A point on the facade
     stays put (slope ~ the depth error); one at distance D' maps with slope 1 - D / D'."""
     ok = labels >= 0
     lab, fr = labels[ok], frame[ok]
@@ -133,18 +134,19 @@ def plane_slopes(plane: np.ndarray, cut: np.ndarray, camera_xy: np.ndarray, labe
         np.maximum.at(hi, lb, c)
         var = n * scc - sc * sc
         good = (n >= 3) & (hi - lo >= min_span_m) & (var > 1e-12)
-        per_side[good, side] = np.abs((n * scy - sc * sy)[good] / var[good])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: not measurable
-        x = np.nanmin(per_side[:, [0, 2]], axis=1)
-        y = np.nanmin(per_side[:, [1, 3]], axis=1)
-        return np.nanmax(np.column_stack([x, y]), axis=1)
+        per_side[good, side] = (n * scy - sc * sy)[good] / var[good]
+    return np.column_stack([_smaller(per_side[:, 0], per_side[:, 2]), _smaller(per_side[:, 1], per_side[:, 3])])
+
+
+def _smaller(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Elementwise the value of smaller magnitude (NaN only where both are)."""
+    return np.where(np.isnan(a) | (np.abs(b) < np.abs(a)), b, a)
 
 
 def local_slopes(plane: np.ndarray, cut: np.ndarray, camera_xy: np.ndarray, labels: np.ndarray, frame: np.ndarray,
                  k: int, max_gap: int = 8, min_step_m: float = 0.5, min_pairs: int = 4) -> np.ndarray:
-    """(K,) |median| plane drift per metre of camera motion over pairs of a window's members a few
-    frames apart (``max_gap``), the larger of X and Y; NaN with fewer than ``min_pairs``.
+    """(K, 2) the median signed plane drift per metre of camera motion, X and Y, over pairs of a
+    window's members a few frames apart (``max_gap``); NaN with fewer than ``min_pairs``.
 
     :func:`plane_slopes` fits one line through all members; a regular grid of windows on a
     farther plane slides through its own neighbours' places as the camera climbs, so one cluster
@@ -152,7 +154,7 @@ def local_slopes(plane: np.ndarray, cut: np.ndarray, camera_xy: np.ndarray, labe
     belong to one of them: their median keeps the slope. Vectorised: members sorted by window and
     frame, then compared with the next ``max_gap`` ones."""
     ok = np.flatnonzero(labels >= 0)
-    out = np.full(k, np.nan)
+    out = np.full((k, 2), np.nan)
     if len(ok) < 2:
         return out
     order = ok[np.lexsort((frame[ok], labels[ok]))]
@@ -182,13 +184,34 @@ def local_slopes(plane: np.ndarray, cut: np.ndarray, camera_xy: np.ndarray, labe
     pl_lab, sl = pl_lab[o], sl[o]
     keys, start, count = np.unique(pl_lab, return_index=True, return_counts=True)
     med = 0.5 * (sl[start + (count - 1) // 2] + sl[start + count // 2])  # the median of each sorted run
-    med = np.where(count >= min_pairs, np.abs(med), np.nan)
+    med = np.where(count >= min_pairs, med, np.nan)
     per = np.full(2 * k, np.nan)
     per[keys] = med
-    per = per.reshape(k, 2)
+    return per.reshape(k, 2)
+
+
+def drift_against_neighbours(signed: np.ndarray, boxes: np.ndarray, reliable: np.ndarray, band_m: float) -> np.ndarray:
+    """(K,) a window's drift (``signed`` (K, 2) slopes, X and Y) beyond the facade's at its height,
+    the larger axis, absolute. Mapping errors drift whole bands alike (heights off by a few
+    percent high up a long climb, a depth error), so the facade's drift at a height is the
+    smallest drift among the ``reliable`` windows within ``band_m`` (a farther building's
+    windows drift more, never less: 1 - D/D' > 0), and 0 where there is none. NaN where the
+    window has no slope."""
+    k = len(signed)
+    if k == 0:
+        return np.zeros(0)
+    cy = 0.5 * (boxes[:, 1] + boxes[:, 3])
+    near = (np.abs(cy[:, None] - cy[None, :]) <= band_m) & ~np.eye(k, dtype=bool) & reliable[None, :]
+    ref = np.zeros((k, 2))
+    for axis in range(2):  # K x K masks: K is tens
+        v = np.where(near & np.isfinite(signed[None, :, axis]), signed[None, :, axis], np.nan)
+        mag = np.where(np.isfinite(v), np.abs(v), np.inf)
+        j = mag.argmin(1)
+        pick = v[np.arange(k), j]
+        ref[:, axis] = np.where(np.isfinite(pick), pick, 0.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmax(per, axis=1)
+        return np.nanmax(np.abs(signed - ref), axis=1)
 
 
 def _row_median(values: np.ndarray, rows_of: np.ndarray, fallback: float) -> np.ndarray:
@@ -357,12 +380,6 @@ def fuse_windows(
     boxes0 = partial_extents(boxes0, ~whole_seen, plane, labels, cut)
 
     det = detection_matrix(labels, frame, k, n_frames)
-    slope = plane_slopes(plane, cut, camera_xy, labels, frame, k, params.offplane_min_span_m)
-    local = local_slopes(plane, cut, camera_xy, labels, frame, k)
-    off_plane = (np.isfinite(slope) & (slope > params.offplane_max_slope)) | (np.isfinite(local) & (local > params.offplane_max_slope))
-    slope = np.fmax(slope, local)
-
-    # whole windows first: their sizes are the reference the partial ones are checked against
     width, height = image_size
 
     def hulls(quads: np.ndarray) -> np.ndarray:  # (..., 4, 2) -> (..., 4) image boxes
@@ -373,6 +390,15 @@ def fuse_windows(
 
     vis0 = view_fractions(boxes0) >= params.view_fraction  # (K, F)
     full_support = det.sum(1) / np.maximum((vis0 | det).sum(1), 1)
+
+    fit = plane_slopes(plane, cut, camera_xy, labels, frame, k, params.offplane_min_span_m)
+    local = local_slopes(plane, cut, camera_xy, labels, frame, k)
+    signed = np.where(np.isfinite(local), local, fit)  # pairs close in time first (mixed clusters)
+    reliable = (det.sum(1) >= 5) & (full_support >= params.min_support) & np.isfinite(signed).any(1)
+    slope = drift_against_neighbours(signed, boxes0, reliable, params.offplane_band_m)
+    off_plane = np.isfinite(slope) & (slope > params.offplane_max_slope)
+
+    # whole windows first: their sizes are the reference the partial ones are checked against
     full_ok = ~partial & ~off_plane & (full_support >= params.min_support)
     boxes, vis_frac, consistent = complete_partial(boxes0, unknown, full_ok, params.partial_size_tolerance)
     if not full_ok.any():  # nothing to compare a cut window with: its visible part as it is

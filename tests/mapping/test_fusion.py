@@ -5,7 +5,7 @@ import pytest
 
 from windowcount.camera import CameraIntrinsics, CameraPose
 from windowcount.mapping.counting import CountParams, count_flight, flatten
-from windowcount.mapping.fusion import FusionParams, plane_slopes, redetect
+from windowcount.mapping.fusion import FusionParams, local_slopes, plane_slopes, redetect
 from windowcount.mapping.plane import facade_to_pixels, in_image_fraction, pixels_to_facade, plane_boxes_in_frames
 from tests.helpers.mapping_scenes import facade_windows, project_boxes, seen_in_view, seen_whole
 
@@ -137,13 +137,25 @@ def test_plane_slopes_ignore_cut_sides():
     plane = np.column_stack([np.zeros(5), np.full(5, 2.0), np.ones(5), 2.5 + cam[:, 1]])
     cut = np.zeros((5, 4), bool)
     cut[:, 3] = True
-    s = plane_slopes(plane, cut, cam, np.zeros(5, np.int64), np.arange(5), 1, 0.6)
-    assert s[0] == pytest.approx(0.0, abs=1e-9)
+    args = (cam, np.zeros(5, np.int64), np.arange(5), 1)
+    s = plane_slopes(plane, cut, *args, 0.6)
+    assert np.isnan(s[0, 0]) and s[0, 1] == pytest.approx(0.0, abs=1e-9)  # X: the camera did not move
     cut[:, 3] = False
-    assert plane_slopes(plane, cut, cam, np.zeros(5, np.int64), np.arange(5), 1, 0.6)[0] == pytest.approx(0.0)
+    assert plane_slopes(plane, cut, *args, 0.6)[0, 1] == pytest.approx(0.0)  # the bottom's slope, the smaller
     plane[:, 1] += 0.5 * cam[:, 1]  # now the bottom moves too
     plane[:, 3] = plane[:, 1] + 0.5
-    assert plane_slopes(plane, cut, cam, np.zeros(5, np.int64), np.arange(5), 1, 0.6)[0] == pytest.approx(0.5)
+    assert plane_slopes(plane, cut, *args, 0.6)[0, 1] == pytest.approx(0.5)
+    assert local_slopes(plane, cut, *args, min_pairs=2)[0, 1] == pytest.approx(0.5)
+
+
+def test_drift_is_judged_against_the_windows_at_the_same_height():
+    from windowcount.mapping.fusion import drift_against_neighbours
+
+    # high up a long climb every facade window drifts 0.25 (heights off); a farther one 0.7
+    boxes = np.array([[0, 30, 1, 31.5], [2, 30, 3, 31.5], [5, 30.2, 6, 31.4], [0, 3, 1, 4.5]])
+    signed = np.array([[np.nan, 0.25], [np.nan, 0.27], [np.nan, 0.7], [np.nan, 0.02]])
+    rel = drift_against_neighbours(signed, boxes, np.ones(4, bool), 3.0)
+    assert rel[:2].max() < 0.05 and rel[2] == pytest.approx(0.45) and rel[3] == pytest.approx(0.02)
 
 
 def test_redetect_takes_one_peak_per_window_and_frame():
