@@ -214,7 +214,8 @@ def count_flight(
         piece = fused.duplicate_of >= 0
         remap[piece] = remap[fused.duplicate_of[piece]]
     labels = np.where(merged.labels >= 0, remap[np.maximum(merged.labels, 0)], -1)
-    peak_labels = np.where(fused.peak_labels >= 0, remap[np.maximum(fused.peak_labels, 0)], -1)
+    peak_labels = (np.where(fused.peak_labels >= 0, remap[np.maximum(fused.peak_labels, 0)], -1) if len(remap)
+                   else np.full(len(fused.peak_labels), -1, np.int64))  # no window: no peak re-detects one
     rejected = [
         {"box_m": [round(float(v), 4) for v in fused.boxes[j]], "reason": str(fused.reason[j]) or "not_counted",
          "detections": int(fused.detections[j]), "expected_views": int(fused.expected_views[j]),

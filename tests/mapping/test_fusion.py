@@ -214,3 +214,12 @@ def test_a_cut_window_is_completed_from_the_window_of_its_own_column():
     unknown[2, 3] = False
     unknown[2, 2] = True  # cut at its right: its height (0.6) fits no window (1.5)
     assert not complete_partial(boxes, unknown, np.array([True, True, False, True]), 0.35)[2][2]
+
+
+def test_flights_without_windows_and_with_only_peaks():
+    att = np.tile([-11.5, 0.0, 0.0], (5, 1))
+    peaks = (np.array([[100, 100, 200, 300.0]]), np.array([0]), np.array([0.2]))
+    res = count_flight(np.zeros((0, 4)), np.zeros(0, np.int64), np.zeros(0), np.linspace(1, 2, 5), att, INTR, 7.0, peaks=peaks)
+    assert (res.windows, res.storeys) == (0, 0) and res.peak_labels.tolist() == [-1]
+    one = count_flight(np.array([[100, 100, 200, 300.0]]), np.array([0]), np.ones(1), np.ones(1), att[:1], INTR, 7.0)
+    assert (one.windows, one.storeys) == (1, 1) and one.expected_views.tolist() == [1]
