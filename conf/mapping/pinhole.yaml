@@ -26,6 +26,5 @@ partial_min_fraction: 0.45  # a window only ever seen cut counts when this share
 partial_size_tolerance: 0.35   # ... and its uncut sizes are within this of its row's windows
 offplane_max_slope: 0.25    # a window moving this many metres on the plane per metre of camera motion is not on the facade
 offplane_min_span_m: 0.6    # camera motion needed to judge it
-offplane_band_m: 3.0        # ... judged against the drift of the windows within this height (mapping errors drift bands alike)
 low_support_below: 0.65     # counted windows under this support are flagged low_support (and warned)
 duplicate_iou: 0.3          # counted windows overlapping this much and never in one frame together are one (pieces of a cut window)

@@ -37,7 +37,6 @@ class CountParams:
     partial_size_tolerance: float = 0.35
     offplane_max_slope: float = 0.25
     offplane_min_span_m: float = 0.6
-    offplane_band_m: float = 3.0
     low_support_below: float = 0.65
     duplicate_iou: float = 0.3
 

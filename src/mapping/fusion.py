@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from windowcount.geometry import box_area, box_iou
+from windowcount.geometry import box_iou
 from windowcount.mapping.plane import in_image_fraction, quad_in_image_fraction
 
 REASONS = ("low_support", "off_plane", "partial_too_small", "partial_inconsistent", "duplicate")
@@ -45,7 +45,6 @@ class FusionParams:
     partial_size_tolerance: float = 0.35  # its uncut sizes within this fraction of its row's windows
     offplane_max_slope: float = 0.25  # |d(plane position) / d(camera position)| allowed on the facade
     offplane_min_span_m: float = 0.6  # the camera must move this much among a window's frames to judge
-    offplane_band_m: float = 3.0  # ... its drift against the windows within this height (mapping errors drift bands alike)
     low_support_below: float = 0.65  # an accepted window under this support is flagged low_support
     duplicate_iou: float = 0.3  # accepted windows overlapping this much, never in one frame together, are one
 
@@ -190,40 +189,39 @@ def local_slopes(plane: np.ndarray, cut: np.ndarray, camera_xy: np.ndarray, labe
     return per.reshape(k, 2)
 
 
-def drift_against_neighbours(signed: np.ndarray, boxes: np.ndarray, reliable: np.ndarray, band_m: float) -> np.ndarray:
+def drift_beyond_trend(signed: np.ndarray, boxes: np.ndarray, reliable: np.ndarray, tolerance: float,
+                       max_gradient: float = 0.03) -> np.ndarray:
     """(K,) a window's drift (``signed`` (K, 2) slopes, X and Y) beyond the facade's at its height,
-    the larger axis, absolute. Mapping errors drift whole bands alike (heights off by a few
-    percent high up a long climb, a depth error), so the facade's drift at a height is the
-    smallest drift among the ``reliable`` windows within ``band_m`` (a farther building's
-    windows drift more, never less: 1 - D/D' > 0), and 0 where there is none. NaN where the
-    window has no slope."""
+    the larger axis, absolute. Mapping errors make the facade itself drift, smoothly with height
+    (heights off by a few percent high up a long climb, a depth error): the facade's drift is a
+    line in the window's height, fitted to the ``reliable`` windows and refitted without those
+    more than ``tolerance`` off it (a farther building's windows); a constant with fewer than 3,
+    0 with none. Its gradient is capped at ``max_gradient`` per metre of height (errors grow
+    slowly: 0.25 over the last 10 m of a 35 m rendered climb; a neighbour above the roof jumps). A neighbour's windows in a band of their own (above the facade's roof) are
+    judged against the facade's line, not against each other. NaN where the window has no slope."""
     k = len(signed)
     if k == 0:
         return np.zeros(0)
     cy = 0.5 * (boxes[:, 1] + boxes[:, 3])
-    near = (np.abs(cy[:, None] - cy[None, :]) <= band_m) & ~np.eye(k, dtype=bool) & reliable[None, :]
-    ref = np.zeros((k, 2))
-    for axis in range(2):  # K x K masks: K is tens
-        v = np.where(near & np.isfinite(signed[None, :, axis]), signed[None, :, axis], np.nan)
-        mag = np.where(np.isfinite(v), np.abs(v), np.inf)
-        j = mag.argmin(1)
-        pick = v[np.arange(k), j]
-        ref[:, axis] = np.where(np.isfinite(pick), pick, 0.0)
+    rel = np.full((k, 2), np.nan)
+    for axis in range(2):
+        v = signed[:, axis]
+        use = reliable & np.isfinite(v)
+        line = np.zeros(2)  # slope, intercept of the facade's drift against height
+        for _ in range(3):  # fit, drop the far-off windows, refit
+            if use.sum() >= 3 and np.ptp(cy[use]) > 1e-6:
+                grad = float(np.clip(np.polyfit(cy[use], v[use], 1)[0], -max_gradient, max_gradient))
+                line = np.array([grad, float(np.median(v[use] - grad * cy[use]))])
+            elif use.any():
+                line = np.array([0.0, float(np.median(v[use]))])
+            keep = use & (np.abs(v - np.polyval(line, cy)) <= tolerance)
+            if keep.sum() == use.sum() or keep.sum() < 1:
+                break
+            use = keep
+        rel[:, axis] = np.abs(v - np.polyval(line, cy))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmax(np.abs(signed - ref), axis=1)
-
-
-def _row_median(values: np.ndarray, rows_of: np.ndarray, fallback: float) -> np.ndarray:
-    """Masked median of ``values`` (Kf,) over each row of ``rows_of`` (Kp, Kf) bool; ``fallback``
-    where a row is empty."""
-    if rows_of.shape[1] == 0:
-        return np.full(rows_of.shape[0], fallback)
-    m = np.where(rows_of, values[None, :], np.nan)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: the fallback below
-        med = np.nanmedian(m, axis=1)
-    return np.where(np.isfinite(med), med, fallback)
+        return np.nanmax(rel, axis=1)
 
 
 def partial_extents(boxes: np.ndarray, partial: np.ndarray, plane: np.ndarray, labels: np.ndarray,
@@ -395,7 +393,7 @@ def fuse_windows(
     local = local_slopes(plane, cut, camera_xy, labels, frame, k)
     signed = np.where(np.isfinite(local), local, fit)  # pairs close in time first (mixed clusters)
     reliable = (det.sum(1) >= 5) & (full_support >= params.min_support) & np.isfinite(signed).any(1)
-    slope = drift_against_neighbours(signed, boxes0, reliable, params.offplane_band_m)
+    slope = drift_beyond_trend(signed, boxes0, reliable, params.offplane_max_slope)
     off_plane = np.isfinite(slope) & (slope > params.offplane_max_slope)
 
     # whole windows first: their sizes are the reference the partial ones are checked against

@@ -148,14 +148,19 @@ def test_plane_slopes_ignore_cut_sides():
     assert local_slopes(plane, cut, *args, min_pairs=2)[0, 1] == pytest.approx(0.5)
 
 
-def test_drift_is_judged_against_the_windows_at_the_same_height():
-    from windowcount.mapping.fusion import drift_against_neighbours
+def test_drift_is_judged_against_the_facades_own_drift_at_that_height():
+    from windowcount.mapping.fusion import drift_beyond_trend
 
-    # high up a long climb every facade window drifts 0.25 (heights off); a farther one 0.7
-    boxes = np.array([[0, 30, 1, 31.5], [2, 30, 3, 31.5], [5, 30.2, 6, 31.4], [0, 3, 1, 4.5]])
-    signed = np.array([[np.nan, 0.25], [np.nan, 0.27], [np.nan, 0.7], [np.nan, 0.02]])
-    rel = drift_against_neighbours(signed, boxes, np.ones(4, bool), 3.0)
-    assert rel[:2].max() < 0.05 and rel[2] == pytest.approx(0.45) and rel[3] == pytest.approx(0.02)
+    # heights off high up a long climb: the facade's windows drift more with height (0 -> 0.25);
+    # a farther building's window at 30 m drifts 0.7
+    cy = np.array([3.0, 6, 9, 12, 15, 18, 21, 24, 27, 30, 30])
+    boxes = np.column_stack([np.zeros(11), cy - 0.7, np.ones(11), cy + 0.7])
+    drift = np.r_[np.linspace(0, 0.25, 10), 0.7]
+    signed = np.column_stack([np.full(11, np.nan), drift])
+    rel = drift_beyond_trend(signed, boxes, np.ones(11, bool), 0.25)
+    assert rel[:10].max() < 0.05 and rel[10] > 0.4
+    # against a constant (no gradient allowed) the top of the facade would look off-plane
+    assert drift_beyond_trend(signed, boxes, np.ones(11, bool), 0.25, max_gradient=0.0)[:10].max() > 0.1
 
 
 def test_redetect_takes_one_peak_per_window_and_frame():
