@@ -167,6 +167,25 @@ def undistort_pixels(pixels: np.ndarray, intrinsics: CameraIntrinsics, distortio
     return out.reshape(uv.shape)
 
 
+def distort_pixels(pixels: np.ndarray, intrinsics: CameraIntrinsics, distortion: np.ndarray | None) -> np.ndarray:
+    """The inverse of :func:`undistort_pixels`: ideal pinhole pixels (..., 2) -> where the lens
+    puts them (..., 2). None or all zero: the pixels as they are; non-finite stay NaN."""
+    uv = np.asarray(pixels, dtype=np.float64)
+    if _no_distortion(distortion):
+        return uv.copy()
+    import cv2
+
+    flat = uv.reshape(-1, 2)
+    out = np.full_like(flat, np.nan)
+    ok = np.isfinite(flat).all(axis=1)
+    if ok.any():
+        cx, cy = intrinsics.principal_point
+        norm = np.column_stack([(flat[ok, 0] - cx) / intrinsics.fx, (flat[ok, 1] - cy) / intrinsics.fy, np.ones(ok.sum())])
+        d = np.asarray(distortion, dtype=np.float64).reshape(-1)
+        out[ok] = cv2.projectPoints(norm.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), intrinsics.K, d)[0].reshape(-1, 2)
+    return out.reshape(uv.shape)
+
+
 def undistort_boxes(boxes: np.ndarray, intrinsics: CameraIntrinsics, distortion: np.ndarray | None) -> np.ndarray:
     """Image boxes (M, 4) ``x1, y1, x2, y2`` -> the boxes an ideal pinhole camera would see (M, 4).
 

@@ -58,3 +58,16 @@ def test_boxes_take_the_mean_of_their_corners():
     p = undistort_pixels(np.array([[40.0, 30.0], [160.0, 30.0], [160.0, 210.0], [40.0, 210.0]]), CAM, WIDE)
     b = undistort_boxes(np.array([[40.0, 30.0, 160.0, 210.0]]), CAM, WIDE)[0]
     assert b == pytest.approx([p[[0, 3], 0].mean(), p[[0, 1], 1].mean(), p[[1, 2], 0].mean(), p[[2, 3], 1].mean()])
+
+
+def test_distort_pixels_inverts_undistort_pixels():
+    from windowcount.camera import CameraIntrinsics, distort_pixels, undistort_pixels
+
+    cam = CameraIntrinsics()
+    d = np.array([-0.12, 0.03, 0.001, -0.0005, 0.0])
+    px = np.random.default_rng(0).uniform([0, 0], [959, 719], (50, 2))
+    assert np.abs(distort_pixels(undistort_pixels(px, cam, d), cam, d) - px).max() < 1e-3
+    assert np.array_equal(distort_pixels(px, cam, None), px)
+    # barrel: the corner of the ideal image comes out nearer the centre
+    corner = distort_pixels(np.array([[0.0, 0.0]]), cam, d)[0]
+    assert corner[0] > 0 and corner[1] > 0

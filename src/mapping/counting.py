@@ -7,7 +7,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from windowcount.geometry import box_area
-from windowcount.camera import CameraIntrinsics
+from windowcount.camera import CameraIntrinsics, distort_pixels, undistort_boxes
 from windowcount.mapping.fusion import FusedWindows, FusionParams, fuse_windows
 from windowcount.mapping.merge import MergeResult, merge_windows, register_frames
 from windowcount.mapping.plane import (METHODS, cut_sides, frame_footprints, map_boxes_paper,
@@ -149,7 +149,7 @@ def count_flight(
     *,
     sources: np.ndarray | None = None,
     peaks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-    cut: np.ndarray | None = None,
+    distortion: np.ndarray | None = None,
 ) -> FlightCount:
     """Map, merge and count the windows of one flight.
 
@@ -158,9 +158,10 @@ def count_flight(
     Algorithm 1 (X in pixels, turned into metres with D/f for areas and the output).
     ``sources`` (M,): where each box came from (model, template, given); ``peaks``: the
     detector's low-score candidates ``(boxes (P, 4), frame (P,), scores (P,))``, looked up where
-    a fused window is expected but was not detected (``params.redetection``). ``cut`` (M, 4):
-    the facade-box sides the image border cut, when the boxes are not the image's own (e.g.
-    undistorted: the border test needs the boxes as detected); default from ``boxes``.
+    a fused window is expected but was not detected (``params.redetection``). ``distortion``: the
+    lens's OpenCV coefficients (k1, k2, p1, p2, k3) when the boxes are as detected through it:
+    the border test runs on them as given, the mapping on their undistorted corners, and the
+    windows projected back into a frame are distorted again before the in-view test.
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     frame = np.asarray(frame, dtype=np.int64).reshape(-1)
@@ -170,8 +171,9 @@ def count_flight(
     xs = np.zeros(n_frames) if camera_x_m is None else np.asarray(camera_x_m, dtype=np.float64)
     centres = np.column_stack([xs, h, np.full(n_frames, float(depth_m))])
     cx, cy = intrinsics.principal_point
-    plane = _map(boxes, frame, params.method, intrinsics, centres, att, depth_m, h)
-    sides = cut_sides(boxes, intrinsics.width, intrinsics.height, params.border_px) if cut is None else np.asarray(cut, bool).reshape(-1, 4)
+    ideal = undistort_boxes(boxes, intrinsics, distortion)  # a copy of boxes without a lens model
+    plane = _map(ideal, frame, params.method, intrinsics, centres, att, depth_m, h)
+    sides = cut_sides(boxes, intrinsics.width, intrinsics.height, params.border_px)  # on the boxes as detected
     trunc = sides.any(1)  # truncated_boxes(boxes, ...), side by side
     centre = 0.5 * (boxes[:, :2] + boxes[:, 2:])
     centrality = np.hypot((centre[:, 0] - cx) / intrinsics.width, (centre[:, 1] - cy) / intrinsics.height)
@@ -187,14 +189,14 @@ def count_flight(
 
     def project(facade_boxes: np.ndarray) -> np.ndarray:  # (K, 4) -> (F, K, 4, 2) image quads in every frame
         fb = np.asarray(facade_boxes, dtype=np.float64)[None] - np.tile(shifts, 2)[:, None, :]
-        return _facade_boxes_to_images(fb, params.method, intrinsics, centres, att, depth_m)
+        return distort_pixels(_facade_boxes_to_images(fb, params.method, intrinsics, centres, att, depth_m), intrinsics, distortion)
 
     peak_plane = None
     if peaks is not None:
         pb, pf, ps = (np.asarray(a) for a in peaks)
         pb = pb.astype(np.float64).reshape(-1, 4)
         pf = pf.astype(np.int64).reshape(-1)
-        pp = _map(pb, pf, params.method, intrinsics, centres, att, depth_m, h)
+        pp = _map(undistort_boxes(pb, intrinsics, distortion), pf, params.method, intrinsics, centres, att, depth_m, h)
         peak_plane = (pp + np.tile(shifts[pf], 2) if len(pp) else pp, pf, ps.astype(np.float64).reshape(-1))
     src = np.full(len(boxes), "given", "<U8") if sources is None else np.asarray(sources).astype(str).reshape(-1)
     fused: FusedWindows = fuse_windows(

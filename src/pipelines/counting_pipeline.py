@@ -34,13 +34,13 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from windowcount.camera import CameraIntrinsics, undistort_boxes
+from windowcount.camera import CameraIntrinsics
 from windowcount.detections_csv import DetectionsCSVError, check_for_frames, is_legacy, parse_legacy, parse_plain, read_lines
 from windowcount.flights.flight import Flight, FlightError, FlightWarning, load_frame, read_detections, read_flight
 from windowcount.flights.validation import check_depth, check_frame_sizes
 from windowcount.image_io import image_size
 from windowcount.mapping.counting import CountParams, FlightCount, count_flight, flatten
-from windowcount.mapping.plane import PITCH_SOURCES, camera_attitude, cut_sides
+from windowcount.mapping.plane import PITCH_SOURCES, camera_attitude
 from windowcount.pipelines.count_report import CountReport, prepare_output_dir, write_count_report
 from windowcount.progress import progress_bar
 from windowcount.provenance import provenance
@@ -526,11 +526,6 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     pk_boxes, pk_frame, pk_scores = flatten([peaks.get(n, no_peak).boxes for n in used.images],
                                             [peaks.get(n, no_peak).scores for n in used.images])
 
-    cut = None
-    if used.distortion is not None:  # corners undistorted before mapping; the border test on the boxes as detected
-        cut = cut_sides(boxes, cam.width, cam.height, float(cfg.mapping.border_px))
-        boxes, pk_boxes = undistort_boxes(boxes, cam, used.distortion), undistort_boxes(pk_boxes, cam, used.distortion)
-
     candidates = opts["candidates"]
     atts = attitude_candidates(sub, cam, candidates, bool(cfg.progress))
 
@@ -549,7 +544,8 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     params = count_params(cfg.mapping, opts["method"])
     facade = (float(cfg.facade.width_m), float(cfg.facade.height_m)) if cfg.facade.width_m and cfg.facade.height_m else used.facade_size_m
     results = {c: count_flight(boxes, frame_of_box, scores, tracks[c][0], atts[c], cam, depth, params, facade, tracks[c][1],
-                               sources=sources, peaks=(pk_boxes, pk_frame, pk_scores), cut=cut)
+                               sources=sources, peaks=(pk_boxes, pk_frame, pk_scores),
+                               distortion=used.distortion)
                for c in candidates}
     chosen = choose_attitude(results)
     heights_m, camera_x_m = tracks[chosen]
