@@ -241,7 +241,7 @@ def _run_detector(cfg: DictConfig, detector: Detector, frames: FrameSource
                   ) -> tuple[dict[str, Detections], list[str], int | None, dict[str, Detections]]:
     post = hydra.utils.instantiate(cfg.postproc) if "postproc" in cfg and cfg.postproc is not None else None
     predict = OmegaConf.to_container(cfg.predict, resolve=True) or {}
-    peak = cfg.get("peak_threshold") if bool(cfg.mapping.get("redetection", False)) else None
+    peak = cfg.get("peak_threshold") if bool(cfg.mapping.get("redetection", True)) else None
     return detect_frames(detector, frames, predict, float(cfg.score_threshold), post, bool(cfg.progress),
                          None if peak is None else float(peak))
 
