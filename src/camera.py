@@ -142,48 +142,49 @@ def _no_distortion(distortion: np.ndarray | None) -> bool:
     return distortion is None or not np.any(np.asarray(distortion, dtype=np.float64))
 
 
+def _through_lens(pixels: np.ndarray, distortion: np.ndarray | None, fn) -> np.ndarray:
+    """``fn(finite pixels (n, 2), coefficients (k,)) -> (n, 2)`` over (..., 2) pixels; None or
+    all-zero coefficients: the pixels as they are; non-finite pixels stay NaN."""
+    uv = np.asarray(pixels, dtype=np.float64)
+    if _no_distortion(distortion):
+        return uv.copy()
+    flat = uv.reshape(-1, 2)
+    out = np.full_like(flat, np.nan)
+    ok = np.isfinite(flat).all(axis=1)
+    if ok.any():
+        out[ok] = fn(np.ascontiguousarray(flat[ok]), np.asarray(distortion, dtype=np.float64).reshape(-1))
+    return out.reshape(uv.shape)
+
+
 def undistort_pixels(pixels: np.ndarray, intrinsics: CameraIntrinsics, distortion: np.ndarray | None) -> np.ndarray:
     """Pixels (..., 2) seen through a lens with OpenCV ``distortion`` (k1, k2, p1, p2[, k3]) ->
     where an ideal pinhole camera with the same ``intrinsics`` sees them (..., 2), still in
     pixels (``cv2.undistortPoints`` with ``P = K``). None or all zero: the pixels as they are.
     Non-finite pixels stay NaN. The coefficients act on normalised coordinates, so they hold
     for intrinsics scaled to another frame size too."""
-    uv = np.asarray(pixels, dtype=np.float64)
-    if _no_distortion(distortion):
-        return uv.copy()
     import cv2  # here: the rest of the camera model is numpy only
 
-    flat = uv.reshape(-1, 2)
-    out = np.full_like(flat, np.nan)
-    ok = np.isfinite(flat).all(axis=1)
-    if ok.any():
-        k = intrinsics.K
-        d = np.asarray(distortion, dtype=np.float64).reshape(-1)
+    def undistort(px: np.ndarray, d: np.ndarray) -> np.ndarray:
         # the default 5 fixed-point iterations leave ~5e-3 px at a wide lens's corners; iterating
         # to convergence costs nothing for a few boxes per frame
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
-        out[ok] = cv2.undistortPoints(np.ascontiguousarray(flat[ok]).reshape(-1, 1, 2), k, d, P=k,
-                                      criteria=crit).reshape(-1, 2)
-    return out.reshape(uv.shape)
+        k = intrinsics.K
+        return cv2.undistortPoints(px.reshape(-1, 1, 2), k, d, P=k, criteria=crit).reshape(-1, 2)
+
+    return _through_lens(pixels, distortion, undistort)
 
 
 def distort_pixels(pixels: np.ndarray, intrinsics: CameraIntrinsics, distortion: np.ndarray | None) -> np.ndarray:
     """The inverse of :func:`undistort_pixels`: ideal pinhole pixels (..., 2) -> where the lens
     puts them (..., 2). None or all zero: the pixels as they are; non-finite stay NaN."""
-    uv = np.asarray(pixels, dtype=np.float64)
-    if _no_distortion(distortion):
-        return uv.copy()
     import cv2
 
-    flat = uv.reshape(-1, 2)
-    out = np.full_like(flat, np.nan)
-    ok = np.isfinite(flat).all(axis=1)
-    if ok.any():
+    def distort(px: np.ndarray, d: np.ndarray) -> np.ndarray:
         cx, cy = intrinsics.principal_point
-        norm = np.column_stack([(flat[ok, 0] - cx) / intrinsics.fx, (flat[ok, 1] - cy) / intrinsics.fy, np.ones(ok.sum())])
-        d = np.asarray(distortion, dtype=np.float64).reshape(-1)
-        out[ok] = cv2.projectPoints(norm.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), intrinsics.K, d)[0].reshape(-1, 2)
-    return out.reshape(uv.shape)
+        norm = np.column_stack([(px[:, 0] - cx) / intrinsics.fx, (px[:, 1] - cy) / intrinsics.fy, np.ones(len(px))])
+        return cv2.projectPoints(norm.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), intrinsics.K, d)[0].reshape(-1, 2)
+
+    return _through_lens(pixels, distortion, distort)
 
 
 def undistort_boxes(boxes: np.ndarray, intrinsics: CameraIntrinsics, distortion: np.ndarray | None) -> np.ndarray:

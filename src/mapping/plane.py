@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from windowcount.camera import CameraIntrinsics, rotation_camera_to_world
+from windowcount.geometry import polygon_area, quad_intersection_pairs
 
 PITCH_SOURCES = ("telemetry", "fixed", "image")
 METHODS = ("pinhole", "paper")
@@ -235,29 +236,6 @@ def cut_sides(boxes: np.ndarray, width: int, height: int, margin_px: float = 1.5
     return np.column_stack([b[:, 0] <= lo, b[:, 3] >= hy, b[:, 2] >= hx, b[:, 1] <= lo])
 
 
-def _clip_half_plane(poly: np.ndarray, axis: int, bound: float, keep_below: bool) -> np.ndarray:
-    """One Sutherland-Hodgman pass of polygons (N, V, 2) (padded by repeating a vertex, which adds
-    no area) against ``x[axis] <= bound`` (or ``>=``): (N, 2V, 2), padded the same way."""
-    cur, nxt = poly, np.roll(poly, -1, axis=1)
-    c, n = cur[..., axis], nxt[..., axis]
-    cin = c <= bound if keep_below else c >= bound
-    nin = n <= bound if keep_below else n >= bound
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(n != c, (bound - c) / (n - c), 0.0)
-    cross = cur + t[..., None] * (nxt - cur)
-    pts = np.stack([cur, cross], 2).reshape(len(poly), -1, 2)  # per edge: its start, the crossing
-    keep = np.stack([cin, cin != nin], 2).reshape(len(poly), -1)
-    # valid points first (stable: their order is the polygon's), the rest repeat the last valid one
-    order = np.argsort(~keep, axis=1, kind="stable")
-    pts = np.take_along_axis(pts, order[..., None], 1)
-    count = keep.sum(1)
-    last = np.take_along_axis(pts, np.maximum(count - 1, 0)[:, None, None], 1)
-    slot = np.arange(pts.shape[1])[None, :]
-    pts = np.where((slot < count[:, None])[..., None], pts, last)
-    width = max(int(count.max(initial=0)), 1)
-    return pts[:, :width]
-
-
 def quad_in_image_fraction(quads: np.ndarray, width: int, height: int) -> np.ndarray:
     """(N, 4, 2) image quads -> (N,) share of each quad's area inside the image extent
     ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` (exact polygon clipping; 0 for NaN or empty quads).
@@ -268,15 +246,9 @@ def quad_in_image_fraction(quads: np.ndarray, width: int, height: int) -> np.nda
     out = np.zeros(len(q))
     if not ok.any():
         return out
-
-    def area(p: np.ndarray) -> np.ndarray:
-        x, y = p[..., 0], p[..., 1]
-        return 0.5 * np.abs((x * np.roll(y, -1, 1) - np.roll(x, -1, 1) * y).sum(1))
-
-    poly = q[ok]
-    for axis, bound, below in ((0, -0.5, False), (0, width - 0.5, True), (1, -0.5, False), (1, height - 0.5, True)):
-        poly = _clip_half_plane(poly, axis, bound, below)
-    full = area(q[ok])
+    rect = np.array([[-0.5, -0.5], [width - 0.5, -0.5], [width - 0.5, height - 0.5], [-0.5, height - 0.5]])
+    inside = quad_intersection_pairs(q[ok], np.broadcast_to(rect, (int(ok.sum()), 4, 2)))
+    full = polygon_area(q[ok])
     with np.errstate(divide="ignore", invalid="ignore"):
-        out[ok] = np.where(full > 0, np.clip(area(poly) / full, 0, 1), 0.0)
+        out[ok] = np.where(full > 0, np.clip(inside / full, 0, 1), 0.0)
     return out
