@@ -164,9 +164,7 @@ def truncated_boxes(boxes: np.ndarray, width: int, height: int, margin_px: float
     """(M,) True where an image box reaches within ``margin_px`` of the image extent
     ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` (pixel centres at integers): the window may be cut off.
     The default catches boxes clipped at pixel 0 or W - 1 (or W); 0 suits exact boxes."""
-    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    lo, hx, hy = -0.5 + margin_px, width - 0.5 - margin_px, height - 0.5 - margin_px
-    return (b[:, 0] <= lo) | (b[:, 1] <= lo) | (b[:, 2] >= hx) | (b[:, 3] >= hy)
+    return cut_sides(boxes, width, height, margin_px).any(axis=1)  # any side cut
 
 
 def facade_to_pixels(
