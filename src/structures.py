@@ -61,6 +61,8 @@ class FacadeSample:
     image: HxWx3 uint8 RGB. quads: (N, 4, 2) float32 pixels in CORNER_ORDER.
     ignore: (N,) bool, True for don't-care regions (COCO ``iscrowd``), neither ground truth to
     find nor a false positive. facade_id: the building / facade group (Table I is per building).
+    complete_labels: False when the dataset leaves windows unlabelled (spb, LabelMeFacade), so
+    an unlabelled place is not proof of background (the training loss may spare it).
     """
 
     image: np.ndarray
@@ -69,6 +71,7 @@ class FacadeSample:
     source: str
     facade_id: str
     ignore: np.ndarray | None = None
+    complete_labels: bool = True
 
     def __post_init__(self) -> None:
         self.quads = np.asarray(self.quads, dtype=np.float32).reshape(-1, 4, 2)
@@ -78,6 +81,9 @@ class FacadeSample:
             self.ignore = np.asarray(self.ignore, dtype=bool).reshape(-1)
         if len(self.ignore) != len(self.quads):
             raise ValueError(f"{self.path}: {len(self.quads)} quads but {len(self.ignore)} ignore flags")
+        if not isinstance(self.complete_labels, (bool, np.bool_)):
+            raise ValueError(f"{self.path}: complete_labels must be True or False, got {self.complete_labels!r}")
+        self.complete_labels = bool(self.complete_labels)
 
     @property
     def boxes(self) -> np.ndarray:

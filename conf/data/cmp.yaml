@@ -11,3 +11,4 @@ seed: 0
 image_exts: [.jpg]     # the .png beside each image is the label mask, not a photo
 on_bad_image: warn      # unreadable image: warn + skip + count (error: raise)
 clip_tolerance: 0.02    # corners <= 2% of W/H outside the image are clipped, farther = error
+complete_labels: true   # every window is labelled

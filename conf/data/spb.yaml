@@ -10,3 +10,4 @@ source: spb
 window_class: 0
 split_mode: hash
 subset: train
+complete_labels: false  # many windows (upper floors, cut ones) are left unlabelled

@@ -179,9 +179,13 @@ class FacadeDataset(Dataset):
     end). A missing image file is always an error.
 
     ``zero_area_windows``: see :data:`ZERO_AREA_POLICIES`.
+
+    ``complete_labels``: whether every window of an image is labelled (cmp, synthetic) or many
+    are left out (spb, LabelMeFacade); carried by each sample for the training loss.
     """
 
     default_source = "facade"
+    default_complete_labels = True
 
     def __init__(
         self,
@@ -191,8 +195,12 @@ class FacadeDataset(Dataset):
         on_bad_image: str = "warn",
         clip_tolerance: float = DEFAULT_CLIP_TOLERANCE,
         zero_area_windows: str = "warn",
+        complete_labels: bool | None = None,
     ) -> None:
         name = type(self).__name__
+        if complete_labels is not None and not isinstance(complete_labels, bool):
+            raise ValueError(f"{name}: complete_labels must be true or false, got {complete_labels!r}")
+        self.complete_labels = self.default_complete_labels if complete_labels is None else complete_labels
         self.root = require_dir(root, name)
         self.split = check_split(split, name)
         self.source = source or self.default_source
@@ -252,7 +260,7 @@ class FacadeDataset(Dataset):
 
     def _sample(self, rec: Record, image: np.ndarray) -> FacadeSample:
         return FacadeSample(image=image, quads=rec.quads.copy(), path=rec.image_path, source=self.source,
-                            facade_id=rec.facade_id, ignore=rec.ignore.copy())
+                            facade_id=rec.facade_id, ignore=rec.ignore.copy(), complete_labels=self.complete_labels)
 
     def annotations(self, i: int) -> FacadeSample:
         """The sample without decoding the image: ``image`` is a zero-size (H, W, 0) array whose

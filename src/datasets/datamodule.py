@@ -56,7 +56,7 @@ class EvalSet(Dataset):
         sample = self.base[i]
         img = to_rgb3(sample.image)
         lb = make_letterbox(img.shape[0], img.shape[1], self.long_side, self.codec.pad_multiple)
-        ann = FacadeSample(np.zeros((0, 0, 3), np.uint8), sample.quads, sample.path, sample.source, sample.facade_id, sample.ignore)
+        ann = FacadeSample(np.zeros((0, 0, 3), np.uint8), sample.quads, sample.path, sample.source, sample.facade_id, sample.ignore, sample.complete_labels)
         return {"image": torch.from_numpy(apply_letterbox(img, lb)).permute(2, 0, 1), "letterbox": lb, "annotation": ann}
 
 

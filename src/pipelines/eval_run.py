@@ -59,7 +59,7 @@ class EvalResult:
 
 
 def _strip_image(s: FacadeSample) -> FacadeSample:
-    return FacadeSample(np.zeros((0, 0, 3), np.uint8), s.quads, s.path, s.source, s.facade_id, s.ignore)
+    return FacadeSample(np.zeros((0, 0, 3), np.uint8), s.quads, s.path, s.source, s.facade_id, s.ignore, s.complete_labels)
 
 
 def _check_detections(d, what: str) -> Detections:

@@ -62,3 +62,21 @@ def test_folder_split_mode(tmp_path):
 def test_shared_spb_all_counts(shared_data):
     ds = YoloDataset(shared_data / "spb_facades", split="all", source="spb")
     assert (len(ds), sum(len(ds.annotations(i)) for i in range(len(ds)))) == (561, 4557)
+
+
+
+def test_complete_labels_flag_travels_with_samples(tmp_path):
+    write_yolo_root(tmp_path, n=4, w=80, h=40)
+    assert YoloDataset(tmp_path, split="all").annotations(0).complete_labels is True
+    ds = YoloDataset(tmp_path, split="all", complete_labels=False)
+    assert ds.annotations(1).complete_labels is False and ds[2].complete_labels is False
+    with pytest.raises(ValueError, match="complete_labels"):
+        YoloDataset(tmp_path, split="all", complete_labels="no")
+
+
+def test_spb_config_marks_labels_incomplete():
+    from omegaconf import OmegaConf
+
+    from windowcount.config import CONFIG_DIR as CONF_DIR
+    assert OmegaConf.load(CONF_DIR / "data" / "spb.yaml").complete_labels is False
+    assert OmegaConf.load(CONF_DIR / "data" / "cmp.yaml").complete_labels is True
