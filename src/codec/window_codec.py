@@ -51,6 +51,9 @@ class CodecConfig:
     stride: int = 4
     sigma: float = 2.0
     max_objects: int = 512
+    # labelled region (for datasets that leave windows unlabelled): each window's axis-aligned box
+    # dilated by this fraction of its width / height on each side
+    label_region_margin: float = 0.5
     # decoding
     peak_threshold: float = 0.1
     top_k: int = 300
@@ -78,6 +81,9 @@ class CodecConfig:
             raise ValueError(f"codec config: decoder must be one of {DECODERS}, got {cfg.decoder!r}")
         if cfg.missing_corner not in ("drop", "complete"):
             raise ValueError(f"codec config: missing_corner must be 'drop' or 'complete', got {cfg.missing_corner!r}")
+        m = cfg.label_region_margin
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (np.isfinite(m) and m >= 0):
+            raise ValueError(f"codec config: label_region_margin must be a number >= 0, got {cfg.label_region_margin!r}")
         if cfg.pad_multiple % cfg.stride:
             raise ValueError(f"codec config: pad_multiple {cfg.pad_multiple} must be a multiple of stride {cfg.stride}")
         return cfg
@@ -121,8 +127,38 @@ def _render_gaussians(points: np.ndarray, channels: np.ndarray, num_channels: in
     return heat
 
 
+def labelled_region(quads: np.ndarray, out_h: int, out_w: int, cfg: CodecConfig) -> np.ndarray:
+    """(out_h, out_w) bool: map cells that touch some window's axis-aligned box dilated by
+    ``label_region_margin`` x its width (height) on each side, quads (N, 4, 2) in input pixels.
+
+    Vectorised over windows: +1/-1 at the corners of each clipped cell rectangle in a 2-D
+    difference array, then a cumulative sum along both axes."""
+    q = np.asarray(quads, np.float32).reshape(-1, 4, 2)
+    region = np.zeros((out_h, out_w), bool)
+    if len(q) == 0 or out_h <= 0 or out_w <= 0:
+        return region
+    uv = q / cfg.stride - 0.5  # map coordinates; cell j spans [j - 0.5, j + 0.5)
+    lo, hi = uv.min(axis=1), uv.max(axis=1)  # (N, 2)
+    pad = cfg.label_region_margin * (hi - lo)
+    lo, hi = lo - pad, hi + pad
+    # Cells whose span meets [lo, hi]: j in (lo - 0.5, hi + 0.5], so a window always marks its own cells.
+    j0 = np.floor(lo - 0.5).astype(np.int64) + 1
+    j1 = np.floor(hi + 0.5).astype(np.int64)
+    size = np.array([out_w, out_h], np.int64)
+    j0 = np.clip(j0, 0, size)
+    j1 = np.clip(j1 + 1, 0, size)  # exclusive end
+    ok = (j1 > j0).all(axis=1)
+    x0, y0, x1, y1 = j0[ok, 0], j0[ok, 1], j1[ok, 0], j1[ok, 1]
+    w1 = out_w + 1
+    flat = np.concatenate([y0 * w1 + x0, y0 * w1 + x1, y1 * w1 + x0, y1 * w1 + x1])
+    sign = np.repeat(np.array([1, -1, -1, 1], np.int64), len(x0))
+    diff = np.bincount(flat, weights=sign, minlength=(out_h + 1) * w1).reshape(out_h + 1, w1)
+    return diff.cumsum(axis=0).cumsum(axis=1)[:out_h, :out_w] > 0.5
+
+
 def encode(
-    quads: np.ndarray, out_h: int, out_w: int, cfg: CodecConfig, visible: np.ndarray | None = None
+    quads: np.ndarray, out_h: int, out_w: int, cfg: CodecConfig, visible: np.ndarray | None = None,
+    region_quads: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Training targets for windows given in network-input pixels.
 
@@ -133,8 +169,13 @@ def encode(
     ``offset_index`` (max_objects,) flat index of each window's center cell, ``offset_target``
     (max_objects, 8) its corners minus that cell in map cells, ``offset_mask`` (max_objects,)
     bool (center inside the map); windows with at least one visible corner are packed first.
+    ``labelled_region`` (out_h, out_w) bool (:func:`labelled_region`) covers every given window,
+    also those not encoded (all corners off the map, over ``max_objects``), and ``region_quads``
+    (K, 4, 2): windows that mark a labelled place without being targets (ignore-flagged ones).
     """
     q = np.asarray(quads, np.float32).reshape(-1, 4, 2)
+    region_src = q if region_quads is None else np.concatenate([q, np.asarray(region_quads, np.float32).reshape(-1, 4, 2)])
+    region = labelled_region(region_src, out_h, out_w, cfg)
     vis = np.ones(q.shape[:2], bool) if visible is None else np.asarray(visible, bool).reshape(-1, 4).copy()
     uv = q / cfg.stride - 0.5  # map coordinates
     cell = np.floor(uv + 0.5).astype(np.int64)
@@ -162,7 +203,8 @@ def encode(
     offset_target[:n] = (uv - ccell[:, None, :]).reshape(n, NUM_OFFSETS)
     offset_mask[:n] = cvis
     return {"heatmaps": heat, "tag_index": tag_index, "tag_mask": tag_mask,
-            "offset_index": offset_index, "offset_target": offset_target, "offset_mask": offset_mask}
+            "offset_index": offset_index, "offset_target": offset_target, "offset_mask": offset_mask,
+            "labelled_region": region}
 
 
 # ----------------------------------------------------------------------------- decode

@@ -22,7 +22,13 @@ from windowcount.structures import FacadeSample
 
 
 class TrainingSet(Dataset):
-    """Augmented crops + encoded targets: image (3, S, S) uint8 and the arrays of ``codec.encode``."""
+    """Augmented crops + encoded targets: image (3, S, S) uint8, the arrays of ``codec.encode``
+    (``labelled_region`` included) and ``complete`` (a bool scalar, ``sample.complete_labels``:
+    whether an unlabelled place may be trained as background).
+
+    Ignore-flagged windows are dropped before augmenting (the augmentation's rescale reads the
+    windows it is given, so passing them would change the crops of existing recipes) and are
+    therefore not part of ``labelled_region``."""
 
     def __init__(self, base: Dataset, augment: TrainAugment, codec: CodecConfig) -> None:
         self.base, self.augment, self.codec = base, augment, codec
@@ -39,7 +45,8 @@ class TrainingSet(Dataset):
         img, quads, vis = self.augment(to_rgb3(sample.image), sample.quads[keep], rng)
         s = img.shape[0] // self.codec.stride
         t = encode(quads, s, s, self.codec, vis)
-        return {"image": torch.from_numpy(img).permute(2, 0, 1).contiguous(), **{k: torch.from_numpy(v) for k, v in t.items()}}
+        return {"image": torch.from_numpy(img).permute(2, 0, 1).contiguous(), **{k: torch.from_numpy(v) for k, v in t.items()},
+                "complete": torch.tensor(bool(sample.complete_labels))}
 
 
 class EvalSet(Dataset):

@@ -71,7 +71,8 @@ class WindowDetectorModule(L.LightningModule):
         losses = self.criterion(out.heatmaps, out.tags, batch, out.offsets)
         bs = batch["image"].shape[0]
         self.log("train/loss", losses["loss"], prog_bar=True, batch_size=bs)
-        for k in ("heatmap", "pull", "push", "offset"):
+        # spared_negatives comes only with model.loss.incomplete_negative_weight != 1 (incomplete labels)
+        for k in ("heatmap", "pull", "push", "offset", "spared_negatives"):
             if k in losses:
                 self.log(f"train/{k}", losses[k], batch_size=bs)
         return losses["loss"]

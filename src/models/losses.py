@@ -9,27 +9,57 @@ HEATMAP_LOSSES = ("l1", "mse", "focal")
 PUSH_LOSSES = ("hinge", "exp")
 
 
-def heatmap_loss(logits: torch.Tensor, target: torch.Tensor, kind: str = "l1", pos_threshold: float = 0.93, alpha: float = 2.0, beta: float = 4.0) -> torch.Tensor:
+def heatmap_loss(
+    logits: torch.Tensor, target: torch.Tensor, kind: str = "l1", pos_threshold: float = 0.93, alpha: float = 2.0, beta: float = 4.0,
+    neg_weight: torch.Tensor | None = None,
+) -> torch.Tensor:
     """Loss between heatmap logits (B, C, H, W) and Gaussian targets in [0, 1].
 
     ``l1`` (Li et al.) and ``mse`` compare sigmoid probabilities, averaged over all cells.
     ``focal`` is CornerNet's penalty-reduced focal loss: cells with target >= ``pos_threshold``
     are positives; normalised by the number of positives.
+    ``neg_weight`` (broadcastable to the logits): a per-cell weight on the negative cells (target
+    below ``pos_threshold``), positives keep weight 1; the normalisation is unchanged (None: 1).
     """
     logits, target = logits.float(), target.float()
-    if kind == "l1":
-        return (torch.sigmoid(logits) - target).abs().mean()
-    if kind == "mse":
-        return ((torch.sigmoid(logits) - target) ** 2).mean()
+    pos = target >= pos_threshold
+    if neg_weight is not None:
+        neg_weight = torch.where(pos, torch.ones((), device=logits.device), neg_weight.to(logits.device, torch.float32))
+    if kind in ("l1", "mse"):
+        diff = torch.sigmoid(logits) - target
+        err = diff.abs() if kind == "l1" else diff**2
+        return err.mean() if neg_weight is None else (err * neg_weight).mean()
     if kind == "focal":
         p = torch.sigmoid(logits)
-        pos = target >= pos_threshold
         log_p, log_1mp = F.logsigmoid(logits), F.logsigmoid(-logits)
         pos_term = (1 - p) ** alpha * log_p
         neg_term = (1 - target) ** beta * p**alpha * log_1mp
+        if neg_weight is not None:
+            neg_term = neg_term * neg_weight
         loss = -torch.where(pos, pos_term, neg_term).sum()
         return loss / pos.sum().clamp_min(1)
     raise ValueError(f"heatmap loss {kind!r}: expected one of {HEATMAP_LOSSES}")
+
+
+def incomplete_negative_weight(
+    probs: torch.Tensor, target: torch.Tensor, complete: torch.Tensor, region: torch.Tensor,
+    weight: float, confidence: float, pos_threshold: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-cell negative weights for images whose labels are incomplete.
+
+    probs, target (B, C, H, W); complete (B,) bool; region (B, H, W) cells near a labelled window.
+    A cell is spared (gets ``weight``, every other cell 1) where its image is incomplete, it lies
+    outside the region, it is a negative and the predicted probability is at least ``confidence``:
+    a confident detection of an unlabelled window is not punished as background. Returns the
+    weights (B, C, H, W) and the spared mask."""
+    b, c, h, w = probs.shape
+    if complete.shape != (b,) or region.shape != (b, h, w):
+        raise ValueError(f"loss batch: 'complete' must be ({b},) and 'labelled_region' ({b}, {h}, {w}) like the heatmaps, "
+                         f"got {tuple(complete.shape)} and {tuple(region.shape)}")
+    outside = ~complete.to(probs.device, torch.bool)[:, None, None, None] & ~region.to(probs.device, torch.bool)[:, None]
+    spared = outside & (probs.detach() >= confidence) & (target < pos_threshold)
+    ones = torch.ones((), device=probs.device)
+    return torch.where(spared, ones * weight, ones), spared
 
 
 def ae_loss(
@@ -76,7 +106,14 @@ def offset_loss(offsets: torch.Tensor, index: torch.Tensor, target: torch.Tensor
 
 class WindowLoss(nn.Module):
     """Weighted sum of the heatmap loss, the tag pull/push losses and, with an offset head, the
-    corner-offset loss (the ``model.loss`` config)."""
+    corner-offset loss (the ``model.loss`` config).
+
+    With ``incomplete_negative_weight`` != 1 and a batch holding ``complete`` (B,) and
+    ``labelled_region`` (B, H, W) (``TrainingSet``), confident negatives outside the labelled
+    region of incomplete images get that weight (:func:`incomplete_negative_weight`), on the
+    corner and center channels alike; the output then has ``spared_negatives``, the share of
+    the batch's heatmap cells spared. Otherwise (the default 1, or a batch without those keys)
+    the loss is exactly the plain one."""
 
     def __init__(
         self,
@@ -91,6 +128,8 @@ class WindowLoss(nn.Module):
         focal_beta: float = 4.0,
         pos_threshold: float = 0.93,
         offset_weight: float = 0.1,
+        incomplete_negative_weight: float = 1.0,
+        incomplete_confidence: float = 0.3,
     ) -> None:
         super().__init__()
         if heatmap not in HEATMAP_LOSSES:
@@ -102,16 +141,29 @@ class WindowLoss(nn.Module):
         self.margin, self.sigma = push_margin, push_sigma
         self.alpha, self.beta, self.pos_threshold = focal_alpha, focal_beta, pos_threshold
         self.w_offset = offset_weight
+        for key, v in (("incomplete_negative_weight", incomplete_negative_weight), ("incomplete_confidence", incomplete_confidence)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 1:
+                raise ValueError(f"model.loss.{key}: expected a number in [0, 1], got {v!r}")
+        # for images with incomplete labels: the weight of confident negatives far from any label
+        self.w_incomplete, self.incomplete_confidence = float(incomplete_negative_weight), float(incomplete_confidence)
 
     def forward(self, heat_logits: torch.Tensor, tags: torch.Tensor, batch: dict[str, torch.Tensor], offsets: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         # Windows are packed first in the targets: drop the all-empty tail before the M x M push.
         mask = batch["tag_mask"]
         m = int(mask.any(-1).sum(-1).max().item()) if mask.numel() else 0
         index, mask = batch["tag_index"][:, : max(m, 1)], mask[:, : max(m, 1)]
-        heat = heatmap_loss(heat_logits, batch["heatmaps"], self.kind, self.pos_threshold, self.alpha, self.beta)
+        target = batch["heatmaps"]
+        neg_weight, extra = None, {}
+        if self.w_incomplete != 1.0 and "complete" in batch and "labelled_region" in batch:
+            with torch.no_grad():
+                neg_weight, spared = incomplete_negative_weight(
+                    torch.sigmoid(heat_logits.detach().float()), target.float(), batch["complete"], batch["labelled_region"],
+                    self.w_incomplete, self.incomplete_confidence, self.pos_threshold)
+            extra["spared_negatives"] = spared.float().mean()
+        heat = heatmap_loss(heat_logits, target, self.kind, self.pos_threshold, self.alpha, self.beta, neg_weight)
         pull, push = ae_loss(tags, index, mask, self.push, self.margin, self.sigma)
         total = self.w_heat * heat + self.w_pull * pull + self.w_push * push
-        out = {"heatmap": heat, "pull": pull, "push": push}
+        out = {"heatmap": heat, "pull": pull, "push": push, **extra}
         if offsets is not None:
             om = batch["offset_mask"][:, : max(m, 1)]
             out["offset"] = offset_loss(offsets, batch["offset_index"][:, : max(m, 1)], batch["offset_target"][:, : max(m, 1)], om)

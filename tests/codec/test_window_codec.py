@@ -267,3 +267,55 @@ def test_flip_merge_offsets_of_an_equivariant_net_is_identity() -> None:
     b = off.reshape(1, 4, 2, 6, 10)[:, list(HFLIP_CORNER_PERM)] * torch.tensor([-1.0, 1.0]).view(1, 1, 2, 1, 1)
     off_f = b.reshape(1, 8, 6, 10).flip(-1)  # what the net gives on the flipped image
     torch.testing.assert_close(flip_merge_offsets(off, off_f), off)
+
+
+# ----------------------------------------------------------------------------- labelled region
+
+
+def reference_region(quads: np.ndarray, h: int, w: int, cfg: CodecConfig) -> np.ndarray:
+    """Plain per-window painting of the dilated boxes (cells whose span meets the box)."""
+    out = np.zeros((h, w), bool)
+    uv = quads / cfg.stride - 0.5
+    jx, jy = np.arange(w), np.arange(h)
+    for q in uv:
+        lo, hi = q.min(0), q.max(0)
+        pad = cfg.label_region_margin * (hi - lo)
+        lo, hi = lo - pad, hi + pad
+        okx = (jx + 0.5 > lo[0]) & (jx - 0.5 <= hi[0])
+        oky = (jy + 0.5 > lo[1]) & (jy - 0.5 <= hi[1])
+        out |= oky[:, None] & okx[None, :]
+    return out
+
+
+def test_labelled_region_marks_cells_near_a_window_and_scales_with_the_margin() -> None:
+    # one 40 x 40 px window (10 x 10 cells, map x in [19.5, 29.5]) in a 96 x 96 map
+    quad = boxes_to_quads(np.array([[80, 80, 120, 120]], np.float32))
+    for margin, expect_near, expect_far in ((0.0, False, False), (0.5, True, False), (1.5, True, True)):
+        cfg = CodecConfig(label_region_margin=margin)
+        region = encode(quad, 96, 96, cfg)["labelled_region"]
+        assert region.shape == (96, 96) and region.dtype == bool
+        assert region[24, 24]  # the window itself, always
+        assert region[24, 33] == expect_near  # 4 cells right of its edge: inside a 0.5 x 10 cells margin
+        assert region[24, 42] == expect_far  # 12.5 cells right: only with 1.5 x 10
+        assert not region[80, 80]  # far away
+        np.testing.assert_array_equal(region, reference_region(quad, 96, 96, cfg))
+    # width and height scale separately: a wide, short window dilates more sideways
+    wide = boxes_to_quads(np.array([[40, 100, 200, 116]], np.float32))  # 40 x 4 cells
+    r = encode(wide, 96, 96, CodecConfig(label_region_margin=0.5))["labelled_region"]
+    assert r[27, 5] and not r[35, 30]  # 20 cells sideways is in, 8 cells down is not (margin 2)
+
+
+def test_labelled_region_matches_painting_on_many_windows_and_includes_region_quads() -> None:
+    cfg = CodecConfig(label_region_margin=0.7)
+    quads = grid_windows(60, 384, 384, seed=4)
+    quads[:5] -= 150  # some partly / fully off the map: clipped, still counted while on it
+    t = encode(quads, 96, 96, cfg)
+    np.testing.assert_array_equal(t["labelled_region"], reference_region(quads, 96, 96, cfg))
+    assert encode(np.zeros((0, 4, 2), np.float32), 24, 32, cfg)["labelled_region"].shape == (24, 32)
+    extra = boxes_to_quads(np.array([[300, 300, 330, 330]], np.float32))
+    none = encode(quads[:1], 96, 96, cfg)
+    both = encode(quads[:1], 96, 96, cfg, region_quads=extra)
+    assert not none["labelled_region"][78, 78] and both["labelled_region"][78, 78]
+    np.testing.assert_array_equal(both["heatmaps"], none["heatmaps"])  # region windows are no targets
+    with pytest.raises(ValueError, match="label_region_margin"):
+        CodecConfig.from_dict({"label_region_margin": -1})

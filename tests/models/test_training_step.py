@@ -67,3 +67,50 @@ def test_the_offset_loss_gradient_reaches_the_offset_head(tmp_path: Path, one_th
     loss.backward()
     for name, p in model.net.offset_head.named_parameters():
         assert p.grad is not None and float(p.grad.abs().sum()) > 0, f"offset_head.{name}: no gradient"
+
+
+class _HalfLabelled:
+    """Toy facades whose odd items lose the windows of their right half and say so
+    (``complete_labels=False``), like spb / LabelMeFacade."""
+
+    def __init__(self, base) -> None:
+        self.base = base
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def __getitem__(self, i: int):
+        s = self.base[i]
+        if i % 2:
+            keep = s.quads[:, :, 0].max(1) < s.image.shape[1] / 2
+            s.quads, s.ignore, s.complete_labels = s.quads[keep], s.ignore[keep], False
+        return s
+
+    def sample_weights(self) -> np.ndarray:
+        return np.ones(len(self))
+
+
+SPARE = FPN + ["datamodule.weighted_sampling=false", "++model.loss.incomplete_negative_weight=0.0",
+               "++model.loss.incomplete_confidence=0.0"]
+
+
+def test_a_training_step_on_a_batch_mixing_complete_and_incomplete_items(tmp_path: Path, one_thread) -> None:
+    torch.manual_seed(0)
+    dm, model, trainer = build(compose_train(tmp_path, SPARE))
+    assert model.criterion.w_incomplete == 0.0
+    dm.datasets["train"] = _HalfLabelled(dm.make_dataset("train"))
+    dm.setup("fit")  # keeps the wrapped train set, adds val
+    batch = next(iter(dm.train_dataloader()))  # default collate, both items (no sampler)
+    s = batch["heatmaps"].shape[-1]
+    assert batch["complete"].dtype == torch.bool and sorted(batch["complete"].tolist()) == [False, True]
+    assert batch["labelled_region"].shape == (2, s, s) and batch["labelled_region"].dtype == torch.bool
+    peaks = (batch["heatmaps"] >= model.codec.positive_threshold).any(1)
+    assert peaks.any() and batch["labelled_region"][peaks].all()  # every labelled corner / center lies in the region
+    assert (~batch["labelled_region"]).any()  # the incomplete item has an unlabelled half at least
+
+    trainer.fit(model, datamodule=dm)
+    assert trainer.global_step == 1
+    logged = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("train/")}
+    assert np.isfinite(logged["train/loss"]) and logged["train/heatmap"] > 0
+    # confidence 0: every negative outside the incomplete item's region is spared, none of the complete one's
+    assert 0.0 < logged["train/spared_negatives"] < 0.5
