@@ -13,7 +13,7 @@ task_name: synthetic
 out: null               # output folder (required)
 sequences: 5            # number of flights
 seed: 0                 # flight i is seeded by (seed, i)
-facade: procedural      # procedural | cmp (real rectified CMP facades, metric scale below)
+facade: procedural      # procedural | cmp (real rectified CMP facades, metric scale below) | spb | labelmefacade
 png_compression: 1      # 0-9
 
 procedural:
@@ -52,6 +52,22 @@ cmp:
   split: all
   window_width_m: 1.2             # metric scale from the median window width ...
   storey_height_m: null           # ... or from the median window-row spacing when set
+  min_windows: 4
+
+# street photos as flat facade textures (windows left unlabelled there: complete_labels false);
+# split match = the flights' split (train for synthesize, which has no split)
+spb:
+  root: ${paths.data_dir}/spb_facades
+  split: match
+  window_width_m: 1.2
+  storey_height_m: null
+  min_windows: 4
+
+labelmefacade:
+  root: ${paths.data_dir}/labelmefacade
+  split: match
+  window_width_m: 1.2
+  storey_height_m: null
   min_windows: 4
 
 flight:

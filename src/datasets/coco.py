@@ -11,12 +11,18 @@ single 4-point polygon (reordered into CORNER_ORDER), else the ``bbox``. ``iscro
 Splits: if ``ann_file`` contains ``{split}`` (e.g. ``annotations/{split}.json``) each split is
 its own file (``all``: the train/val/test files that exist); otherwise ``all`` is the whole file
 and train/val/test are the seeded 70/10/20 split of its images by ``file_name``.
+
+``ann_file`` may also be a list of files (each relative to ``root``): their images are pooled
+(image ids are local to each file; a ``file_name`` in two files is an error naming both) and
+the pool is split by the same seeded rule (``fractions``, ``seed``). LabelMeFacade uses this to
+re-split its published train + test files (``conf/data/labelmefacade.yaml``).
 """
 from __future__ import annotations
 
 import json
 import re
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -72,8 +78,9 @@ def image_file_name(path: Path, k: int, name: str) -> str:
     return name
 
 
-def annotation_quad(path: Path, ann: dict[str, Any]) -> np.ndarray:
-    """(4, 2) quad of one COCO annotation: a 4-point polygon segmentation, else its bbox."""
+def _unordered_quad(path: Path, ann: dict[str, Any]) -> tuple[np.ndarray, bool]:
+    """(4, 2) corners of one COCO annotation as written, and whether they are a polygon (to be
+    put into CORNER_ORDER) rather than a bbox (already in order)."""
     aid = ann.get("id", "?")
     seg = ann.get("segmentation")
     if isinstance(seg, list) and len(seg) == 1 and isinstance(seg[0], list) and len(seg[0]) == 8:
@@ -81,7 +88,7 @@ def annotation_quad(path: Path, ann: dict[str, Any]) -> np.ndarray:
         if pts is None:
             raise ValueError(f"{path}: annotation id {aid}: segmentation is not 8 numbers: {seg!r:.80}")
         with np.errstate(over="ignore"):  # beyond float32: inf, refused by check_quads naming the entry
-            return order_corners(pts.astype(np.float32).reshape(4, 2))[0]
+            return pts.astype(np.float32).reshape(4, 2), True
     bbox = ann.get("bbox")
     box = number_array(bbox) if isinstance(bbox, list) else None  # a string would be read per character
     if box is None or box.shape != (4,):
@@ -93,7 +100,24 @@ def annotation_quad(path: Path, ann: dict[str, Any]) -> np.ndarray:
     if w < 0 or h < 0:
         raise ValueError(f"{path}: annotation id {aid}: negative bbox width/height {bbox}")
     with np.errstate(over="ignore"):  # beyond float32: inf, refused by check_quads naming the entry
-        return boxes_to_quads(np.array([x, y, x + w, y + h], np.float32))[0]
+        return boxes_to_quads(np.array([x, y, x + w, y + h], np.float32))[0], False
+
+
+def annotation_quads(path: Path, anns: list[dict[str, Any]]) -> np.ndarray:
+    """(N, 4, 2) quads of COCO annotations: 4-point polygon segmentations (reordered into
+    CORNER_ORDER, all in one call), else their bboxes."""
+    raw = [_unordered_quad(path, a) for a in anns]
+    q = np.asarray([r[0] for r in raw], np.float32).reshape(-1, 4, 2)
+    poly = np.array([r[1] for r in raw], bool)
+    if poly.any():
+        with np.errstate(invalid="ignore", over="ignore"):  # inf corners: refused later by check_quads
+            q[poly] = order_corners(q[poly])
+    return q
+
+
+def annotation_quad(path: Path, ann: dict[str, Any]) -> np.ndarray:
+    """(4, 2) quad of one COCO annotation: a 4-point polygon segmentation, else its bbox."""
+    return annotation_quads(path, [ann])[0]
 
 
 class CocoDataset(FacadeDataset):
@@ -105,23 +129,38 @@ class CocoDataset(FacadeDataset):
         self,
         root: str | Path,
         split: str = "train",
-        ann_file: str = "annotations.json",
+        ann_file: str | Sequence[str] = "annotations.json",
         category: str = "window",
         fractions: dict[str, float] | None = None,
         seed: int = 0,
         **kwargs,
     ) -> None:
-        self.ann_file = str(ann_file)
+        if isinstance(ann_file, (str, Path)):
+            self.ann_file: str | list[str] = str(ann_file)
+        elif isinstance(ann_file, Sequence) and ann_file and all(isinstance(f, (str, Path)) for f in ann_file):
+            self.ann_file = [str(f) for f in ann_file]
+            if any("{split}" in f for f in self.ann_file):
+                raise ValueError(f"CocoDataset: ann_file list {self.ann_file}: a list of files is pooled and hash-split, "
+                                 "so its entries cannot contain '{split}' (give one pattern string instead)")
+        else:
+            raise ValueError(f"CocoDataset: ann_file must be a file name or a non-empty list of file names "
+                             f"(relative to root), got {ann_file!r:.80}")
         self.category = category
         self.fractions = None if fractions is None else dict(fractions)
         self.seed = int(seed)
         super().__init__(root, split, **kwargs)
 
-    def _ann_path(self, split: str) -> Path:
-        p = Path(self.ann_file.replace("{split}", split)).expanduser()
+    def _resolve(self, name: str) -> Path:
+        p = Path(name).expanduser()
         return p if p.is_absolute() else self.root / p
 
+    def _ann_path(self, split: str) -> Path:
+        assert isinstance(self.ann_file, str)
+        return self._resolve(self.ann_file.replace("{split}", split))
+
     def _load_records(self) -> list[Record]:
+        if isinstance(self.ann_file, list):
+            return self._read_pooled([self._resolve(f) for f in self.ann_file])
         if "{split}" in self.ann_file:
             splits = [self.split] if self.split != "all" else ["train", "val", "test"]
             files = [self._ann_path(s) for s in splits]
@@ -133,6 +172,28 @@ class CocoDataset(FacadeDataset):
         return self._read(self._ann_path(self.split), self.split)
 
     def _read(self, path: Path, hash_split_name: str | None) -> list[Record]:
+        entries = self._parse(path)
+        names = sorted(entries) if hash_split_name is None else hash_split(list(entries), hash_split_name, self.fractions, self.seed)
+        return self._build(path, names, entries)
+
+    def _read_pooled(self, paths: list[Path]) -> list[Record]:
+        """Images of several files as one pool, hash-split by file_name."""
+        pool: dict[str, tuple[Path, dict[str, Any], list[dict[str, Any]]]] = {}
+        for path in paths:
+            for name, (im, anns) in self._parse(path).items():
+                if name in pool:
+                    raise ValueError(f"CocoDataset: file_name {name!r} is in both {pool[name][0]} and {path}; "
+                                     "expected each image in one annotation file of the ann_file list")
+                pool[name] = (path, im, anns)
+        names = hash_split(list(pool), self.split, self.fractions, self.seed)
+        out: list[Record] = []
+        for path in paths:  # one pass per file keeps error messages naming the file
+            mine = [n for n in names if pool[n][0] == path]
+            out += self._build(path, mine, {n: pool[n][1:] for n in mine})
+        return sorted(out, key=lambda r: r.image_path)
+
+    def _parse(self, path: Path) -> dict[str, tuple[dict[str, Any], list[dict[str, Any]]]]:
+        """file_name -> (image entry, its window annotations) of one file, validated."""
         if not path.is_file():
             raise FileNotFoundError(f"CocoDataset: annotation file {path} does not exist (set data.ann_file=FILE)")
         doc = _load_json(path)
@@ -174,18 +235,20 @@ class CocoDataset(FacadeDataset):
         by_name = {im["file_name"]: iid for iid, im in images.items()}
         if len(by_name) != len(images):
             raise ValueError(f"{path}: several images share a file_name")
-        names = sorted(by_name) if hash_split_name is None else hash_split(list(by_name), hash_split_name, self.fractions, self.seed)
+        return {name: (images[iid], per_image.get(iid, [])) for name, iid in by_name.items()}
+
+    def _build(self, path: Path, names: list[str],
+               entries: dict[str, tuple[dict[str, Any], list[dict[str, Any]]]]) -> list[Record]:
         out: list[Record] = []
         for name in names:
-            im = images[by_name[name]]
+            im, anns = entries[name]
             img_path = self.root / name
             size = self._image_size_or_skip(img_path)
             if size is None:
                 continue
             if (im.get("height"), im.get("width")) not in ((None, None), size):
                 self.problems.note("image width/height differ from the image file (the file's size is used)", img_path)
-            anns = per_image.get(im["id"], [])
-            quads = np.asarray([annotation_quad(path, a) for a in anns], np.float32).reshape(-1, 4, 2)
+            quads = annotation_quads(path, anns)
             ignore = np.array([bool(a.get("iscrowd", 0)) for a in anns], bool)
             out.append(self._record(img_path, path, Path(name).stem, quads, ignore,
                                     [f"annotation id {a.get('id', '?')}" for a in anns], size))

@@ -9,16 +9,18 @@ from omegaconf import DictConfig, OmegaConf
 
 
 def run_synthesize(cfg: DictConfig) -> list[Path]:
-    """Flights from a composed ``conf/synthetic.yaml``; the CMP facades (``facade=cmp``) are read here."""
-    from windowcount.datasets.synthetic_frames import cmp_images_for
+    """Flights from a composed ``conf/synthetic.yaml``; the photo facades (``facade=cmp|spb|labelmefacade``)
+    are read here."""
+    from windowcount.datasets.synthetic_frames import texture_images_for
     from windowcount.synthetic.generator import generate_flights, generator_config
 
     if cfg.out is None:
         raise SystemExit("synthesize: give the output folder, e.g. out=DIR")
     d = OmegaConf.to_container(cfg, resolve=True)
     gen = generator_config({"facade": d["procedural"], "flight": d["flight"], "render": d["render"],
-                            "cmp": d["cmp"], "source": d["facade"], "png_compression": d["png_compression"]})
-    return generate_flights(gen, d["out"], d["sequences"], d["seed"], progress=True, cmp_images=cmp_images_for(gen))
+                            "cmp": d["cmp"], "spb": d["spb"], "labelmefacade": d["labelmefacade"],
+                            "source": d["facade"], "png_compression": d["png_compression"]})
+    return generate_flights(gen, d["out"], d["sequences"], d["seed"], progress=True, cmp_images=texture_images_for(gen))
 
 
 def run_stats(cfg: DictConfig, dataset_name: str | None) -> dict[str, Any]:

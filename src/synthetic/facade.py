@@ -121,6 +121,9 @@ class Facade:
     occluder_rgba: np.ndarray | None = None
     occluder_origin: tuple[int, int] = (0, 0)
     occluded_threshold: float = 0.05  # a window is occluded in a frame above this coverage
+    # False when the facade is a photo whose dataset leaves windows unlabelled (spb, LabelMeFacade):
+    # an unlabelled window then shows in the frames without a box
+    complete_labels: bool = True
 
     @property
     def texture_from_facade(self) -> np.ndarray:
@@ -608,8 +611,11 @@ def generate_facade(rng: np.random.Generator, cfg: FacadeConfig, facade_id: str 
 
 def facade_from_image(image: np.ndarray, boxes_px: np.ndarray, rng: np.random.Generator, cfg: FacadeConfig,
                       window_width_m: float | None = 1.2, storey_height_m: float | None = None,
-                      facade_id: str = "", min_window_px: float = 4.0) -> Facade:
+                      facade_id: str = "", min_window_px: float = 4.0, source: str = "cmp",
+                      complete_labels: bool = True) -> Facade:
     """A facade from a rectified facade photo (RGB) with window boxes ``x1, y1, x2, y2`` in pixels.
+    ``source`` names the photo's dataset (the truth's ``facade_source``); ``complete_labels``:
+    whether every window of the photo is boxed.
 
     The metric scale comes from the median window width (``window_width_m``) or, when given,
     from the median vertical spacing of window rows (``storey_height_m``). The image bottom is
@@ -637,7 +643,7 @@ def facade_from_image(image: np.ndarray, boxes_px: np.ndarray, rng: np.random.Ge
     hi = np.array([wins[rows == r, 3].max() for r in range(n_rows)])
     cuts = np.concatenate([[0.0], (hi[:-1] + lo[1:]) / 2, [hm]])
     occluders = _place_occluders(rng, cfg, wm, hm)  # trees / poles in front (tree_prob, pole_prob)
-    layout = FacadeLayout(wm, hm, cuts[:-1], np.diff(cuts), wins, rows, [], occluders, _draw_style(rng, cfg), "cmp",
+    layout = FacadeLayout(wm, hm, cuts[:-1], np.diff(cuts), wins, rows, [], occluders, _draw_style(rng, cfg), source,
                           occluder_depth_m=_u(rng, cfg.occluder_depth_m))
 
     margin_px = int(round(cfg.margin_m * ppm))
@@ -650,4 +656,5 @@ def facade_from_image(image: np.ndarray, boxes_px: np.ndarray, rng: np.random.Ge
     x0, y_top = -margin_px / ppm, hm + sky_px / ppm
     occ_rgba, origin = _occluder_layer(_Canvas(tex, ppm, x0, y_top), layout, rng)
     ground, gppm, gdepth = _paint_ground(rng, layout.style, x0, wm - x0, False)
-    return Facade(layout, tex, ppm, x0, y_top, ground, gppm, gdepth, facade_id, occ_rgba, origin, cfg.occluded_threshold)
+    return Facade(layout, tex, ppm, x0, y_top, ground, gppm, gdepth, facade_id, occ_rgba, origin, cfg.occluded_threshold,
+                  bool(complete_labels))

@@ -10,11 +10,16 @@ Pure API (no files)::
 
 CLI (Hydra, ``conf/synthetic.yaml``)::
 
-    windowcount synthesize out=DIR sequences=N seed=S [facade=procedural|cmp] \
+    windowcount synthesize out=DIR sequences=N seed=S [facade=procedural|cmp|spb|labelmefacade] \
         [flight.attitude_mode=gimbal] [procedural.storeys=[3,6]] [...]
 
 writes ``DIR/flight_0000 ... flight_{N-1}``; the same seed gives the same bytes. Layout of a
 flight folder and the meaning of every truth key: ``docs/synthetic.md``.
+
+Facade sources: ``procedural`` (painted here) or a photo of a real facade dataset used as a flat
+texture, ``cmp`` (rectified, every window labelled), ``spb`` or ``labelmefacade`` (street photos
+with many windows unlabelled: their flights carry ``complete_labels: false``). The photo dataset
+is handed in by the caller (``windowcount.datasets.synthetic_frames.texture_images_for``).
 """
 from __future__ import annotations
 
@@ -38,9 +43,10 @@ from windowcount.camera import CameraIntrinsics, image_to_facade
 from windowcount.image_io import write_image_atomic
 
 __all__ = [
-    "CameraConfig", "CmpSourceConfig", "FacadeConfig", "FlightConfig", "GeneratorConfig", "RenderConfig", "RenderedFlight",
-    "TelemetryNoise", "IN_VIEW_MIN", "STRIP_RULE", "build_facade", "generate_facade", "generate_flights", "generator_config",
-    "make_flight", "render_flight", "small_config", "write_flight",
+    "CameraConfig", "CmpSourceConfig", "FacadeConfig", "FlightConfig", "GeneratorConfig", "ImageSourceConfig", "RenderConfig",
+    "RenderedFlight", "TelemetryNoise", "IMAGE_SOURCES", "IN_VIEW_MIN", "MATCH_SPLIT", "SOURCES", "STRIP_RULE", "build_facade",
+    "config_key_fields", "generate_facade", "generate_flights", "generator_config", "image_source", "make_flight",
+    "render_flight", "small_config", "write_flight",
 ]
 
 # share of a window's image area that must be inside the image of some frame for it to count
@@ -52,15 +58,34 @@ STRIP_RULE = (
 )
 
 
-@dataclass
-class CmpSourceConfig:
-    """Real rectified facades from the CMP database (``facade=cmp``)."""
+IMAGE_SOURCES: tuple[str, ...] = ("cmp", "spb", "labelmefacade")  # photo datasets used as facade textures
+SOURCES: tuple[str, ...] = ("procedural", *IMAGE_SOURCES)
+# texture split "match": the photos of the flights' own split (train flights over train photos,
+# val flights over val photos, ...), so no val/test photo is seen in training
+MATCH_SPLIT = "match"
 
-    root: str = ""  # CMP root (holds base/); the CLI config fills it from paths.data_dir
-    split: str = "all"
+# Field metadata of a GeneratorConfig field added after the cache key was introduced: it is left
+# out of config_key_fields while it keeps its default, so the key (and the cached flights) of a
+# config written before the field existed stays the same.
+ADDED_FIELD = {"cache_key": "omit_default"}
+
+
+@dataclass
+class ImageSourceConfig:
+    """Photos of a real facade dataset as facade textures (``facade=cmp|spb|labelmefacade``)."""
+
+    root: str = ""  # the dataset's root (cmp: holds base/); the configs fill it from paths.data_dir
+    split: str = "all"  # train | val | test | all | match (the flights' own split)
     window_width_m: float | None = 1.2  # metric scale: median window width ...
     storey_height_m: float | None = None  # ... or, when set, the median window-row spacing
-    min_windows: int = 4  # skip images with fewer windows
+    min_windows: int = 4  # skip images with fewer (labelled, not ignored) windows
+
+
+CmpSourceConfig = ImageSourceConfig  # the name of the cmp section before other photo sources existed
+
+
+def _matched_source() -> ImageSourceConfig:
+    return ImageSourceConfig(split=MATCH_SPLIT)
 
 
 @dataclass
@@ -68,37 +93,69 @@ class GeneratorConfig:
     facade: FacadeConfig = field(default_factory=FacadeConfig)
     flight: FlightConfig = field(default_factory=FlightConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
-    cmp: CmpSourceConfig = field(default_factory=CmpSourceConfig)
-    source: str = "procedural"  # procedural | cmp
+    cmp: ImageSourceConfig = field(default_factory=ImageSourceConfig)
+    source: str = "procedural"  # procedural | cmp | spb | labelmefacade
     png_compression: int = 1  # 0-9; noisy frames hardly compress, 1 is fastest
+    spb: ImageSourceConfig = field(default_factory=_matched_source, metadata=ADDED_FIELD)
+    labelmefacade: ImageSourceConfig = field(default_factory=_matched_source, metadata=ADDED_FIELD)
 
 
-def _build(cls, d: typing.Mapping | None, where: str):
-    """A dataclass from a (nested) mapping; unknown keys are an error naming them."""
+def image_source(cfg: GeneratorConfig) -> ImageSourceConfig:
+    """The photo-source section of ``cfg.source`` (``cfg.cmp`` for cmp, ...); ValueError otherwise."""
+    if cfg.source not in IMAGE_SOURCES:
+        raise ValueError(f"synthetic generator: source {cfg.source!r} has no photos; expected one of {IMAGE_SOURCES}")
+    return getattr(cfg, cfg.source)
+
+
+def _field_default(f: dataclasses.Field):
+    return f.default_factory() if f.default is dataclasses.MISSING else f.default  # type: ignore[misc]
+
+
+def config_key_fields(cfg: typing.Any) -> dict:
+    """``dataclasses.asdict(cfg)`` without the :data:`ADDED_FIELD` fields that keep their default:
+    what a cache key hashes, unchanged for configs that do not use the added fields."""
+    d = dataclasses.asdict(cfg)
+
+    def prune(obj: typing.Any, out: dict) -> None:
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if f.metadata.get("cache_key") == "omit_default" and v == _field_default(f):
+                del out[f.name]
+            elif dataclasses.is_dataclass(v):
+                prune(v, out[f.name])
+
+    prune(cfg, d)
+    return d
+
+
+def _build(cls, d: typing.Mapping | None, where: str, base: typing.Any = None):
+    """A dataclass from a (nested) mapping, over ``base`` (the field's own default, which may
+    differ from ``cls()``, e.g. ``spb.split``); unknown keys are an error naming them."""
     if d is None:
-        return cls()
+        return cls() if base is None else base
     if dataclasses.is_dataclass(d):
         return d
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(d) - names
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(d) - set(fields)
     if unknown:
-        raise ValueError(f"{where}: unknown keys {sorted(unknown)}; expected some of {sorted(names)}")
+        raise ValueError(f"{where}: unknown keys {sorted(unknown)}; expected some of {sorted(fields)}")
     kw = {}
     for k, v in d.items():
         t = hints[k]
         if dataclasses.is_dataclass(t):
-            kw[k] = _build(t, v, f"{where}.{k}")
+            kw[k] = _build(t, v, f"{where}.{k}", _field_default(fields[k]))
         elif isinstance(v, (list, tuple)):
             kw[k] = tuple(v)
         else:
             kw[k] = v
-    return cls(**kw)
+    return cls(**kw) if base is None else dataclasses.replace(base, **kw)
 
 
 def generator_config(d: typing.Mapping | None = None) -> GeneratorConfig:
     """GeneratorConfig from plain nested dicts (e.g. ``OmegaConf.to_container(cfg)``), with keys
-    ``facade`` (or ``procedural``), ``flight``, ``render``, ``cmp``, ``source``, ``png_compression``."""
+    ``facade`` (or ``procedural``), ``flight``, ``render``, ``cmp``, ``spb``, ``labelmefacade``,
+    ``source``, ``png_compression``."""
     d = dict(d or {})
     if "procedural" in d:
         d["facade"] = d.pop("procedural")
@@ -279,6 +336,8 @@ def write_flight(flight: RenderedFlight, out_dir: str | Path, png_compression: i
         "facade_id": flight.facade.facade_id,
         "image_size": [flight.intrinsics.width, flight.intrinsics.height],
         "corner_order": ["top_left", "top_right", "bottom_right", "bottom_left"],
+        # only written when false, so flights over complete-label facades keep their bytes
+        **({} if flight.facade.complete_labels else {"complete_labels": False}),
         "frames": [{"image": nm, "windows": a} for nm, a in zip(flight.image_names, flight.annotations)],
     }
     atomic_write_bytes(out / "annotations.json", json.dumps(anns, indent=1).encode("utf-8"))
@@ -295,45 +354,65 @@ def flight_rngs(seed_words: typing.Sequence[int]) -> tuple[np.random.Generator, 
     return tuple(np.random.default_rng(c) for c in ss.spawn(3))  # type: ignore[return-value]
 
 
+_SOURCE_NAMES = {"cmp": "CMP", "spb": "SPB", "labelmefacade": "LabelMeFacade"}
+
+
 def build_facade(cfg: GeneratorConfig, seed_words: typing.Sequence[int], facade_id: str,
                  cmp_images: typing.Any = None) -> tuple[Facade, np.random.Generator]:
-    """The facade of one flight (procedural or CMP) and the flight's random stream.
-    ``cmp_images`` (``facade=cmp``): the CMP dataset the facades are drawn from (``len``,
-    ``annotations(k)``, ``[k]``), e.g. ``windowcount.datasets.cmp.CmpFacade(root, split)``;
-    given by the caller so the renderer does not depend on the dataset readers."""
+    """The facade of one flight (procedural or a photo) and the flight's random stream.
+    ``cmp_images`` (``facade=cmp|spb|labelmefacade``): the photo dataset the facades are drawn
+    from (``len``, ``annotations(k)``, ``[k]``), e.g. ``windowcount.datasets.cmp.CmpFacade(root,
+    split)``; given by the caller so the renderer does not depend on the dataset readers. Its
+    samples' ``complete_labels`` is carried by the facade (and the written flight)."""
     r_layout, r_paint, r_flight = flight_rngs(seed_words)
     if cfg.source == "procedural":
         from windowcount.synthetic.facade import generate_layout, paint_facade
 
         return paint_facade(generate_layout(r_layout, cfg.facade), r_paint, cfg.facade, facade_id), r_flight
-    if cfg.source == "cmp":
+    if cfg.source in IMAGE_SOURCES:
         from windowcount.structures import quads_to_boxes
 
+        src = image_source(cfg)
+        name = _SOURCE_NAMES[cfg.source]
         if cmp_images is None:
-            raise ValueError("facade=cmp: give the CMP dataset (cmp_images=CmpFacade(root, split))")
+            raise ValueError(f"facade={cfg.source}: give the {name} dataset (cmp_images=the dataset of "
+                             f"{cfg.source} photos, e.g. windowcount.datasets.synthetic_frames.texture_images_for(cfg))")
         ds = cmp_images
         n = len(ds)
         if n == 0:
-            raise ValueError(f"facade=cmp: no images in {cfg.cmp.root} (split {cfg.cmp.split})")
-        for _ in range(50):  # draw an image with enough windows
-            k = int(r_layout.integers(n))
-            ann = ds.annotations(k)
-            if len(ann) >= cfg.cmp.min_windows:
-                break
-        sample = ds[k]
-        fid = f"cmp:{Path(sample.path).stem}"
-        fac = facade_from_image(sample.image, quads_to_boxes(sample.quads), r_paint, cfg.facade,
-                                cfg.cmp.window_width_m, cfg.cmp.storey_height_m, fid)
+            raise ValueError(f"facade={cfg.source}: no images in {src.root} (split {src.split})")
+        if cfg.source == "cmp":
+            # the draw of the first release, kept so cmp flights (and their cache) stay the same
+            for _ in range(50):  # draw an image with enough windows
+                k = int(r_layout.integers(n))
+                ann = ds.annotations(k)
+                if len(ann) >= src.min_windows:
+                    break
+            sample = ds[k]
+            quads = sample.quads
+        else:
+            # street photos: many have few boxed windows; draw among those with enough
+            counts = np.array([int(np.count_nonzero(~ds.annotations(j).ignore)) for j in range(n)])
+            ok = np.flatnonzero(counts >= src.min_windows)
+            if len(ok) == 0:
+                raise ValueError(f"facade={cfg.source}: none of the {n} images in {src.root} (split {src.split}) has "
+                                 f"{src.min_windows} or more labelled windows (set {cfg.source}.min_windows lower)")
+            sample = ds[int(ok[r_layout.integers(len(ok))])]
+            quads = sample.quads[~sample.ignore]  # an ignored region is not a window of the facade
+        fid = f"{cfg.source}:{Path(sample.path).stem}"
+        fac = facade_from_image(sample.image, quads_to_boxes(quads), r_paint, cfg.facade, src.window_width_m,
+                                src.storey_height_m, fid, source=cfg.source,
+                                complete_labels=bool(getattr(sample, "complete_labels", True)))
         return fac, r_flight
-    raise ValueError(f"facade must be procedural or cmp, got {cfg.source!r}")
+    raise ValueError(f"facade must be one of {'|'.join(SOURCES)}, got {cfg.source!r}")
 
 
 def generate_flights(cfg: GeneratorConfig, out_dir: str | Path, sequences: int, seed: int, progress: bool = False,
                      stream: int | None = None, cmp_images: typing.Any = None) -> list[Path]:
     """Write ``sequences`` flights ``out_dir/flight_NNNN``; flight i is seeded by ``(seed, i)``,
     or ``(seed, stream, i)`` when a stream is given (the dataset's splits use their own)."""
-    if cfg.source not in ("procedural", "cmp"):
-        raise ValueError(f"facade must be procedural or cmp, got {cfg.source!r}")
+    if cfg.source not in SOURCES:
+        raise ValueError(f"facade must be one of {'|'.join(SOURCES)}, got {cfg.source!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []

@@ -94,3 +94,107 @@ def test_data_config_instantiates(tmp_path, config_dir):
     ds = instantiate(c.data)
     assert isinstance(ds, SyntheticFrames) and len(ds) == 1  # frame_stride 2 of 2 frames
     assert ds[0].image.shape == (60, 80, 3)
+
+
+# -- photo textures, the cache key, data=drone -------------------------------------------------------
+
+
+def _old_key(cfg, seed: int) -> str:
+    """The cache key as computed before the photo sources were added (their fields did not exist)."""
+    import dataclasses
+    import hashlib
+
+    d = dataclasses.asdict(cfg)
+    for name in ("spb", "labelmefacade"):
+        del d[name]
+    text = json.dumps({"cfg": d, "seed": seed, "n": 0, "v": 1}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def test_cache_key_of_existing_configs_unchanged(config_dir):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from windowcount.datasets.synthetic_frames import _config_key
+    from windowcount.synthetic.generator import GeneratorConfig
+
+    gens = [(GeneratorConfig(), 0), (generator_config(TINY), 4)]
+    with initialize_config_dir(config_dir=str(config_dir), version_base="1.3"):
+        for data in ("synthetic", "synthetic_tiny", "real"):
+            d = OmegaConf.to_container(compose("train", overrides=[f"data={data}"]).data, resolve=True)
+            for part in (d["parts"].values() if "parts" in d else [d]):
+                if part["_target_"].endswith("SyntheticFrames"):
+                    gens.append((generator_config(part.get("generator")), part.get("seed", 0)))
+    assert len(gens) >= 5
+    for cfg, seed in gens:
+        assert _config_key(cfg, seed, 0) == _old_key(cfg, seed), cfg.source
+    # a photo source is in the key (its flights are other flights)
+    spb = generator_config({"source": "spb", "spb": {"root": "/x"}})
+    assert _config_key(spb, 0, 0) != _config_key(generator_config({"source": "spb", "spb": {"root": "/y"}}), 0, 0)
+
+
+def _flight_facades(ds) -> dict[str, str]:
+    """flight folder -> facade id (from truth.json) of a generated dataset."""
+    return {Path(r.ann_path).parent.name + Path(r.ann_path).parent.parent.name: json.loads(
+        (Path(r.ann_path).parent / "truth.json").read_text())["facade_id"] for r in ds.records}
+
+
+def test_spb_texture_flights_match_splits_and_carry_incomplete_labels(tmp_path):
+    from tests.synthetic.test_generator import write_texture_photos
+    from windowcount.datasets.yolo import YoloDataset
+
+    write_texture_photos(tmp_path / "spb", "yolo", [12] * 10)
+    gen = dict(TINY, source="spb", spb={"root": str(tmp_path / "spb"), "split": "match"})
+    kw = dict(num_sequences={"train": 3, "val": 2, "test": 2}, seed=0, cache_dir=tmp_path / "cache", generator=gen)
+    for split in ("train", "val", "test"):
+        ds = SyntheticFrames(split=split, **kw)
+        photos = {f"spb:{Path(r.image_path).stem}" for r in YoloDataset(tmp_path / "spb", split=split).records}
+        used = set(_flight_facades(ds).values())
+        assert used and used <= photos, split  # val flights over val photos only, ...
+        assert ds.complete_labels is False and all(ds[i].complete_labels is False for i in (0, len(ds) - 1))
+        assert ds.annotations(0).complete_labels is False
+    forced = SyntheticFrames(split="val", complete_labels=True, **kw)
+    assert forced[0].complete_labels is True
+    procedural = SyntheticFrames(split="val", num_sequences=1, seed=0, cache_dir=tmp_path / "cache", generator=TINY)
+    assert procedural.complete_labels is True and procedural[0].complete_labels is True
+
+
+def _write_drone_root(root: Path) -> None:
+    from tests.synthetic.test_generator import write_texture_photos
+
+    write_texture_photos(root / "cmp_facade", "cmp", [8] * 10, ext=".jpg")
+    write_texture_photos(root / "spb_facades", "yolo", [8] * 10, ext=".jpg")
+    write_texture_photos(root / "labelmefacade", "coco", [8] * 20, ext=".jpg")
+
+
+def test_drone_config_composes_and_instantiates(tmp_path, config_dir):
+    from hydra import compose, initialize_config_dir
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    _write_drone_root(tmp_path)
+    with initialize_config_dir(config_dir=str(config_dir), version_base="1.3"):
+        c = compose("train", overrides=["data=drone", f"paths.data_dir={tmp_path}", f"paths.cache_dir={tmp_path / 'cache'}",
+                                        "data.split=val"])
+    uav = ["uav_procedural", "uav_cmp", "uav_spb", "uav_labelmefacade"]
+    assert list(c.data.parts) == ["cmp", "spb", "labelmefacade", *uav]
+    assert sum(c.data.weights.values()) == pytest.approx(1.0)
+    assert [c.data.parts[p].seed for p in uav] == [0, 1, 2, 3]
+    assert all(dict(c.data.parts[p].num_sequences) == {"train": 20, "val": 3, "test": 3} for p in uav)
+    OmegaConf.set_struct(c, False)
+    for p in uav:  # tiny flights for the test
+        OmegaConf.update(c, f"data.parts.{p}.num_sequences", {"train": 1, "val": 1, "test": 1})
+        OmegaConf.update(c, f"data.parts.{p}.generator.flight",
+                         {"camera": {"width": 80, "height": 60, "fx": 77.0, "fy": 77.0}, "max_frames": 2}, merge=True)
+        OmegaConf.update(c, f"data.parts.{p}.generator.procedural.px_per_m", 10.0)
+    ds = instantiate(c.data)
+    assert ds.split == "val" and ds.names == list(c.data.parts)
+    complete = {n: {ds[i].complete_labels for i in np.flatnonzero(ds.part_of() == k)} for k, n in enumerate(ds.names)}
+    assert complete == {"cmp": {True}, "spb": {False}, "labelmefacade": {False}, "uav_procedural": {True},
+                        "uav_cmp": {True}, "uav_spb": {False}, "uav_labelmefacade": {False}}
+    sources = {n: ds[int(np.flatnonzero(ds.part_of() == k)[0])].source for k, n in enumerate(ds.names)}
+    assert sources["labelmefacade"] == "labelmefacade" and sources["uav_spb"] == "synthetic"
+    # the val flights over photos use the val photos of their dataset
+    lmf_val = {f"labelmefacade:{Path(r.image_path).stem}" for r in ds.parts[2].records}
+    assert set(_flight_facades(ds.parts[6]).values()) <= lmf_val
+    assert np.isclose(ds.sample_weights().sum(), 1.0)

@@ -425,3 +425,141 @@ def test_tall_facade_annotations_stay_in_front_of_the_camera():
             q = np.array(a["quad"])
             assert np.all(np.abs(q) < 3 * max(w, h)), a
             assert np.all(q[1, 0] > q[0, 0]) and q[3, 1] > q[0, 1]  # corner order survives
+
+
+# -- real photos as facades (spb, labelmefacade) ---------------------------------------------------
+
+PHOTO_WALL = (180, 180, 180)
+
+
+def _photo_boxes(n: int) -> np.ndarray:
+    """(n, 4) x1, y1, x2, y2 pixel boxes of a 200x160 photo: 12x18 px windows, 4 per row."""
+    k = np.arange(n)
+    x1, y1 = 20 + 45 * (k % 4), 20 + 45 * (k // 4)
+    return np.column_stack([x1, y1, x1 + 12, y1 + 18]).astype(np.float64)
+
+
+def write_texture_photos(root, fmt: str, counts: list[int], ext: str = ".png") -> dict[str, np.ndarray]:
+    """Facade photos with magenta windows on a grey wall, all labelled, in the layout of spb
+    (``fmt="yolo"``: images/train + labels/train), labelmefacade (``"coco"``: images/ +
+    annotations_train.json / annotations_test.json, each image with one extra crowd box on bare
+    wall) or cmp (``"cmp"``: base/*.jpg + .xml). Photo k has ``counts[k]`` windows; returns
+    stem -> its window boxes."""
+    from tests.helpers.dataset_writers import cmp_object, write_cmp_xml, write_json
+
+    w, h = 200, 160
+    out, docs = {}, [{"images": [], "annotations": [], "categories": [{"id": 1, "name": "window"}]} for _ in range(2)]
+    for k, n in enumerate(counts):
+        stem = f"photo_{k:02d}"
+        boxes = _photo_boxes(n)
+        img = np.empty((h, w, 3), np.uint8)
+        img[:] = PHOTO_WALL
+        for x1, y1, x2, y2 in boxes.astype(int):
+            img[y1:y2, x1:x2] = MAGENTA
+        folder = {"yolo": root / "images" / "train", "coco": root / "images", "cmp": root / "base"}[fmt]
+        folder.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(folder / f"{stem}{ext}"), img[..., ::-1])
+        if fmt == "yolo":
+            lab = root / "labels" / "train" / f"{stem}.txt"
+            lab.parent.mkdir(parents=True, exist_ok=True)
+            c = (boxes[:, :2] + boxes[:, 2:]) / 2
+            lab.write_text("5 0.5 0.9 0.1 0.1\n" + "".join(
+                f"0 {cx / w} {cy / h} {(b[2] - b[0]) / w} {(b[3] - b[1]) / h}\n" for (cx, cy), b in zip(c, boxes)))
+        elif fmt == "coco":
+            doc = docs[k % 2]
+            iid = len(doc["images"]) + 1
+            doc["images"].append({"id": iid, "file_name": f"images/{stem}{ext}", "width": w, "height": h})
+            for b in [*boxes, (180, 140, 195, 155)]:
+                x1, y1, x2, y2 = (float(v) for v in b)
+                doc["annotations"].append({"id": len(doc["annotations"]) + 1, "image_id": iid, "category_id": 1,
+                                           "bbox": [x1, y1, x2 - x1, y2 - y1], "iscrowd": int(x1 == 180),
+                                           "segmentation": [[x1, y1, x2, y1, x2, y2, x1, y2]]})
+        else:
+            write_cmp_xml(root / "base" / f"{stem}.xml",
+                          [cmp_object((b[1] / h, b[3] / h), (b[0] / w, b[2] / w)) for b in boxes])
+        out[stem] = boxes
+    if fmt == "coco":
+        write_json(root / "annotations_train.json", docs[0])
+        write_json(root / "annotations_test.json", docs[1])
+    return out
+
+
+def _photo_dataset(source: str, root):
+    from windowcount.datasets.coco import CocoDataset
+    from windowcount.datasets.yolo import YoloDataset
+
+    if source == "spb":
+        return YoloDataset(root, split="all", window_class=0, source="spb", complete_labels=False)
+    return CocoDataset(root, split="all", ann_file=["annotations_train.json", "annotations_test.json"],
+                       source="labelmefacade", complete_labels=False)
+
+
+@pytest.mark.parametrize("source,fmt", [("spb", "yolo"), ("labelmefacade", "coco")])
+def test_photo_texture_flight_windows_come_from_its_boxes(tmp_path, source, fmt):
+    boxes = write_texture_photos(tmp_path, fmt, [2, 12, 3])  # only photo_01 has >= min_windows (4)
+    ds = _photo_dataset(source, tmp_path)
+    cfg = _test_cfg()
+    cfg.source = source
+    setattr(cfg, source, dataclasses.replace(getattr(cfg, source), root=str(tmp_path)))
+    for seed in (0, 1, 2):
+        facade, rng = build_facade(cfg, (seed, 0), "", ds)
+        assert facade.facade_id == f"{source}:photo_01"  # the photos with 2 and 3 windows are skipped
+    assert not facade.complete_labels and facade.layout.source == source
+    # the facade's windows are the photo's boxes (the crowd box is not one), scaled by the median width
+    ppm = facade.px_per_m
+    assert 12 / ppm == pytest.approx(1.2)
+    lay = facade.layout
+    px = np.column_stack([lay.windows_m[:, 0], lay.height_m - lay.windows_m[:, 3],
+                          lay.windows_m[:, 2], lay.height_m - lay.windows_m[:, 1]]) * ppm
+    np.testing.assert_allclose(px[np.lexsort(px.T[::-1])], boxes["photo_01"][np.lexsort(boxes["photo_01"].T[::-1])],
+                               atol=1e-6)
+    # and the frames show them where the annotations say (the annotated quads are the magenta pixels)
+    flight = render_flight(facade, cfg.flight, rng, cfg.render, flight_id="p0")
+    checked = 0
+    for img, anns in zip(flight.frames, flight.annotations):
+        is_win = _window_pixels(img, list(PHOTO_WALL))
+        mask = np.zeros(img.shape[:2], bool)
+        for a in anns:
+            assert 0 <= a["window_id"] < 12
+            mask |= _inside(np.array(a["quad"]), img.shape[:2])
+        if mask.sum() > 200:
+            assert (is_win & mask).sum() / (is_win | mask).sum() > 0.95
+            checked += 1
+    assert checked >= 3
+    assert flight.truth["facade_source"] == source and flight.truth["facade_windows"] == 12
+    out = write_flight(flight, tmp_path / "out" / "p0")
+    assert json.loads((out / "annotations.json").read_text())["complete_labels"] is False
+
+
+def test_complete_label_flights_keep_their_annotation_bytes(tmp_path):
+    """Procedural (and cmp) flights write no complete_labels key: their files stay as before."""
+    cfg = small_config()
+    cfg.flight = dataclasses.replace(cfg.flight, max_frames=2)
+    facade, rng = build_facade(cfg, (0, 0), "f")
+    assert facade.complete_labels
+    out = write_flight(render_flight(facade, cfg.flight, rng, cfg.render, flight_id="f"), tmp_path / "f")
+    assert "complete_labels" not in json.loads((out / "annotations.json").read_text())
+
+
+def test_photo_source_errors(tmp_path):
+    write_texture_photos(tmp_path, "yolo", [2, 3])
+    cfg = small_config(source="spb")
+    with pytest.raises(ValueError, match="facade=spb: give the SPB dataset"):
+        build_facade(cfg, (0, 0), "")
+    with pytest.raises(ValueError, match=r"none of the 2 images .* has 4 or more labelled windows"):
+        build_facade(cfg, (0, 0), "", _photo_dataset("spb", tmp_path))
+    with pytest.raises(ValueError, match=r"facade must be one of procedural\|cmp\|spb\|labelmefacade"):
+        generate_flights(small_config(source="zju"), tmp_path / "o", 1, 0)
+    assert generator_config({"source": "labelmefacade", "labelmefacade": {"root": "x"}}).labelmefacade.split == "match"
+
+
+def test_config_key_fields_leave_out_added_fields_at_their_default():
+    from windowcount.synthetic.generator import config_key_fields
+
+    cfg = GeneratorConfig()
+    old = dataclasses.asdict(cfg)
+    for name in ("spb", "labelmefacade"):  # the fields added with the photo sources
+        del old[name]
+    assert config_key_fields(cfg) == old
+    cfg.spb = dataclasses.replace(cfg.spb, root="/data/spb")
+    assert config_key_fields(cfg)["spb"]["root"] == "/data/spb" and "labelmefacade" not in config_key_fields(cfg)
