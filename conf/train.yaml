@@ -56,3 +56,20 @@ datamodule:
     saturation: 0.3
     hue: 0.05
     blur_p: 0.2
+    # Drone views and degradations (issue 14), all off here; experiment=drone_fpn turns them on.
+    drone_p: 0.0              # replace rescale+crop by a pinhole camera over the facade plane
+    drone_distance_m: [5, 12]
+    drone_pitch_deg: [-30, 30]   # > 0 looks up
+    drone_yaw_deg: [-35, 35]
+    drone_roll_deg: [-3, 3]
+    drone_focal: [0.8, 1.1]   # x output size (the Tello: 920 px at 960)
+    drone_window_m: [1.0, 1.5]   # metric width given to the median window
+    cut_labels: full          # full: a cut window keeps its whole quad; visible: its visible part, as annotators label
+    min_visible_fraction: 0.25   # (visible) drop windows less visible than this
+    motion_blur_p: 0.0
+    defocus_p: 0.0
+    overcast_p: 0.0           # flat grey grading
+    low_contrast_p: 0.0
+    noise_p: 0.0
+    compress_p: 0.0           # downscale + JPEG blocking, like a video stream
+    exposure_p: 0.0
