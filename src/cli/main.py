@@ -15,6 +15,7 @@ from collections.abc import Sequence
 SUMMARY = {
     "train": "train the window detector (Lightning; sweeps with -m)",
     "evaluate": "Tables I and II (AP, P, R per building; accuracy before/after post-processing), COCO AP",
+    "calibrate": "choose the score threshold (best F1) on a labelled val split, per source and pooled; AP50, P/R/F1",
     "count": "count windows and storeys of one UAV flight folder",
     "predict": "detect windows in an image, a folder, a glob or a video; annotated images + COCO JSON + CSV",
     "synthesize": "render synthetic UAV flights with exact ground truth",
@@ -23,7 +24,7 @@ SUMMARY = {
     "show": "a contact sheet of a dataset's images and windows",
 }
 # tasks whose main input a bare path stands for
-POSITIONAL = {"count": "sequence", "predict": "source", "evaluate": "ckpt", "export": "ckpt"}
+POSITIONAL = {"count": "sequence", "predict": "source", "evaluate": "ckpt", "calibrate": "ckpt", "export": "ckpt"}
 
 
 def usage() -> str:

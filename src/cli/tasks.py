@@ -39,6 +39,13 @@ def evaluate(cfg: DictConfig) -> None:
     evaluate_from_config(cfg)
 
 
+@hydra.main(config_path=CONFIG_PATH, config_name="calibrate", version_base="1.3")
+def calibrate(cfg: DictConfig) -> None:
+    from windowcount.pipelines.calibration import calibrate_from_config
+
+    calibrate_from_config(cfg)
+
+
 @hydra.main(config_path=CONFIG_PATH, config_name="count", version_base="1.3")
 def count(cfg: DictConfig) -> None:
     require(cfg, "count", "sequence")
@@ -86,5 +93,5 @@ def show(cfg: DictConfig) -> None:
     run_show(cfg)
 
 
-TASKS = {"train": train, "evaluate": evaluate, "count": count, "predict": predict, "synthesize": synthesize,
+TASKS = {"train": train, "evaluate": evaluate, "calibrate": calibrate, "count": count, "predict": predict, "synthesize": synthesize,
          "export": export, "stats": stats, "show": show}

@@ -9,22 +9,102 @@ Two checkpoint forms:
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import torch
 
-from windowcount.codec.letterbox import apply_letterbox, make_letterbox, to_rgb3
+from windowcount.codec.letterbox import Letterbox, apply_letterbox, make_letterbox, to_rgb3
 from windowcount.codec.window_codec import CodecConfig, decode
 from windowcount.models.checkpoint import read_model_file
 from windowcount.models.network import WindowNet, predict_maps
+from windowcount.postproc.nms import suppress_candidates
 from windowcount.structures import Detections
 
 ADAPTIVE_MIN_WINDOWS = 3  # window_px: fewer confident windows than this in the first pass -> keep the model's size
 ADAPTIVE_LONG_SIDE = (256, 1536)  # window_px: bounds of the adapted input long side
 ADAPTIVE_PASSES = 2  # window_px: measuring passes at most
 ADAPTIVE_MAX_IMAGES = 8  # common_long_side: images (evenly spaced) that measure a set such as a flight
+SMALL_FROM = ("tiles", "tiles_then_normal", "both")  # predict.tiles.small_from
+
+
+@dataclasses.dataclass(frozen=True)
+class TileConfig:
+    """``predict.tiles``: an extra pass for small windows (opt-in; ``None`` / ``tile_scale: null`` = off).
+
+    Besides the normal pass, the image is upscaled ``tile_scale`` x (relative to the normal
+    pass's input) and cut into overlapping square tiles of the model's input size; the tiles'
+    windows are mapped back. Windows narrower than ``max_window_px`` at the normal pass's input
+    scale are small, wider ones come from the normal pass. ``small_from``: ``tiles``, small
+    windows come from the tiles only (the normal pass's small ones are dropped: at that size they
+    are localised worse); ``tiles_then_normal``, from the tiles, then the normal pass's small
+    ones that duplicate none of them (where the tiles missed a window); ``both``, every normal
+    window stays and tile windows are added where new. A window that duplicates a kept one (or
+    a better one of its own kind) goes. Defaults chosen on cmp val at 384 px
+    (benchmarks/tiled_inference.py)."""
+
+    tile_scale: float = 2.0
+    max_window_px: float = 40.0  # small = narrower than this (normal-pass input px): where the model is weaker
+    small_from: str = "tiles"  # tiles | tiles_then_normal | both: where small windows come from (see above)
+    overlap_px: int = 64  # neighbouring tiles share this many upscaled px: a small window lies whole in one
+    edge_margin_px: float = 2.0  # a tile window this close to an inner tile edge is cut: its neighbour has it whole
+    iou: float = 0.5  # merge: IoU above this with a kept or better tile window = a duplicate
+    max_overlap: float = 0.7  # ... as is more than this share of its own area on one (a pane of a big window)
+    batch: int = 8  # tiles per network call
+
+    @classmethod
+    def from_value(cls, value: "TileConfig | Mapping[str, Any] | None") -> "TileConfig | None":
+        """A TileConfig from ``predict.tiles`` (a mapping of its keys); None when off."""
+        if value is None or isinstance(value, TileConfig):
+            return value
+        if not isinstance(value, Mapping):
+            raise ValueError(f"predict.tiles: expected null or a mapping such as {{tile_scale: 2.0}}, got {value!r}")
+        d = dict(value)
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"predict.tiles: unknown keys {unknown}; expected some of {sorted(known)}")
+        if d.get("tile_scale", cls.tile_scale) is None:
+            return None
+        cfg = cls(**d)
+        if not cfg.tile_scale > 1.0:
+            raise ValueError(f"predict.tiles.tile_scale must be > 1 (an upscaling), got {cfg.tile_scale}")
+        if cfg.small_from not in SMALL_FROM:
+            raise ValueError(f"predict.tiles.small_from must be one of {SMALL_FROM}, got {cfg.small_from!r}")
+        if cfg.max_window_px <= 0 or cfg.overlap_px < 0 or cfg.batch < 1:
+            raise ValueError(f"predict.tiles: max_window_px > 0, overlap_px >= 0 and batch >= 1 expected, got {d}")
+        return cfg
+
+
+def tile_origins(length: int, tile: int, overlap: int) -> np.ndarray:
+    """Start offsets of tiles of size ``tile`` covering ``[0, length)``, neighbours sharing at
+    least ``overlap`` px, spread evenly, the last ending at ``length`` (one at 0 when it fits)."""
+    if overlap >= tile:
+        raise ValueError(f"predict.tiles.overlap_px ({overlap}) must be smaller than the tile size ({tile})")
+    if length <= tile:
+        return np.zeros(1, np.int64)
+    n = int(math.ceil((length - overlap) / (tile - overlap)))
+    return np.round(np.linspace(0, length - tile, max(n, 2))).astype(np.int64)
+
+
+def merge_tile_detections(normal: Detections, tiled: Detections, normal_scale: float, cfg: TileConfig) -> Detections:
+    """The normal pass's windows and the tile pass's (both in image px) merged by size (see
+    :class:`TileConfig`): small = narrower than ``cfg.max_window_px`` at the normal pass's
+    input scale (``normal_scale`` input px per image px). The normal windows kept first stay as
+    they are; later ones that duplicate a kept window or a better one of theirs go
+    (:func:`suppress_candidates`: IoU or share of their own area). Best score first."""
+    width = lambda d: (d.boxes[:, 2] - d.boxes[:, 0]) * float(normal_scale)  # noqa: E731
+    big_normal = width(normal) >= cfg.max_window_px
+    fixed = normal if cfg.small_from == "both" else normal.select(big_normal)
+    small = tiled.select(width(tiled) < cfg.max_window_px)
+    keep = suppress_candidates(small.boxes, small.scores, fixed.boxes, cfg.iou, cfg.max_overlap)
+    out = Detections.concat([fixed, small.select(keep)])
+    if cfg.small_from == "tiles_then_normal":  # the tiles' misses, from the normal pass
+        rest = normal.select(~big_normal)
+        out = Detections.concat([out, rest.select(suppress_candidates(rest.boxes, rest.scores, out.boxes, cfg.iou, cfg.max_overlap))])
+    return out.select(np.argsort(-out.scores, kind="stable"))
 
 
 class WindowDetector:
@@ -69,28 +149,81 @@ class WindowDetector:
 
     @torch.no_grad()
     def predict_batch(self, images: Sequence[np.ndarray], long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
-                      score_threshold: float | None = None, window_px: float | None = None) -> list[Detections]:
+                      score_threshold: float | None = None, window_px: float | None = None,
+                      tiles: TileConfig | Mapping[str, Any] | None = None) -> list[Detections]:
         """Windows in each image's own pixels (``source="model"``). Images may differ in size;
         grayscale and RGBA are converted to RGB. ``window_px``: adapt the scale to each image (see
-        :meth:`predict`)."""
+        :meth:`predict`); ``tiles``: the opt-in small-window pass (:class:`TileConfig`)."""
+        tile_cfg = TileConfig.from_value(tiles)
         if len(images) == 0:
             return []
         imgs = [to_rgb3(im) for im in images]
         if window_px is not None and long_side is None and scale is None:  # an explicit size wins
-            return [self._predict_adaptive(im, float(window_px), flip_tta, score_threshold) for im in imgs]
+            return [self._predict_adaptive(im, float(window_px), flip_tta, score_threshold, tile_cfg) for im in imgs]
         lbs = [make_letterbox(im.shape[0], im.shape[1], self._long_side(im.shape[0], im.shape[1], long_side, scale), self.codec.pad_multiple) for im in imgs]
         ph, pw = max(lb.pad_h for lb in lbs), max(lb.pad_w for lb in lbs)
         batch = np.zeros((len(imgs), ph, pw, 3), np.uint8)
         for k, (im, lb) in enumerate(zip(imgs, lbs)):
             batch[k, : lb.pad_h, : lb.pad_w] = apply_letterbox(im, lb)
+        # a lower score threshold than the model's operating one keeps the low-score tail that
+        # AP integrates over (evaluate.py); precision/recall are taken at their own threshold
+        codec = self.codec if score_threshold is None else dataclasses.replace(self.codec, score_threshold=float(score_threshold))
+        out = self._run(batch, lbs, codec, flip_tta)
+        if tile_cfg is None:
+            return out
+        tiled = self.tile_pass(imgs, lbs, tile_cfg, flip_tta, score_threshold)
+        return [merge_tile_detections(d, t, lb.scale_x, tile_cfg) for d, t, lb in zip(out, tiled, lbs)]
+
+    @torch.no_grad()
+    def _run(self, batch: np.ndarray, lbs: Sequence[Letterbox], codec: CodecConfig, flip_tta: bool) -> list[Detections]:
+        """One network pass over a (B, H, W, 3) uint8 batch, decoded through ``lbs``."""
         x = torch.from_numpy(batch).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
         hm, tg, off = predict_maps(self.net, x, flip_tta)
-        # a lower score threshold than the model's operating one keeps the low-score tail that
-        # AP integrates over (evaluate.py); precision/recall are taken at their own threshold
+        return decode(hm, tg, list(lbs), codec, off)
+
+    @torch.no_grad()
+    def tile_pass(self, images: Sequence[np.ndarray], lbs: Sequence[Letterbox], tiles: TileConfig | Mapping[str, Any],
+                  flip_tta: bool = False, score_threshold: float | None = None) -> list[Detections]:
+        """The tiles' windows of each RGB image, in its pixels, before the size filter and the
+        merge (:func:`merge_tile_detections`): the image resized to ``tile_scale`` x its normal
+        input size (``lbs``, the normal pass's letterboxes), cut into overlapping tiles of the
+        model's input size; windows cut by an inner tile edge are dropped (the overlap gives the
+        neighbour the whole window) and duplicates between tiles are left to the merge."""
+        cfg = TileConfig.from_value(tiles)
+        if cfg is None:
+            raise ValueError("tile_pass: tiles is off (tile_scale: null)")
         codec = self.codec if score_threshold is None else dataclasses.replace(self.codec, score_threshold=float(score_threshold))
-        return decode(hm, tg, lbs, codec, off)
+        side = int(math.ceil(self.codec.input_long_side / self.codec.pad_multiple)) * self.codec.pad_multiple
+        unit = Letterbox(side, side, 1.0, 1.0, side, side, side, side)  # a tile is its own network input
+        crops, owner, origin, ups = [], [], [], []
+        for i, (im, lb) in enumerate(zip(images, lbs)):
+            up_lb = make_letterbox(im.shape[0], im.shape[1], max(1, int(round(max(lb.in_h, lb.in_w) * cfg.tile_scale))), 1)
+            up = apply_letterbox(im, up_lb)
+            ups.append(up_lb)
+            for y0 in tile_origins(up.shape[0], side, cfg.overlap_px):
+                for x0 in tile_origins(up.shape[1], side, cfg.overlap_px):  # a few tiles per image, not pixels
+                    crop = np.zeros((side, side, 3), np.uint8)
+                    part = up[y0 : y0 + side, x0 : x0 + side]
+                    crop[: part.shape[0], : part.shape[1]] = part
+                    crops.append(crop)
+                    owner.append(i)
+                    origin.append((x0, y0, up.shape[1], up.shape[0]))
+        found: list[Detections] = []
+        for a in range(0, len(crops), cfg.batch):
+            chunk = np.stack(crops[a : a + cfg.batch])
+            found += self._run(chunk, [unit] * len(chunk), codec, flip_tta)
+        per_image: list[list[Detections]] = [[] for _ in images]
+        m = float(cfg.edge_margin_px)
+        for d, i, (x0, y0, w, h) in zip(found, owner, origin):
+            b = d.boxes
+            cut = (((b[:, 0] < m) & (x0 > 0)) | ((b[:, 1] < m) & (y0 > 0))
+                   | ((b[:, 2] > side - m) & (x0 + side < w)) | ((b[:, 3] > side - m) & (y0 + side < h)))
+            d = d.select(~cut)
+            q = (d.quads + np.array([x0, y0], np.float32)) / np.array([ups[i].scale_x, ups[i].scale_y], np.float32)
+            per_image[i].append(Detections(q, d.scores, d.sources))
+        return [Detections.concat(p) for p in per_image]
 
     def adaptive_long_side(self, image: np.ndarray, window_px: float, flip_tta: bool = False) -> int:
         """The input long side at which this image's windows are about ``window_px`` wide (see
@@ -125,17 +258,21 @@ class WindowDetector:
                 break
         return int(side)
 
-    def _predict_adaptive(self, image: np.ndarray, window_px: float, flip_tta: bool, score_threshold: float | None) -> Detections:
-        side = self.adaptive_long_side(image, window_px, flip_tta)
-        return self.predict_batch([image], side, flip_tta, None, score_threshold)[0]
+    def _predict_adaptive(self, image: np.ndarray, window_px: float, flip_tta: bool, score_threshold: float | None,
+                          tiles: TileConfig | None = None) -> Detections:
+        side = self.adaptive_long_side(image, window_px, flip_tta)  # measured without tiles
+        return self.predict_batch([image], side, flip_tta, None, score_threshold, tiles=tiles)[0]
 
     def predict(self, image: np.ndarray, long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
-                score_threshold: float | None = None, window_px: float | None = None) -> Detections:
+                score_threshold: float | None = None, window_px: float | None = None,
+                tiles: TileConfig | Mapping[str, Any] | None = None) -> Detections:
         """Windows in one HxWx3 uint8 RGB image, in its pixels. ``long_side`` (or ``scale``, a
         factor on the image's own size) sets the network input size; default the model's.
         ``window_px`` (when neither is given) adapts the size to the image: a first pass finds the
         windows' width and the last runs where they are ``window_px`` wide (the model's best
         window size, chosen on a val split; images whose windows are far from the training sizes
         gain most).
-        ``score_threshold`` overrides the model's decoding threshold."""
-        return self.predict_batch([image], long_side, flip_tta, scale, score_threshold, window_px)[0]
+        ``score_threshold`` overrides the model's decoding threshold.
+        ``tiles`` (off by default): also run the image upscaled in overlapping tiles and add the
+        small windows found there (:class:`TileConfig`, e.g. ``{"tile_scale": 2.0}``)."""
+        return self.predict_batch([image], long_side, flip_tta, scale, score_threshold, window_px, tiles)[0]

@@ -18,7 +18,7 @@ def wc(*args, cwd):
 
 
 def test_every_task_has_a_summary_a_config_and_a_help():
-    assert set(TASKS) == set(SUMMARY) == {"train", "evaluate", "count", "predict", "synthesize", "export", "stats", "show"}
+    assert set(TASKS) == set(SUMMARY) == {"train", "evaluate", "count", "predict", "synthesize", "export", "stats", "show", "calibrate"}
     for task in TASKS:
         help_file = CONFIG_DIR / "hydra" / "help" / f"{task}.yaml"
         assert help_file.is_file(), help_file
