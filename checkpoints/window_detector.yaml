@@ -28,4 +28,5 @@ codec:
   nms_iou: 0.5
   decoder: center
   snap_radius: 0.25
+  label_region_margin: 0.5
 channels_last: true
