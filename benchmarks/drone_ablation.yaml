@@ -32,3 +32,7 @@ variants:
     - model.loss.incomplete_negative_weight=1.0
   # + the incomplete-label loss: the whole recipe
   full: []
+  # the recipe without the synthetic flights over spb / LabelMeFacade photos (their draws go to the other parts)
+  no_texture_flights:
+    - data.weights.uav_spb=0
+    - data.weights.uav_labelmefacade=0
