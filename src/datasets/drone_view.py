@@ -117,7 +117,7 @@ def sample_view(rng: np.random.Generator, src_hw: tuple[int, int], quads: np.nda
         hi = np.clip(quads.reshape(-1, 2).max(0), 0, [w, h])
     else:  # no window to measure: a 10-30 m wide facade, the camera at most max_upscale x
         m = _uniform(rng, (10.0, 30.0)) / max(w, 1)
-        m = max(m, dist / (f * max_upscale))
+        m = min(m, max_upscale * dist / f)  # frontal output px per source px is f * m / dist
         lo, hi = np.zeros(2), np.array([w, h], np.float64)
     target = (float(rng.uniform(lo[0], hi[0])), float(rng.uniform(lo[1], hi[1])))
     return make_view(size, f, m, target, dist, _uniform(rng, pitch_deg), _uniform(rng, yaw_deg), _uniform(rng, roll_deg))

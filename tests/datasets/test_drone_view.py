@@ -223,3 +223,15 @@ def test_motion_blur_follows_its_angle() -> None:
             assert np.sqrt(evals[0]) < (0.8 if length < 9 else 1.6), (length, angle)  # thin across (half res: softer)
             want = np.array([np.cos(np.deg2rad(angle)), np.sin(np.deg2rad(angle))])
             assert abs(abs(major @ want) - 1) < 0.02, (length, angle)
+
+
+def test_a_view_of_an_image_without_windows_upscales_at_most_max_upscale():
+    from windowcount.datasets.drone_view import sample_view
+
+    rng = np.random.default_rng(0)
+    for _ in range(50):  # a small image: a 10-30 m facade on 60 px would be enlarged ~10x uncapped
+        v = sample_view(rng, (40, 60), np.zeros((0, 4, 2), np.float32), 384, distance_m=(5, 12), pitch_deg=(0, 0),
+                        yaw_deg=(0, 0), roll_deg=(0, 0), focal=(0.8, 1.1), window_m=(1.0, 1.5),
+                        window_width=(20, 100), max_upscale=4.0)
+        scale = v.intrinsics.fx * v.metres_per_px / abs(v.pose.depth)  # frontal: output px per source px
+        assert 0 < scale <= 4.0 + 1e-6, scale
