@@ -37,7 +37,8 @@ def read_metrics(run: Path) -> dict[str, float]:
     f = run / "csv" / "metrics.csv"
     if not f.is_file():
         return {}
-    rows = [r for r in csv.DictReader(f.open()) if r.get("val/ap50")]
+    with f.open(newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r.get("val/ap50")]
     if not rows:
         return {}
     last = {k: float(rows[-1][k]) for k in METRICS if rows[-1].get(k)}
@@ -80,7 +81,7 @@ def table(results: dict[str, list[dict]]) -> str:
         if not rs:
             lines.append(f"| {name} | 0 | - | - | - | - |")
             continue
-        mean = lambda k: sum(r[k] for r in rs) / len(rs)  # noqa: E731
+        mean = lambda k: sum(r.get(k, float("nan")) for r in rs) / len(rs)  # noqa: E731  (nan: a metric not logged)
         per = ", ".join(f"{r['val/ap50']:.3f}" for r in rs)
         lines.append(f"| {name} | {len(rs)} | {mean('val/ap50'):.3f} | {per} | {mean('val/precision'):.3f} / "
                      f"{mean('val/recall'):.3f} | {mean('wall_s') / 60:.1f} |")

@@ -117,6 +117,10 @@ def calibrate_from_config(cfg: DictConfig) -> dict:
     prepare_output_folder("calibrate", out_dir, OUTPUT_FILES, log=log)  # before any work
 
     iou, op, iou_type = float(cfg.iou_threshold), float(cfg.score_threshold), str(cfg.iou_type)
+    decode_floor = cfg.predict.get("score_threshold")
+    if decode_floor is not None and op < float(decode_floor):  # windows under the floor were never decoded
+        raise ValueError(f"calibrate: score_threshold {op} is below predict.score_threshold {decode_floor}: "
+                         "P / R there would miss the windows scoring in between; lower predict.score_threshold")
     dataset = instantiate(cfg.data)
     detector = instantiate(cfg.detector)(path)
     predict_kwargs = OmegaConf.to_container(cfg.predict, resolve=True)

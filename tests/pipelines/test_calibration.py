@@ -127,6 +127,14 @@ def test_test_split_and_unlabelled_data_are_refused(tmp_path):
     assert not (tmp_path / "o2" / "calibration.json").exists()
 
 
+def test_an_operating_threshold_under_the_decoding_floor_is_refused(tmp_path):
+    ck = tmp_path / "m.json"
+    ck.write_text("{}")
+    with pytest.raises(ValueError, match="below predict.score_threshold"):
+        calibrate_from_config(compose_cal([f"ckpt={ck}", f"output_dir={tmp_path / 'o'}", "score_threshold=0.3",
+                                           "predict.score_threshold=0.5", "progress=false"]))
+
+
 def test_bakul_flights_are_refused_by_name():
     flights = "/work/shared/data/iiith_bakul_uav/sample_seq_data/001_new"
     with pytest.raises(ValueError, match="iiith_bakul_uav"):
