@@ -136,11 +136,7 @@ def rescale_and_crop(image: np.ndarray, quads: np.ndarray, size: int, rng: np.ra
     """Scale so the median window width is log-uniform in ``window_width``, then a random
     ``size`` x ``size`` crop (zero padding where the image is smaller)."""
     h, w = image.shape[:2]
-    if len(quads):
-        widths = quads[..., 0].max(1) - quads[..., 0].min(1)
-        med = float(np.median(widths[widths > 0])) if (widths > 0).any() else 0.0
-    else:
-        med = 0.0
+    med = dv.median_window_width(quads)
     if med > 0:
         target = float(np.exp(rng.uniform(np.log(window_width[0]), np.log(window_width[1]))))
         s = target / med
