@@ -13,6 +13,8 @@ task_name: calibrate
 
 ckpt: null            # one model file; null: default_ckpt
 default_ckpt: auto    # auto = the shipped model in ${paths.checkpoint_dir} (as evaluate), a path, or null
+backend: onnxruntime  # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
+                      #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
 
 data:
   split: val          # a threshold is chosen on a validation split
@@ -23,6 +25,8 @@ allowed_splits: [val] # data.split must be one of these (never test)
 detector:
   _target_: windowcount.models.detector.WindowDetector.from_checkpoint
   _partial_: true
+  backend: ${backend}
+  threads: ${threads}
 predict:              # as evaluate.yaml, so the threshold is chosen at the regime it is used in
   long_side: null     # a fixed input long side (wins over window_px)
   window_px: 40       # adapt the input size per image so its windows are ~40 px wide; null: off
@@ -35,5 +39,5 @@ score_threshold: 0.4  # the current operating threshold (evaluate.py, count.py),
 iou_type: quad        # quad | box
 limit: null           # only the first N images
 progress: true
-threads: null         # torch threads (null: leave as is)
+threads: null         # the detector backend's CPU threads (null: its default)
 output_dir: ${hydra:runtime.output_dir}

@@ -18,6 +18,8 @@ ckpts:                # named checkpoints, in order: ckpts.pretrained=A ckpts.tr
   trained: null
 default_ckpt: auto    # when neither ckpt nor ckpts is given: auto = the shipped model in ${paths.checkpoint_dir}
                       # (first *.safetensors|*.ckpt|*.pt|*.pth, sorted, as count.py), a path, or null
+backend: onnxruntime  # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
+                      #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
 
 data:
   split: test         # evaluation split by default; data.split=val|train|all to change
@@ -27,6 +29,7 @@ data:
 detector:
   _target_: windowcount.models.detector.WindowDetector.from_checkpoint
   _partial_: true
+  # backend, threads: the top-level keys, passed to a factory that takes them (pipelines.detector_loading)
   # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict:
   long_side: null     # a fixed input long side (wins over window_px); null: window_px, else the checkpoint's size
@@ -42,7 +45,7 @@ coco_per_building: true   # pycocotools AP50 and COCO AP@[.5:.95]/AP75/AR100 for
 limit: null           # evaluate only the first N images
 n_worst: 8            # overlay images of the worst images (most misses + false positives)
 progress: true
-threads: null         # torch threads (null: leave as is)
+threads: null         # the detector backend's CPU threads (null: its default)
 output_dir: ${hydra:runtime.output_dir}
 
 # Counting metrics over flights carrying truth.json, each counted by count.py's pipeline:

@@ -10,10 +10,11 @@ defaults:
 task_name: export
 ckpt: ???               # a Lightning .ckpt from train.py, or a .safetensors (+ yaml) to re-export
 out: ???                # output path; the model config NAME.yaml is written beside it
-format: safetensors     # safetensors (float16 state dict) | onnx (the network's graph, float32)
+format: safetensors     # safetensors (float16 state dict) | onnx (the graph of the onnxruntime / openvino backends)
 onnx:
   long_side: 384        # input size the graph is traced at (height and width stay dynamic)
   opset: 17
+  weights: float16      # float16 (initializers stored as float16 behind a Cast: lossless for float16 weights, half the size) | float32
 
 hydra:
   output_subdir: null   # writes only `out` and its yaml

@@ -14,11 +14,14 @@ defaults:
 task_name: predict
 source: ???                 # image file, folder, glob pattern or video file
 ckpt: null                  # detector model file; null: the shipped model in ${paths.checkpoint_dir}
+backend: onnxruntime        # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
+                            #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
 output_dir: ${hydra:runtime.output_dir}
 
 detector:
   _target_: windowcount.models.detector.WindowDetector.from_checkpoint
   _partial_: true
+  # backend: the top-level key, passed to a factory that takes it (pipelines.detector_loading)
   # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict:
   long_side: null           # a fixed input long side (wins over window_px); null: window_px, else the model's size

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-MODEL_FILES = ["window_detector.safetensors", "window_detector.yaml", "pretrained/source_fpn.safetensors", "pretrained/source_fpn.yaml",
+MODEL_FILES = ["window_detector.safetensors", "window_detector.yaml", "window_detector.onnx", "pretrained/source_fpn.safetensors", "pretrained/source_fpn.yaml",
                "pretrained/combined_fpn.safetensors", "pretrained/combined_fpn.yaml"]  # the last: experiment=drone_fpn's init_from
 
 

@@ -22,11 +22,10 @@ from __future__ import annotations
 import warnings
 from dataclasses import asdict, dataclass, fields
 
+from typing import Any
+
 import cv2
 import numpy as np
-import torch
-import torch.nn.functional as F
-from scipy.optimize import linear_sum_assignment
 
 from windowcount.codec.letterbox import Letterbox
 from windowcount.geometry import nms
@@ -210,57 +209,84 @@ def encode(
 # ----------------------------------------------------------------------------- decode
 
 
-def flip_merge(heatmaps: torch.Tensor, tags: torch.Tensor, heatmaps_f: torch.Tensor, tags_f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def as_maps(x: Any) -> np.ndarray:
+    """A network map as a float32 numpy array; a torch tensor (the training loop's) is moved to the
+    CPU first. Duck-typed so that decoding never imports torch."""
+    if hasattr(x, "detach"):
+        x = x.detach().float().cpu().numpy()
+    return np.asarray(x, dtype=np.float32)
+
+
+def flip_merge(heatmaps: np.ndarray, tags: np.ndarray, heatmaps_f: np.ndarray, tags_f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Merge outputs on an image and on its horizontal flip (test-time augmentation).
 
     The flipped outputs are flipped back and their corner channels swapped (the flipped image's
     top-left channel holds the original's top-right corners). Heatmaps are averaged; tags of the
     two passes are two independent embeddings, so they are concatenated into a 2-D tag
-    (B, 4, 2, H, W) rather than averaged or left out.
+    (B, 4, 2, H, W) rather than averaged or left out. numpy float32 in and out.
     """
+    heatmaps, tags, heatmaps_f, tags_f = (as_maps(a) for a in (heatmaps, tags, heatmaps_f, tags_f))
     perm = list(HFLIP_CORNER_PERM)
-    hm_back = heatmaps_f.flip(-1)[:, perm + [CENTER]]
-    tg_back = tags_f.flip(-1)[:, perm]
-    if tags.dim() == 4:
+    hm_back = heatmaps_f[..., ::-1][:, perm + [CENTER]]
+    tg_back = tags_f[..., ::-1][:, perm]
+    if tags.ndim == 4:
         tags, tg_back = tags[:, :, None], tg_back[:, :, None]
-    return 0.5 * (heatmaps + hm_back), torch.cat([tags, tg_back], dim=2)
+    return 0.5 * (heatmaps + hm_back), np.concatenate([tags, tg_back], axis=2)
 
 
-def flip_merge_offsets(offsets: torch.Tensor, offsets_f: torch.Tensor) -> torch.Tensor:
+def flip_merge_offsets(offsets: np.ndarray, offsets_f: np.ndarray) -> np.ndarray:
     """Average offsets (B, 8, H, W) with those of the flipped image, flipped back: x offsets change
     sign and the corner slots swap (the flipped image's top-left is the original's top-right).
     A center's flipped-back cell is its own only up to the map's mirror, exact at cell centers."""
+    offsets, offsets_f = as_maps(offsets), as_maps(offsets_f)
     b, _, h, w = offsets_f.shape
-    back = offsets_f.flip(-1).reshape(b, NUM_CORNERS, 2, h, w)[:, list(HFLIP_CORNER_PERM)]
-    back = back * torch.tensor([-1.0, 1.0], dtype=back.dtype, device=back.device).view(1, 1, 2, 1, 1)
+    back = offsets_f[..., ::-1].reshape(b, NUM_CORNERS, 2, h, w)[:, list(HFLIP_CORNER_PERM)]
+    back = back * np.array([-1.0, 1.0], np.float32).reshape(1, 1, 2, 1, 1)
     return 0.5 * (offsets + back.reshape(b, NUM_OFFSETS, h, w))
 
 
-def _local_maxima(hm: torch.Tensor, kernel: int) -> torch.Tensor:
-    """(B, C, H, W) -> the same with every cell that is not a local maximum set to 0."""
-    h, w = hm.shape[-2:]
-    pooled = F.max_pool2d(hm, kernel, stride=1, padding=kernel // 2)
+def _local_maxima(hm: np.ndarray, kernel: int) -> np.ndarray:
+    """(B, C, H, W) float32 -> the same with every cell that is not a local maximum set to 0."""
+    b, c, h, w = hm.shape
+    se = np.ones((kernel, kernel), np.uint8)
+    # a max filter per map (the border counts as -inf, as max_pool2d's padding); a few maps per batch
+    pooled = np.stack([cv2.dilate(m, se) for m in hm.reshape(-1, h, w)]).reshape(hm.shape)
     keep = hm == pooled
     # A peak exactly between cells is a plateau of equal maxima: keep only its last cell (the
     # one ``floor(u + 0.5)`` of the encoder), so a window does not yield duplicate peaks.
-    pad = F.pad(hm, (1, 1, 0, 1), value=-1.0)
+    pad = np.full((b, c, h + 1, w + 2), -1.0, np.float32)
+    pad[:, :, :h, 1 : w + 1] = hm
     for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
         keep &= pad[:, :, dy : dy + h, 1 + dx : 1 + dx + w] != hm
-    return torch.where(keep, hm, torch.zeros_like(hm))
+    return np.where(keep, hm, np.float32(0.0))
 
 
-def find_center_peaks(heatmaps: torch.Tensor, offsets: torch.Tensor, cfg: CodecConfig) -> dict[str, np.ndarray]:
+def _top_k(values: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` largest of each row of (..., N): values and indices, best first, equal values by
+    index (argpartition then a sort of the k only)."""
+    n = values.shape[-1]
+    if k < n:
+        idx = np.argpartition(-values, k - 1, axis=-1)[..., :k]
+    else:
+        idx = np.broadcast_to(np.arange(n), values.shape).copy()
+    val = np.take_along_axis(values, idx, axis=-1)
+    order = np.lexsort((idx, -val), axis=-1)
+    return np.take_along_axis(val, order, axis=-1), np.take_along_axis(idx, order, axis=-1)
+
+
+def find_center_peaks(heatmaps: np.ndarray, offsets: np.ndarray, cfg: CodecConfig) -> dict[str, np.ndarray]:
     """Top-k center peaks and the quads their offsets regress, in map coordinates.
 
     Returns ``score`` (B, K) and ``quads`` (B, K, 4, 2) (cell + offset per corner)."""
+    heatmaps, offsets = as_maps(heatmaps), as_maps(offsets)
     b, _, h, w = heatmaps.shape
-    peaks = _local_maxima(heatmaps[:, CENTER : CENTER + 1].float(), cfg.nms_kernel).reshape(b, -1)
+    peaks = _local_maxima(heatmaps[:, CENTER : CENTER + 1], cfg.nms_kernel).reshape(b, -1)
     k = min(cfg.top_k, h * w)
-    score, idx = peaks.topk(k, dim=-1)  # (B, K)
-    off = offsets.float().reshape(b, NUM_OFFSETS, -1).gather(2, idx[:, None, :].expand(-1, NUM_OFFSETS, -1))  # (B, 8, K)
-    off = off.permute(0, 2, 1).reshape(b, k, NUM_CORNERS, 2)
-    cell = torch.stack([idx % w, idx // w], -1).float()  # (B, K, 2)
-    return {"score": score.cpu().numpy(), "quads": (cell[:, :, None, :] + off).cpu().numpy()}
+    score, idx = _top_k(peaks, k)  # (B, K)
+    off = np.take_along_axis(offsets.reshape(b, NUM_OFFSETS, -1), idx[:, None, :], axis=2)  # (B, 8, K)
+    off = off.transpose(0, 2, 1).reshape(b, k, NUM_CORNERS, 2)
+    cell = np.stack([idx % w, idx // w], -1).astype(np.float32)  # (B, K, 2)
+    return {"score": score, "quads": cell[:, :, None, :] + off}
 
 
 def snap_corners(quads: np.ndarray, corner_score: np.ndarray, corner_xy: np.ndarray, cfg: CodecConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -287,29 +313,32 @@ def snap_corners(quads: np.ndarray, corner_score: np.ndarray, corner_xy: np.ndar
     return q, snapped
 
 
-def find_peaks(heatmaps: torch.Tensor, tags: torch.Tensor, cfg: CodecConfig) -> dict[str, np.ndarray]:
+def find_peaks(heatmaps: np.ndarray, tags: np.ndarray, cfg: CodecConfig) -> dict[str, np.ndarray]:
     """Top-k corner peaks per channel at map resolution, with sub-pixel offsets and their tags.
 
     heatmaps (B, 5, H, W) probabilities; tags (B, 4, H, W) or (B, 4, D, H, W).
     Returns numpy arrays: ``score`` (B, 4, K), ``xy`` (B, 4, K, 2) map coordinates, ``tag``
     (B, 4, K, D).
     """
+    heatmaps, tags = as_maps(heatmaps), as_maps(tags)
     b, _, h, w = heatmaps.shape
-    if tags.dim() == 4:
+    if tags.ndim == 4:
         tags = tags[:, :, None]
     d = tags.shape[2]
-    hm = heatmaps[:, :NUM_CORNERS].float()
+    hm = heatmaps[:, :NUM_CORNERS]
     peaks = _local_maxima(hm, cfg.nms_kernel)
     k = min(cfg.top_k, h * w)
-    score, idx = peaks.reshape(b, NUM_CORNERS, -1).topk(k, dim=-1)  # (B, 4, K)
+    score, idx = _top_k(peaks.reshape(b, NUM_CORNERS, -1), k)  # (B, 4, K)
     iy, ix = idx // w, idx % w
-    fx, fy = ix.float(), iy.float()
+    fx, fy = ix.astype(np.float32), iy.astype(np.float32)
     if cfg.subpixel:
-        # Parabola through the log of the 3 neighbours: exact for a Gaussian peak.
-        logm = hm.clamp_min(1e-6).log().reshape(b, NUM_CORNERS, -1)
+        # Parabola through the log of the 3 neighbours: exact for a Gaussian peak. The log is
+        # taken at the peaks' neighbours only, not over the whole map.
+        flat = hm.reshape(b, NUM_CORNERS, -1)
 
-        def at(yy: torch.Tensor, xx: torch.Tensor) -> torch.Tensor:
-            return logm.gather(2, yy.clamp(0, h - 1) * w + xx.clamp(0, w - 1))
+        def at(yy: np.ndarray, xx: np.ndarray) -> np.ndarray:
+            v = np.take_along_axis(flat, np.clip(yy, 0, h - 1) * w + np.clip(xx, 0, w - 1), axis=2)
+            return np.log(np.maximum(v, np.float32(1e-6)))
 
         c = at(iy, ix)
         for coord, minus, plus, inside in (
@@ -317,15 +346,12 @@ def find_peaks(heatmaps: torch.Tensor, tags: torch.Tensor, cfg: CodecConfig) -> 
             (fy, at(iy - 1, ix), at(iy + 1, ix), (iy > 0) & (iy < h - 1)),
         ):
             den = minus - 2 * c + plus
-            off = torch.where(inside & (den < -1e-9), 0.5 * (minus - plus) / den.clamp(max=-1e-9), torch.zeros_like(den))
-            coord += off.clamp(-0.5, 0.5)
-    tg = tags.float().reshape(b, NUM_CORNERS, d, -1)
-    tag = tg.gather(3, idx[:, :, None, :].expand(-1, -1, d, -1)).permute(0, 1, 3, 2)  # (B, 4, K, D)
-    return {
-        "score": score.cpu().numpy(),
-        "xy": torch.stack([fx, fy], -1).cpu().numpy(),
-        "tag": tag.cpu().numpy(),
-    }
+            ok = inside & (den < -1e-9)
+            off = np.where(ok, 0.5 * (minus - plus) / np.minimum(den, np.float32(-1e-9)), np.float32(0.0))
+            coord += np.clip(off, np.float32(-0.5), np.float32(0.5))
+    tg = tags.reshape(b, NUM_CORNERS, d, -1)
+    tag = np.take_along_axis(tg, idx[:, :, None, :], axis=3).transpose(0, 1, 3, 2)  # (B, 4, K, D)
+    return {"score": score, "xy": np.stack([fx, fy], -1), "tag": np.ascontiguousarray(tag)}
 
 
 def _geometry_violation(group_xy: np.ndarray, cand_xy: np.ndarray, corner: int) -> np.ndarray:
@@ -351,6 +377,8 @@ def group_corners(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, cfg: Codec
     start new groups. Returns quads (G, 4, 2) in map coordinates, corner scores (G, 4) and a
     (G, 4) bool mask of the corners found (NaN where missing).
     """
+    from scipy.optimize import linear_sum_assignment  # here: scipy.optimize costs ~0.5 s to import, the center decoder needs none
+
     d = tag.shape[-1]
     gxy = np.zeros((0, 4, 2), np.float32)
     gscore = np.zeros((0, 4), np.float32)
@@ -451,13 +479,16 @@ def _decode_centers(score: np.ndarray, quads: np.ndarray, corner_score: np.ndarr
 
 
 def decode(
-    heatmaps: torch.Tensor, tags: torch.Tensor, letterboxes: list[Letterbox], cfg: CodecConfig, offsets: torch.Tensor | None = None
+    heatmaps: np.ndarray, tags: np.ndarray, letterboxes: list[Letterbox], cfg: CodecConfig, offsets: np.ndarray | None = None
 ) -> list[Detections]:
     """Network outputs -> windows in original image pixels, one :class:`Detections` per image.
 
     heatmaps (B, 5, H, W) probabilities (after the sigmoid); tags (B, 4, H, W) or (B, 4, D, H, W);
-    offsets (B, 8, H, W), needed by the ``center`` and ``fusion`` decoders.
+    offsets (B, 8, H, W), needed by the ``center`` and ``fusion`` decoders. numpy float32 arrays
+    (torch tensors are accepted and moved to numpy once).
     """
+    heatmaps, tags = as_maps(heatmaps), as_maps(tags)
+    offsets = None if offsets is None else as_maps(offsets)
     if len(letterboxes) != heatmaps.shape[0]:
         raise ValueError(f"decode: {heatmaps.shape[0]} outputs but {len(letterboxes)} letterboxes")
     use_corners = cfg.decoder in ("corners", "fusion")
@@ -466,7 +497,7 @@ def decode(
         raise ValueError(f"codec decoder {cfg.decoder!r} needs the offset head (model.head.offsets: true); this model has none: use decoder=corners")
     peaks = find_peaks(heatmaps, tags, cfg)
     centers = find_center_peaks(heatmaps, offsets, cfg) if use_centers else None
-    center = heatmaps[:, CENTER].float().cpu().numpy()
+    center = heatmaps[:, CENTER]
     out = []
     for i, lb in enumerate(letterboxes):
         parts_q, parts_s = [np.zeros((0, 4, 2), np.float32)], [np.zeros(0, np.float32)]

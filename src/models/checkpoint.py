@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import pickle
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import torch
 import yaml
 
 from windowcount.atomic_io import atomic_write_text, atomic_write_with
 from windowcount.text_io import read_text
+
+if TYPE_CHECKING:  # torch is imported where weights are read: reading a model's config needs none
+    import torch
 
 _CONFIG_KEYS = ("name", "backbone", "head", "codec", "channels_last")
 
@@ -27,7 +30,9 @@ def _first_line(e: BaseException) -> str:
     return (str(e).strip().splitlines() or [""])[0][:200]
 
 
-def _read_ckpt(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
+def _read_ckpt(path: Path) -> tuple[dict, dict[str, "torch.Tensor"]]:
+    import torch
+
     if path.stat().st_size == 0:  # an interrupted write; torch says only EOFError
         raise ValueError(f"{path}: empty file (0 bytes); expected {_CKPT_FORM}")
     try:
@@ -48,9 +53,8 @@ def _read_ckpt(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
     return _net_config(hp), sd
 
 
-def _read_safetensors(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
-    from safetensors.torch import load_file
-
+def _read_yaml_config(path: Path) -> dict:
+    """The model config ``NAME.yaml`` beside ``NAME.safetensors``."""
     cfg_path = path.with_suffix(".yaml")
     if not cfg_path.is_file():
         raise FileNotFoundError(f"{path}: its model config {cfg_path.name} must lie beside it")
@@ -61,6 +65,13 @@ def _read_safetensors(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
         raise ValueError(f"{cfg_path}: invalid YAML ({_first_line(e)}); expected {form}") from None
     if not isinstance(cfg, dict) or "backbone" not in cfg or "head" not in cfg:
         raise ValueError(f"{cfg_path}: expected {form}")
+    return cfg
+
+
+def _read_safetensors(path: Path) -> tuple[dict, dict[str, "torch.Tensor"]]:
+    from safetensors.torch import load_file
+
+    cfg = _read_yaml_config(path)
     try:
         tensors = load_file(str(path))
     except Exception as e:  # SafetensorError (not a ValueError): cut-off header or data
@@ -69,7 +80,16 @@ def _read_safetensors(path: Path) -> tuple[dict, dict[str, torch.Tensor]]:
     return cfg, {k: v.float() for k, v in tensors.items()}
 
 
-def read_model_file(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:
+def read_model_config(path: str | Path) -> dict:
+    """The model config of a model file without its weights: ``NAME.yaml`` of a
+    ``NAME.safetensors`` (no torch import), the hyper-parameters of a ``.ckpt`` (read with torch)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path}: file not found")
+    return _read_yaml_config(path) if path.suffix == ".safetensors" else _read_ckpt(path)[0]
+
+
+def read_model_file(path: str | Path) -> tuple[dict, dict[str, "torch.Tensor"]]:
     """The model config and the network's float32 state dict of a model file: ``NAME.safetensors``
     (with ``NAME.yaml`` beside it) or a Lightning ``.ckpt`` of train.py. FileNotFoundError /
     ValueError name the file."""

@@ -5,6 +5,10 @@ Two checkpoint forms:
   hyper-parameters are plain dicts), and
 - a shippable pair ``NAME.safetensors`` (half-precision state dict of the network) +
   ``NAME.yaml`` beside it (the model config: backbone, head, codec), made by :func:`export`.
+
+The network runs on a backend (:mod:`windowcount.models.backends`): ``torch`` (the PyTorch
+network), ``onnxruntime`` or ``openvino`` (``NAME.onnx`` beside the model file). Decoding is numpy
+whatever the backend, and this module imports torch only for the ``torch`` backend.
 """
 from __future__ import annotations
 
@@ -14,12 +18,11 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import torch
 
 from windowcount.codec.letterbox import Letterbox, apply_letterbox, make_letterbox, to_rgb3
-from windowcount.codec.window_codec import CodecConfig, decode
-from windowcount.models.checkpoint import read_model_file
-from windowcount.models.network import WindowNet, predict_maps
+from windowcount.codec.window_codec import CodecConfig, decode, flip_merge, flip_merge_offsets
+from windowcount.models.backends import MapsBackend, check_backend, onnx_backend
+from windowcount.models.checkpoint import read_model_config, read_model_file
 from windowcount.postproc.nms import suppress_candidates
 from windowcount.structures import Detections
 
@@ -28,6 +31,7 @@ ADAPTIVE_LONG_SIDE = (256, 1536)  # window_px: bounds of the adapted input long 
 ADAPTIVE_PASSES = 2  # window_px: measuring passes at most
 ADAPTIVE_MAX_IMAGES = 8  # common_long_side: images (evenly spaced) that measure a set such as a flight
 SMALL_FROM = ("tiles", "tiles_then_normal", "both")  # predict.tiles.small_from
+Maps = tuple[np.ndarray, np.ndarray, "np.ndarray | None"]  # a backend's heatmaps, tags, offsets
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,33 +112,63 @@ def merge_tile_detections(normal: Detections, tiled: Detections, normal_scale: f
 
 
 class WindowDetector:
-    """The trained network + codec, for single images or batches of original-size RGB images."""
+    """The trained network + codec, for single images or batches of original-size RGB images.
 
-    def __init__(self, net: WindowNet, codec: CodecConfig, device: str | torch.device = "cpu", channels_last: bool = True, name: str = "") -> None:
-        self.device = torch.device(device)
-        self.net = net.to(self.device).eval()
-        self.channels_last = channels_last
-        if channels_last:
-            self.net = self.net.to(memory_format=torch.channels_last)
-        codec.check_network(net.has_offsets)
+    ``net``: a :class:`~windowcount.models.backends.MapsBackend`, or a torch module (run by the
+    ``torch`` backend on ``device``)."""
+
+    def __init__(self, net: Any, codec: CodecConfig, device: Any = "cpu", channels_last: bool = True, name: str = "") -> None:
+        if hasattr(net, "maps"):
+            self.backend: MapsBackend = net
+        else:
+            from windowcount.models.backend_torch import TorchBackend
+
+            self.backend = TorchBackend(net, device, channels_last)
+        codec.check_network(self.backend.has_offsets)
         self.codec = codec
         self.name = name
 
+    @property
+    def net(self) -> Any:
+        """The torch module of the ``torch`` backend (None on the others)."""
+        return getattr(self.backend, "net", None)
+
+    @property
+    def device(self) -> Any:
+        return getattr(self.backend, "device", "cpu")
+
     @classmethod
-    def from_config(cls, config: dict, state_dict: dict[str, torch.Tensor] | None = None, device: str = "cpu",
-                    codec: dict | None = None) -> "WindowDetector":
-        """``codec``: decoding keys that override the model's own (e.g. ``{"decoder": "corners"}``)."""
+    def from_config(cls, config: dict, state_dict: dict | None = None, device: str = "cpu",
+                    codec: dict | None = None, threads: int | None = None) -> "WindowDetector":
+        """The ``torch`` backend; ``codec``: decoding keys that override the model's own (e.g.
+        ``{"decoder": "corners"}``)."""
+        from windowcount.models.backend_torch import TorchBackend
+        from windowcount.models.network import WindowNet
+
         net = WindowNet(config["backbone"], config["head"])
         if state_dict is not None:
             net.load_state_dict(state_dict, strict=True)
-        codec_cfg = CodecConfig.from_dict({**(config.get("codec") or {}), **dict(codec or {})})
-        return cls(net, codec_cfg, device, bool(config.get("channels_last", True)), str(config.get("name", "")))
+        backend = TorchBackend(net, device, bool(config.get("channels_last", True)), threads)
+        return cls(backend, cls._codec(config, codec), name=str(config.get("name", "")))
+
+    @staticmethod
+    def _codec(config: dict, codec: dict | None) -> CodecConfig:
+        return CodecConfig.from_dict({**(config.get("codec") or {}), **dict(codec or {})})
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str = "cpu", codec: dict | None = None) -> "WindowDetector":
-        """Load a ``.ckpt`` or ``.safetensors`` (+ its yaml); ``codec`` overrides decoding keys."""
-        cfg, sd = read_model_file(path)
-        return cls.from_config(cfg, sd, device, codec)
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu", codec: dict | None = None, backend: str = "torch",
+                        threads: int | None = None) -> "WindowDetector":
+        """Load a ``.ckpt`` or ``.safetensors`` (+ its yaml); ``codec`` overrides decoding keys.
+        ``backend``: torch | onnxruntime | openvino (the last two run ``NAME.onnx`` beside the
+        model file, exported once when missing); ``threads``: the backend's CPU threads (None:
+        its default). ``device`` applies to torch."""
+        check_backend(str(backend))
+        if backend == "torch":
+            cfg, sd = read_model_file(path)
+            return cls.from_config(cfg, sd, device, codec, threads)
+        cfg = read_model_config(path)
+        codec_cfg = cls._codec(cfg, codec)
+        return cls(onnx_backend(str(backend), path, threads, int(codec_cfg.input_long_side)), codec_cfg, name=str(cfg.get("name", "")))
 
     @property
     def config(self) -> dict:
@@ -147,7 +181,20 @@ class WindowDetector:
             return max(self.codec.pad_multiple, int(round(max(h, w) * scale)))
         return int(long_side or self.codec.input_long_side)
 
-    @torch.no_grad()
+    def _thresholded(self, score_threshold: float | None) -> CodecConfig:
+        # a lower score threshold than the model's operating one keeps the low-score tail that
+        # AP integrates over (evaluate.py); precision/recall are taken at their own threshold
+        return self.codec if score_threshold is None else dataclasses.replace(self.codec, score_threshold=float(score_threshold))
+
+    def _letterboxed(self, imgs: Sequence[np.ndarray], long_side: int | None, scale: float | None) -> tuple[np.ndarray, list[Letterbox]]:
+        """RGB images -> one zero-padded (B, H, W, 3) uint8 batch and each image's letterbox."""
+        lbs = [make_letterbox(im.shape[0], im.shape[1], self._long_side(im.shape[0], im.shape[1], long_side, scale), self.codec.pad_multiple) for im in imgs]
+        ph, pw = max(lb.pad_h for lb in lbs), max(lb.pad_w for lb in lbs)
+        batch = np.zeros((len(imgs), ph, pw, 3), np.uint8)
+        for k, (im, lb) in enumerate(zip(imgs, lbs)):
+            batch[k, : lb.pad_h, : lb.pad_w] = apply_letterbox(im, lb)
+        return batch, lbs
+
     def predict_batch(self, images: Sequence[np.ndarray], long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
                       score_threshold: float | None = None, window_px: float | None = None,
                       tiles: TileConfig | Mapping[str, Any] | None = None) -> list[Detections]:
@@ -160,30 +207,35 @@ class WindowDetector:
         imgs = [to_rgb3(im) for im in images]
         if window_px is not None and long_side is None and scale is None:  # an explicit size wins
             return [self._predict_adaptive(im, float(window_px), flip_tta, score_threshold, tile_cfg) for im in imgs]
-        lbs = [make_letterbox(im.shape[0], im.shape[1], self._long_side(im.shape[0], im.shape[1], long_side, scale), self.codec.pad_multiple) for im in imgs]
-        ph, pw = max(lb.pad_h for lb in lbs), max(lb.pad_w for lb in lbs)
-        batch = np.zeros((len(imgs), ph, pw, 3), np.uint8)
-        for k, (im, lb) in enumerate(zip(imgs, lbs)):
-            batch[k, : lb.pad_h, : lb.pad_w] = apply_letterbox(im, lb)
-        # a lower score threshold than the model's operating one keeps the low-score tail that
-        # AP integrates over (evaluate.py); precision/recall are taken at their own threshold
-        codec = self.codec if score_threshold is None else dataclasses.replace(self.codec, score_threshold=float(score_threshold))
-        out = self._run(batch, lbs, codec, flip_tta)
+        batch, lbs = self._letterboxed(imgs, long_side, scale)
+        out = self._run(batch, lbs, self._thresholded(score_threshold), flip_tta)
+        return self._with_tiles(imgs, lbs, out, tile_cfg, flip_tta, score_threshold)
+
+    def _with_tiles(self, imgs: Sequence[np.ndarray], lbs: Sequence[Letterbox], out: list[Detections], tile_cfg: TileConfig | None,
+                    flip_tta: bool, score_threshold: float | None) -> list[Detections]:
         if tile_cfg is None:
             return out
         tiled = self.tile_pass(imgs, lbs, tile_cfg, flip_tta, score_threshold)
         return [merge_tile_detections(d, t, lb.scale_x, tile_cfg) for d, t, lb in zip(out, tiled, lbs)]
 
-    @torch.no_grad()
-    def _run(self, batch: np.ndarray, lbs: Sequence[Letterbox], codec: CodecConfig, flip_tta: bool) -> list[Detections]:
-        """One network pass over a (B, H, W, 3) uint8 batch, decoded through ``lbs``."""
-        x = torch.from_numpy(batch).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)
-        if self.channels_last:
-            x = x.contiguous(memory_format=torch.channels_last)
-        hm, tg, off = predict_maps(self.net, x, flip_tta)
+    def _maps(self, batch: np.ndarray, flip_tta: bool) -> Maps:
+        """The backend's maps of a (B, H, W, 3) uint8 batch, merged with those of its mirror if
+        ``flip_tta``."""
+        hm, tg, off = self.backend.maps(batch)
+        if flip_tta:
+            hm_f, tg_f, off_f = self.backend.maps(np.ascontiguousarray(batch[:, :, ::-1]))
+            hm, tg = flip_merge(hm, tg, hm_f, tg_f)
+            off = None if off is None else flip_merge_offsets(off, off_f)
+        return hm, tg, off
+
+    def _decode(self, maps: Maps, lbs: Sequence[Letterbox], codec: CodecConfig) -> list[Detections]:
+        hm, tg, off = maps
         return decode(hm, tg, list(lbs), codec, off)
 
-    @torch.no_grad()
+    def _run(self, batch: np.ndarray, lbs: Sequence[Letterbox], codec: CodecConfig, flip_tta: bool) -> list[Detections]:
+        """One network pass over a (B, H, W, 3) uint8 batch, decoded through ``lbs``."""
+        return self._decode(self._maps(batch, flip_tta), lbs, codec)
+
     def tile_pass(self, images: Sequence[np.ndarray], lbs: Sequence[Letterbox], tiles: TileConfig | Mapping[str, Any],
                   flip_tta: bool = False, score_threshold: float | None = None) -> list[Detections]:
         """The tiles' windows of each RGB image, in its pixels, before the size filter and the
@@ -194,7 +246,7 @@ class WindowDetector:
         cfg = TileConfig.from_value(tiles)
         if cfg is None:
             raise ValueError("tile_pass: tiles is off (tile_scale: null)")
-        codec = self.codec if score_threshold is None else dataclasses.replace(self.codec, score_threshold=float(score_threshold))
+        codec = self._thresholded(score_threshold)
         side = int(math.ceil(self.codec.input_long_side / self.codec.pad_multiple)) * self.codec.pad_multiple
         unit = Letterbox(side, side, 1.0, 1.0, side, side, side, side)  # a tile is its own network input
         crops, owner, origin, ups = [], [], [], []
@@ -242,12 +294,22 @@ class WindowDetector:
         ``ADAPTIVE_MIN_WINDOWS`` confident windows in all the size stays (pooling frames is what
         lets a flight whose frames show 1-2 windows each adapt). Clamped to ``ADAPTIVE_LONG_SIDE``."""
         imgs = [to_rgb3(im) for im in list(images)[:: max(1, -(-len(images) // max(1, int(max_images))))]]
+        return self._measure_long_side(imgs, window_px, flip_tta)[0]
+
+    def _measure_long_side(self, imgs: list[np.ndarray], window_px: float,
+                           flip_tta: bool) -> tuple[int, tuple[int, Maps, list[Letterbox]] | None]:
+        """:meth:`common_long_side` on RGB images; also the last measuring pass (its long side, maps
+        and letterboxes), which a final pass at that size reuses."""
         if not imgs:
-            return int(self.codec.input_long_side)
+            return int(self.codec.input_long_side), None
         lo, hi = ADAPTIVE_LONG_SIDE
         side = self.codec.input_long_side
+        last = None
         for _ in range(ADAPTIVE_PASSES):
-            found = self.predict_batch(imgs, side, flip_tta)
+            batch, lbs = self._letterboxed(imgs, side, None)
+            maps = self._maps(batch, flip_tta)
+            last = (int(side), maps, lbs)
+            found = self._decode(maps, lbs, self.codec)
             rel = np.concatenate([(d.boxes[:, 2] - d.boxes[:, 0]) / max(im.shape[:2]) for d, im in zip(found, imgs)])
             if len(rel) < ADAPTIVE_MIN_WINDOWS:
                 break
@@ -256,12 +318,18 @@ class WindowDetector:
             side = new
             if not moved:
                 break
-        return int(side)
+        return int(side), last
 
     def _predict_adaptive(self, image: np.ndarray, window_px: float, flip_tta: bool, score_threshold: float | None,
                           tiles: TileConfig | None = None) -> Detections:
-        side = self.adaptive_long_side(image, window_px, flip_tta)  # measured without tiles
-        return self.predict_batch([image], side, flip_tta, None, score_threshold, tiles=tiles)[0]
+        side, last = self._measure_long_side([image], window_px, flip_tta)  # measured without tiles
+        if last is None or last[0] != side:
+            return self.predict_batch([image], side, flip_tta, None, score_threshold, tiles=tiles)[0]
+        # the final pass would run the network on the very batch of the last measuring pass: decode
+        # its maps again at the final threshold instead (the same windows, one network pass fewer)
+        _, maps, lbs = last
+        out = self._decode(maps, lbs, self._thresholded(score_threshold))
+        return self._with_tiles([image], lbs, out, tiles, flip_tta, score_threshold)[0]
 
     def predict(self, image: np.ndarray, long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
                 score_threshold: float | None = None, window_px: float | None = None,

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -151,15 +152,18 @@ class WindowNet(nn.Module):
 
 def predict_maps(net: WindowNet, x: torch.Tensor, flip_tta: bool = False) -> NetOutput:
     """The network on a prepared batch: heatmap probabilities, tags and offsets in float32,
-    merged with the pass on the horizontally flipped batch if ``flip_tta``."""
+    merged with the pass on the horizontally flipped batch if ``flip_tta`` (by the codec's numpy
+    merge, the one every inference backend uses; tensors on ``x``'s device come back)."""
     out = net(x)
     hm, tg = torch.sigmoid(out.heatmaps.float()), out.tags.float()
     off = None if out.offsets is None else out.offsets.float()
     if flip_tta:
         out_f = net(x.flip(-1))
-        hm, tg = flip_merge(hm, tg, torch.sigmoid(out_f.heatmaps.float()), out_f.tags.float())
+        back = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(x.device)  # noqa: E731
+        m_hm, m_tg = flip_merge(hm, tg, torch.sigmoid(out_f.heatmaps.float()), out_f.tags.float())
+        hm, tg = back(m_hm), back(m_tg)
         if off is not None:
-            off = flip_merge_offsets(off, out_f.offsets.float())
+            off = back(flip_merge_offsets(off, out_f.offsets.float()))
     return NetOutput(hm, tg, off)
 
 

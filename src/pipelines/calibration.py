@@ -98,7 +98,7 @@ def calibrate_from_config(cfg: DictConfig) -> dict:
     from windowcount.pipelines.output_folder import prepare_output_folder
     from windowcount.provenance import SCHEMA_VERSION, provenance
 
-    if cfg.get("threads"):
+    if cfg.get("threads") and cfg.get("backend", "torch") == "torch":  # other backends take threads themselves
         import torch
 
         torch.set_num_threads(int(cfg.threads))

@@ -2,7 +2,10 @@
 the shipped model in ``paths.checkpoint_dir``) and the ``detector:`` factory applied to it."""
 from __future__ import annotations
 
+import functools
+import inspect
 from pathlib import Path
+from typing import Any, Callable
 
 import hydra
 from omegaconf import DictConfig
@@ -10,10 +13,31 @@ from omegaconf import DictConfig
 from windowcount.models.checkpoint import resolve_checkpoint
 from windowcount.structures import Detector
 
+TASK_KEYS = ("backend", "threads")  # top-level task keys handed to a detector factory that takes them
+
+
+def _takes(fn: Callable[..., Any], name: str) -> bool:
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):  # a builtin without a signature
+        return False
+    return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+
+
+def detector_factory(cfg: DictConfig) -> Callable[[str], Detector]:
+    """``cfg.detector`` (a ``_partial_`` factory PATH -> detector), with the task's top-level
+    ``backend`` (torch | onnxruntime | openvino) and ``threads`` bound when the factory takes them
+    and the ``detector:`` node does not set them itself (another factory, e.g. a test's, is left
+    as it is)."""
+    factory = hydra.utils.instantiate(cfg.detector)
+    node = cfg.detector or {}
+    extra = {k: cfg.get(k) for k in TASK_KEYS if cfg.get(k) is not None and k not in node and _takes(factory, k)}
+    return functools.partial(factory, **extra) if extra else factory
+
 
 def load_detector(cfg: DictConfig, task: str, *, alternative: str | None = None) -> tuple[Detector, Path]:
-    """``cfg.detector`` (a ``_partial_`` factory PATH -> detector) on ``cfg.ckpt`` or the shipped
-    model, and the model file. Stops with ``SystemExit("TASK: ...")`` naming the file or folder;
+    """``cfg.detector`` (:func:`detector_factory`) on ``cfg.ckpt`` or the shipped model, and the
+    model file. Stops with ``SystemExit("TASK: ...")`` naming the file or folder;
     ``alternative`` (e.g. count's ``detections=FILE``) is offered instead of a model."""
     instead = f" or {alternative}" if alternative else ""
     try:
@@ -21,7 +45,7 @@ def load_detector(cfg: DictConfig, task: str, *, alternative: str | None = None)
     except FileNotFoundError as e:
         raise SystemExit(f"{task}: {e}") from None
     try:
-        detector = hydra.utils.instantiate(cfg.detector)(str(ckpt))
+        detector = detector_factory(cfg)(str(ckpt))
     except Exception as e:  # the detector module or the model file is not usable
         tail = f"; pass {alternative}" if alternative else ""
         raise SystemExit(f"{task}: the detector could not be loaded from {ckpt} ({type(e).__name__}: {e}){tail}") from e

@@ -7,31 +7,14 @@ from typing import Any
 FORMATS = ("safetensors", "onnx")
 
 
-def export_onnx(checkpoint: str | Path, out: str | Path, long_side: int = 384, opset: int = 17) -> Path:
-    """The network (heatmaps, tags, offsets; float32) as ONNX with dynamic batch, height and width,
-    and its model config ``out.yaml`` beside it (the codec decodes what the graph outputs)."""
-    import torch
-    import yaml
+def export_onnx(checkpoint: str | Path, out: str | Path, long_side: int = 384, opset: int = 17, weights: str = "float16") -> Path:
+    """The network as the ``onnxruntime`` / ``openvino`` backends run it (uint8 BHWC in; heatmap
+    probabilities, tags, offsets out; dynamic batch, height and width; the source weights' sha256
+    in its metadata) and its model config ``out.yaml`` beside it
+    (:func:`windowcount.models.onnx_file.export_onnx`)."""
+    from windowcount.models.onnx_file import export_onnx as _export
 
-    from windowcount.atomic_io import atomic_write_text, atomic_write_with
-    from windowcount.models.checkpoint import read_model_file
-    from windowcount.models.network import WindowNet
-
-    try:
-        import onnx  # noqa: F401  (torch's exporter needs it)
-    except ImportError as e:
-        raise SystemExit("export: format=onnx needs the onnx package (pip install onnx)") from e
-    cfg, sd = read_model_file(checkpoint)
-    net = WindowNet(backbone=cfg["backbone"], head=cfg["head"]).eval()
-    net.load_state_dict(sd)
-    out = Path(out).with_suffix(".onnx")
-    x = torch.zeros(1, 3, long_side, long_side)
-    names = ["heatmaps", "tags"] + (["offsets"] if cfg["head"].get("offsets") else [])
-    axes = {n: {0: "batch", 2: "h", 3: "w"} for n in ["image", *names]}
-    atomic_write_with(out, lambda path: torch.onnx.export(net, (x,), str(path), input_names=["image"], output_names=names,
-                                                          dynamic_axes=axes, opset_version=opset, dynamo=False))
-    atomic_write_text(out.with_suffix(".yaml"), yaml.safe_dump(cfg, sort_keys=False))
-    return out
+    return _export(checkpoint, out, long_side=long_side, opset=opset, weights=weights)
 
 
 def export_from_config(cfg: Any) -> Path:
@@ -45,6 +28,6 @@ def export_from_config(cfg: Any) -> Path:
     if fmt == "safetensors":
         out = export(str(cfg.ckpt), str(cfg.out))
     else:
-        out = export_onnx(str(cfg.ckpt), str(cfg.out), int(cfg.onnx.long_side), int(cfg.onnx.opset))
+        out = export_onnx(str(cfg.ckpt), str(cfg.out), int(cfg.onnx.long_side), int(cfg.onnx.opset), str(cfg.onnx.get("weights", "float16")))
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and {out.with_suffix('.yaml')}")
     return out

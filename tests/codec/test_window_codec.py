@@ -5,7 +5,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-import torch
 
 from windowcount.codec.letterbox import Letterbox, make_letterbox
 from windowcount.codec.window_codec import (
@@ -48,7 +47,7 @@ def ideal_maps(quads_orig: np.ndarray, lb: Letterbox, cfg: CodecConfig, tag_gap:
         for dy in (-1, 0, 1):
             for dx in (-1, 0, 1):
                 tags[c, np.clip(iy + dy, 0, oh - 1), np.clip(ix + dx, 0, ow - 1)] = ids[m]
-    return torch.from_numpy(t["heatmaps"])[None], torch.from_numpy(tags)[None]
+    return t["heatmaps"][None], tags[None]
 
 
 def match_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -119,7 +118,7 @@ def test_colliding_tags_are_split_by_geometry_and_far_tags_not_grouped() -> None
     for c in range(4):
         tags[c, t["tag_index"][0, c]] = 100.0 * c
         tags[c, t["tag_index"][1, c]] = 50.0 + 0.1 * c
-    det = decode(torch.from_numpy(t["heatmaps"])[None], torch.from_numpy(tags.reshape(1, 4, 96, 96)), [lb], cfg)[0]
+    det = decode(t["heatmaps"][None], tags.reshape(1, 4, 96, 96), [lb], cfg)[0]
     assert len(det) == 1 and match_error(det.quads, quads[1:]).max() < 1.0
 
 
@@ -128,7 +127,7 @@ def test_center_fusion_and_score_thresholds() -> None:
     cfg = CodecConfig(input_long_side=384)
     lb = make_letterbox(300, 300, 384)
     hm, tg = ideal_maps(quads, lb, cfg)
-    hm_nocenter = hm.clone()
+    hm_nocenter = hm.copy()
     hm_nocenter[:, 4] = 0
     assert len(decode(hm_nocenter, tg, [lb], cfg)[0]) == 0
     assert len(decode(hm_nocenter, tg, [lb], CodecConfig(input_long_side=384, center_threshold=0))[0]) == 4
@@ -138,7 +137,7 @@ def test_center_fusion_and_score_thresholds() -> None:
 def test_empty_maps_decode_to_nothing() -> None:
     cfg = CodecConfig()
     lb = make_letterbox(384, 384, 384)
-    det = decode(torch.zeros(1, 5, 96, 96), torch.zeros(1, 4, 96, 96), [lb], cfg)
+    det = decode(np.zeros((1, 5, 96, 96), np.float32), np.zeros((1, 4, 96, 96), np.float32), [lb], cfg)
     assert len(det) == 1 and len(det[0]) == 0
 
 
@@ -157,7 +156,7 @@ def test_subpixel_peak_is_exact_for_a_gaussian() -> None:
     cfg = CodecConfig()
     quad = boxes_to_quads(np.array([[101.3, 57.9, 181.7, 133.1]], np.float32))
     t = encode(quad, 96, 96, cfg)
-    p = find_peaks(torch.from_numpy(t["heatmaps"])[None], torch.zeros(1, 4, 96, 96), cfg)
+    p = find_peaks(t["heatmaps"][None], np.zeros((1, 4, 96, 96), np.float32), cfg)
     xy = (p["xy"][0, :, 0] + 0.5) * cfg.stride
     np.testing.assert_allclose(xy, quad[0], atol=0.05)
 
@@ -180,19 +179,20 @@ def test_flip_merge_on_symmetric_input_matches_unflipped() -> None:
     assert len(plain) == len(merged) == 4
     assert match_error(merged.quads, plain.quads).max() < 0.5
     # Without the corner swap the merge would be wrong: top-left maps would hold top-right peaks.
-    wrong = 0.5 * (hm + hm.flip(-1))
-    assert not torch.allclose(wrong, hm2)
+    wrong = 0.5 * (hm + hm[..., ::-1])
+    assert not np.allclose(wrong, hm2)
 
 
 def test_flip_merge_swaps_corner_channels() -> None:
-    hm = torch.rand(1, 5, 8, 8)
-    tg = torch.rand(1, 4, 8, 8)
-    hm_f = hm.flip(-1)[:, list(HFLIP_CORNER_PERM) + [4]]
-    tg_f = tg.flip(-1)[:, list(HFLIP_CORNER_PERM)]
+    rng = np.random.default_rng(0)
+    hm = rng.random((1, 5, 8, 8), np.float32)
+    tg = rng.random((1, 4, 8, 8), np.float32)
+    hm_f = hm[..., ::-1][:, list(HFLIP_CORNER_PERM) + [4]]
+    tg_f = tg[..., ::-1][:, list(HFLIP_CORNER_PERM)]
     m_hm, m_tg = flip_merge(hm, tg, hm_f, tg_f)  # outputs of a perfectly flip-equivariant net
-    torch.testing.assert_close(m_hm, hm)
-    torch.testing.assert_close(m_tg[:, :, 0], tg)
-    torch.testing.assert_close(m_tg[:, :, 1], tg)
+    np.testing.assert_array_equal(m_hm, hm)
+    np.testing.assert_array_equal(m_tg[:, :, 0], tg)
+    np.testing.assert_array_equal(m_tg[:, :, 1], tg)
 
 
 def test_bad_config_is_rejected() -> None:
@@ -205,14 +205,14 @@ def test_bad_config_is_rejected() -> None:
 # ----------------------------------------------------------------------------- center decoder
 
 
-def ideal_offsets(quads_orig: np.ndarray, lb: Letterbox, cfg: CodecConfig) -> torch.Tensor:
+def ideal_offsets(quads_orig: np.ndarray, lb: Letterbox, cfg: CodecConfig) -> np.ndarray:
     """A perfect offset map: each window's corner offsets written at its center cell."""
     oh, ow = lb.pad_h // cfg.stride, lb.pad_w // cfg.stride
     t = encode(lb.to_input(quads_orig), oh, ow, cfg)
     off = np.zeros((8, oh * ow), np.float32)
     m = t["offset_mask"]
     off[:, t["offset_index"][m]] = t["offset_target"][m].T
-    return torch.from_numpy(off.reshape(1, 8, oh, ow))
+    return off.reshape(1, 8, oh, ow).astype(np.float32)
 
 
 @pytest.mark.parametrize("decoder", ["center", "fusion"])
@@ -237,17 +237,17 @@ def test_center_decoder_needs_no_tags_and_snaps_to_corner_peaks() -> None:
     lb = make_letterbox(h, w, 384)
     hm, _ = ideal_maps(quads, lb, cfg)
     off = ideal_offsets(quads, lb, cfg)
-    noisy = off + 0.5 * torch.sign(torch.randn_like(off)) * (off != 0)  # half a cell (2 px) off
-    det = decode(hm, torch.zeros(1, 4, *hm.shape[-2:]), [lb], cfg, noisy)[0]
+    noisy = off + 0.5 * np.sign(np.random.default_rng(0).standard_normal(off.shape)).astype(np.float32) * (off != 0)  # half a cell (2 px) off
+    det = decode(hm, np.zeros((1, 4, *hm.shape[-2:]), np.float32), [lb], cfg, noisy)[0]
     assert len(det) == 9 and match_error(det.quads, quads).max() < 1.0
-    raw = decode(hm, torch.zeros(1, 4, *hm.shape[-2:]), [lb], dataclasses.replace(cfg, snap_radius=0.0), noisy)[0]
+    raw = decode(hm, np.zeros((1, 4, *hm.shape[-2:]), np.float32), [lb], dataclasses.replace(cfg, snap_radius=0.0), noisy)[0]
     assert match_error(raw.quads, quads).max() > 1.5  # without snapping the error stays
 
 
 def test_center_decoder_without_offsets_is_an_error() -> None:
     lb = make_letterbox(384, 384, 384)
     with pytest.raises(ValueError, match="offset head"):
-        decode(torch.zeros(1, 5, 96, 96), torch.zeros(1, 4, 96, 96), [lb], CodecConfig(decoder="center"))
+        decode(np.zeros((1, 5, 96, 96), np.float32), np.zeros((1, 4, 96, 96), np.float32), [lb], CodecConfig(decoder="center"))
     with pytest.raises(ValueError, match="decoder"):
         CodecConfig.from_dict({"decoder": "magic"})
 
@@ -263,10 +263,10 @@ def test_encode_offsets_point_from_the_center_cell_to_the_corners() -> None:
 
 
 def test_flip_merge_offsets_of_an_equivariant_net_is_identity() -> None:
-    off = torch.randn(1, 8, 6, 10)
-    b = off.reshape(1, 4, 2, 6, 10)[:, list(HFLIP_CORNER_PERM)] * torch.tensor([-1.0, 1.0]).view(1, 1, 2, 1, 1)
-    off_f = b.reshape(1, 8, 6, 10).flip(-1)  # what the net gives on the flipped image
-    torch.testing.assert_close(flip_merge_offsets(off, off_f), off)
+    off = np.random.default_rng(0).standard_normal((1, 8, 6, 10)).astype(np.float32)
+    b = off.reshape(1, 4, 2, 6, 10)[:, list(HFLIP_CORNER_PERM)] * np.array([-1.0, 1.0], np.float32).reshape(1, 1, 2, 1, 1)
+    off_f = b.reshape(1, 8, 6, 10)[..., ::-1]  # what the net gives on the flipped image
+    np.testing.assert_allclose(flip_merge_offsets(off, off_f), off, atol=1e-6)
 
 
 # ----------------------------------------------------------------------------- labelled region
