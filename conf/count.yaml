@@ -13,6 +13,8 @@ task_name: count
 sequence: ???               # flight folder (images/ + telemetry, see docs/counting.md)
 detections: null            # CSV of per-frame boxes: skips the detector
 ckpt: null                  # detector checkpoint; null: the shipped model in ${paths.checkpoint_dir}
+backend: onnxruntime        # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
+                            #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
 output_dir: ${hydra:runtime.output_dir}   # checked writable first; a rerun removes the earlier count.json, unique_windows.csv, detections.csv, *.png
 
 method: null                # null: mapping.method
@@ -32,10 +34,16 @@ depth:                      # depth_m=auto
   max_dh_m: 2.5
   max_gap: 4
   fallback_m: 7.0           # used (with a warning) when the flight gives no estimate
+  orb_features: 1000        # ORB keypoints per frame for the matches (depth, visual heights); 1500 before issue 17
+attitude:                   # pitch_source=image (auto's image candidate): the frames' line segments (LSD)
+  line_max_side: 640        # LSD on frames downscaled to this long side; 960 before issue 17 (same counts, half the cost)
+frame_workers: null         # threads decoding frames ahead and finding their segments / features (null: 3;
+                            #   0: none); the results do not depend on it
 
 detector:
   _target_: windowcount.models.detector.WindowDetector.from_checkpoint
   _partial_: true
+  # backend: the top-level key, passed to a factory that takes it (pipelines.detector_loading)
   # +detector.codec.decoder=corners (any codec key): decoding overrides of the model's own codec
 predict: {}
 score_threshold: 0.4          # operating point: the shipped model's best-F1 threshold on the val splits

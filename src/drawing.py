@@ -172,9 +172,15 @@ def sheet_text_scale(cell: int) -> tuple[float, int]:
     return fs, 1 if fs < 0.75 else 2
 
 
+def sheet_tile(img: np.ndarray | None, det: Detections, name: str, cell: int) -> np.ndarray:
+    """One frame of a contact sheet (BGR): scaled to ``cell`` wide first, then its windows drawn
+    by source at that size (lines and caption stay legible however large the frame), the caption
+    above; a grey tile for an unreadable frame (None). :func:`compose_sheet` lays tiles out."""
+    fs, th = sheet_text_scale(cell)
+    return _sheet_tile(img, det, name, cell, fs, th)
+
+
 def _sheet_tile(img: np.ndarray | None, det: Detections, name: str, cell: int, fs: float, th: int) -> np.ndarray:
-    """One frame of the sheet: scaled to ``cell`` wide first, then its windows drawn by source at
-    that size (lines and caption stay legible however large the frame), the caption above."""
     srcs = det.sources.astype(str)
     extra = [f"{int(np.sum(srcs == x))} {x}" for x in _sources_in_order(srcs) if x != "model"]
     counts = f": {len(det)}" + (f" ({', '.join(extra)})" if extra else "")
@@ -182,11 +188,38 @@ def _sheet_tile(img: np.ndarray | None, det: Detections, name: str, cell: int, f
         body = np.full((cell * 3 // 4, cell, 3), 128, np.uint8)
         counts = ": unreadable"
     else:
-        bgr = _rgb_to_bgr(img)
-        k = cell / max(bgr.shape[1], 1)
-        body = cv2.resize(bgr, (cell, max(1, round(bgr.shape[0] * k))), interpolation=cv2.INTER_AREA)
+        k = cell / max(img.shape[1], 1)
+        # scaled, then RGB -> BGR: a per-channel resize and a channel swap commute, on a tile's pixels only
+        body = _rgb_to_bgr(cv2.resize(img, (cell, max(1, round(img.shape[0] * k))), interpolation=cv2.INTER_AREA))
         _polylines_by_source(body, det.quads * k, srcs, max(1, int(round(cell / 200))))
     return np.concatenate([_caption(name + counts, cell, fs, th, keep=len(counts)), body])
+
+
+def compose_sheet(tiles: Sequence[np.ndarray], sources: Sequence[np.ndarray], n_frames: int, cols: int = 5,
+                  cell: int = 384) -> np.ndarray:
+    """The contact sheet (BGR) of :func:`sheet_tile` tiles (``sources``: each tile's detection
+    sources) of ``n_frames`` frames: the legend of the sources on top, a line saying how many
+    frames are shown when the tiles are fewer than the frames."""
+    cols = max(1, min(cols, len(tiles)))
+    fs, th = sheet_text_scale(cell)
+    srcs = np.concatenate([np.asarray(x).astype(str) for x in sources]) if len(sources) else np.zeros(0, str)
+    order = _sources_in_order(srcs)
+    legend = _source_legend(order, [int(np.sum(srcs == x)) for x in order], cols * cell, fs, th)
+    if not tiles:
+        legend = np.concatenate([legend, _caption("no frames", cols * cell, fs, th)])
+    row_h = [max(t.shape[0] for t in tiles[r: r + cols]) for r in range(0, len(tiles), cols)]
+    top = 0 if len(tiles) == n_frames else 28  # the note: which share of the flight this is
+    sheet = np.full((top + legend.shape[0] + sum(row_h), cols * cell, 3), SHEET_BG, np.uint8)
+    if top:
+        note = f"{len(tiles)} of {n_frames} frames shown, evenly spaced"
+        cv2.putText(sheet, note, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+    sheet[top: top + legend.shape[0]] = legend
+    y = top + legend.shape[0]
+    for r, h in enumerate(row_h):
+        for c, tile in enumerate(tiles[r * cols: (r + 1) * cols]):
+            sheet[y: y + tile.shape[0], c * cell: c * cell + tile.shape[1]] = tile
+        y += h
+    return sheet
 
 
 def detections_sheet(images: Sequence[np.ndarray | None] | Callable[[int], np.ndarray | None],
@@ -203,29 +236,9 @@ def detections_sheet(images: Sequence[np.ndarray | None] | Callable[[int], np.nd
     a line on top saying how many of the frames are shown."""
     frame = images if callable(images) else images.__getitem__
     shown = sheet_frames(len(names), max_frames)
-    cols = max(1, min(cols, len(shown)))
-    fs, th = sheet_text_scale(cell)
-    tiles, sources = [], []
+    tiles = []
     for k in shown:
-        img, det = frame(int(k)), detections[int(k)]
-        tiles.append(_sheet_tile(img, det, names[int(k)], cell, fs, th))
+        img = frame(int(k))
+        tiles.append(sheet_tile(img, detections[int(k)], names[int(k)], cell))
         del img  # one decoded frame at a time
-        sources.append(det.sources.astype(str))
-    srcs = np.concatenate(sources) if sources else np.zeros(0, str)
-    order = _sources_in_order(srcs)
-    legend = _source_legend(order, [int(np.sum(srcs == x)) for x in order], cols * cell, fs, th)
-    if not tiles:
-        legend = np.concatenate([legend, _caption("no frames", cols * cell, fs, th)])
-    row_h = [max(t.shape[0] for t in tiles[r: r + cols]) for r in range(0, len(tiles), cols)]
-    top = 0 if len(shown) == len(names) else 28  # the note: which share of the flight this is
-    sheet = np.full((top + legend.shape[0] + sum(row_h), cols * cell, 3), SHEET_BG, np.uint8)
-    if top:
-        note = f"{len(shown)} of {len(names)} frames shown, evenly spaced"
-        cv2.putText(sheet, note, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
-    sheet[top: top + legend.shape[0]] = legend
-    y = top + legend.shape[0]
-    for r, h in enumerate(row_h):
-        for c, tile in enumerate(tiles[r * cols: (r + 1) * cols]):
-            sheet[y: y + tile.shape[0], c * cell: c * cell + tile.shape[1]] = tile
-        y += h
-    return sheet
+    return compose_sheet(tiles, [detections[int(k)].sources for k in shown], len(names), cols, cell)

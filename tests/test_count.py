@@ -178,22 +178,33 @@ def _bakul_count(shared_data, tmp_path, flight: int, csv: bool = True, **over):
                               **{"panorama.enabled": False, "detections_sheet.enabled": False, **over}))
 
 
-def test_real_flight_with_the_earlier_csv(shared_data, tmp_path):
+# ORB keypoints per frame -> (depth m, storey heights m, window/facade ratio). 1500 was the default
+# before issue 17: the fewer keypoints move the auto depth by 2% (6.81 -> 6.67 m), not the counts.
+EARLIER_CSV_FLIGHT2 = {1000: (6.674, [3.2311, 2.5927, 2.7772], 0.0540),
+                       1500: (6.814, [3.2385, 2.5836, 2.8104], 0.0548)}
+
+
+@pytest.mark.parametrize("n_features", sorted(EARLIER_CSV_FLIGHT2))
+def test_real_flight_with_the_earlier_csv(shared_data, tmp_path, n_features):
     """Flight 002 with the earlier system's boxes, logged heights, fixed pitch: deterministic (no
     model), so the result is pinned: 4 windows, one per storey, over 4 storeys about 3 m high."""
-    res = _bakul_count(shared_data, tmp_path, 2, heights="telemetry", **{"mapping.pitch_source": "fixed"})
+    depth, heights, ratio = EARLIER_CSV_FLIGHT2[n_features]
+    res = _bakul_count(shared_data, tmp_path, 2, heights="telemetry",
+                       **{"mapping.pitch_source": "fixed", "depth.orb_features": n_features})
     assert KEYS <= set(res) and res["frames"] == 26
     assert (res["windows"], res["storeys"]) == (4, 4) and res["windows_per_storey"] == [1, 1, 1, 1]
     assert res["pitch_source"] == "fixed" and res["heights"] == "telemetry"
-    assert res["storey_heights_m"] == pytest.approx([3.2385, 2.5836, 2.8104], abs=0.02)
-    assert res["window_to_facade_ratio"] == pytest.approx(0.0548, abs=0.002)
+    assert res["depth_m"] == pytest.approx(depth, abs=0.005)
+    assert res["storey_heights_m"] == pytest.approx(heights, abs=0.005)
+    assert res["window_to_facade_ratio"] == pytest.approx(ratio, abs=0.0005)
 
 
 # count.py's defaults (pitch source auto, visual heights) on the earlier system's boxes: what it
 # gives today (flight: frames, W, S, windows per storey, pitch source chosen, window/facade ratio)
 # (truth by our annotation: 8 / 4, 4 / 4, 8 / 4). The per-frame merge (mapping.fusion=false) gave
-# flight 1 W 6 / S 3: the fusion adds the windows seen only cut by the frame border.
-BAKUL_CSV = {1: (29, 7, 4, [2, 2, 2, 1], "image", 0.0878), 2: (26, 4, 4, [1, 1, 1, 1], "image", 0.0489),
+# flight 1 W 6 / S 3: the fusion adds the windows seen only cut by the frame border. Flight 2's
+# pitch source was "image" with the line segments found at 960 px (before issue 17), the same W / S.
+BAKUL_CSV = {1: (29, 7, 4, [2, 2, 2, 1], "image", 0.0878), 2: (26, 4, 4, [1, 1, 1, 1], "fixed", 0.0488),
              3: (20, 8, 4, [2, 2, 2, 2], "telemetry", 0.1109)}
 
 

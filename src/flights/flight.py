@@ -52,6 +52,7 @@ __all__ = [
     "read_flight",
     "read_detections",
     "load_frame",
+    "read_frame",
     "parse_dji_xmp",
     "height_suffix",
     "sync_states",
@@ -592,15 +593,23 @@ def read_flight(
     )
 
 
-def load_frame(flight: Flight, i: int) -> np.ndarray | None:
-    """Frame ``i`` as HxWx3 uint8 RGB, or None (with a warning naming it) when unreadable."""
+def read_frame(flight: Flight, i: int) -> tuple[np.ndarray | None, str | None]:
+    """Frame ``i`` as HxWx3 uint8 RGB and None, or None and the warning naming the file and why it
+    is unreadable, not emitted (a decoding thread leaves recording it to its caller)."""
     p = flight.image_dir / flight.images[i]
     try:
-        return decode_rgb(p)
+        return decode_rgb(p), None
     except OSError as e:  # names the file and why: over the pixel limit, truncated, undecodable
         msg = str(e) if str(p) in str(e) else f"{p}: unreadable image ({e})"
-        _warn(flight.warnings, f"{msg}; frame skipped")
-        return None
+        return None, f"{msg}; frame skipped"
+
+
+def load_frame(flight: Flight, i: int) -> np.ndarray | None:
+    """Frame ``i`` as HxWx3 uint8 RGB, or None (with a warning naming it) when unreadable."""
+    img, msg = read_frame(flight, i)
+    if msg is not None:
+        _warn(flight.warnings, msg)
+    return img
 
 
 # ----------------------------------------------------------------------------- given detections

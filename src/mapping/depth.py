@@ -25,29 +25,56 @@ class DepthEstimate:
     spread_m: float | None  # median absolute deviation of the pair estimates
 
 
-def match_features(img_a: np.ndarray, img_b: np.ndarray, n_features: int = 1500, ratio: float = 0.75) -> tuple[np.ndarray, np.ndarray]:
-    """Matched keypoints (K, 2), (K, 2) of two RGB/gray frames, kept when they fit one
-    homography (RANSAC, 3 px): the facade plane's motion."""
-    def gray(im):
-        return cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) if im.ndim == 3 else im
+# keypoints per frame (match_features' default): matching costs grow with its square; 1,000 (1,500 until
+# issue 17) gives the same counts on the Bakul and 20 synthetic flights, depth within 2%
+ORB_FEATURES = 1000
 
-    orb = cv2.ORB_create(nfeatures=n_features)
-    ka, da = orb.detectAndCompute(gray(img_a), None)
-    kb, db = orb.detectAndCompute(gray(img_b), None)
+
+@dataclass(frozen=True)
+class FrameFeatures:
+    """One frame's ORB keypoints (K, 2) pixels and their descriptors (K, 32) uint8 (None: none
+    found): what matching needs of a frame, ~50 KB instead of its pixels."""
+
+    points: np.ndarray
+    descriptors: np.ndarray | None
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def orb_features(img: np.ndarray, n_features: int = ORB_FEATURES) -> FrameFeatures:
+    """ORB keypoints and descriptors of an RGB/gray frame (computed once per frame, matched with
+    every frame it is paired with by :func:`match_feature_sets`)."""
+    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
+    kps, desc = cv2.ORB_create(nfeatures=n_features).detectAndCompute(gray, None)  # a detector per call: thread-safe
+    pts = np.float64([k.pt for k in kps]).reshape(-1, 2)
+    return FrameFeatures(pts, desc)
+
+
+def match_feature_sets(fa: FrameFeatures, fb: FrameFeatures, ratio: float = 0.75) -> tuple[np.ndarray, np.ndarray]:
+    """Matched keypoints (K, 2), (K, 2) of two frames' features (Lowe's ratio test), kept when
+    they fit one homography (RANSAC, 3 px): the facade plane's motion."""
     empty = (np.zeros((0, 2)), np.zeros((0, 2)))
-    if da is None or db is None or len(ka) < 8 or len(kb) < 8:
+    if fa.descriptors is None or fb.descriptors is None or len(fa) < 8 or len(fb) < 8:
         return empty
-    knn = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(da, db, k=2)
+    knn = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(fa.descriptors, fb.descriptors, k=2)
     good = [m[0] for m in knn if len(m) == 2 and m[0].distance < ratio * m[1].distance]
     if len(good) < 8:
         return empty
-    pa = np.float64([ka[m.queryIdx].pt for m in good])
-    pb = np.float64([kb[m.trainIdx].pt for m in good])
+    pa = fa.points[[m.queryIdx for m in good]]
+    pb = fb.points[[m.trainIdx for m in good]]
     _, mask = cv2.findHomography(pa, pb, cv2.RANSAC, 3.0)
     if mask is None:
         return empty
     keep = mask.ravel().astype(bool)
     return pa[keep], pb[keep]
+
+
+def match_features(img_a: np.ndarray, img_b: np.ndarray, n_features: int = ORB_FEATURES,
+                   ratio: float = 0.75) -> tuple[np.ndarray, np.ndarray]:
+    """Matched keypoints (K, 2), (K, 2) of two RGB/gray frames, kept when they fit one
+    homography (RANSAC, 3 px): the facade plane's motion."""
+    return match_feature_sets(orb_features(img_a, n_features), orb_features(img_b, n_features), ratio)
 
 
 def unit_plane_offsets(pixels: np.ndarray, intrinsics: CameraIntrinsics, attitude: np.ndarray) -> np.ndarray:

@@ -12,16 +12,19 @@ import io
 import json
 import os
 import tempfile
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from time import perf_counter
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from windowcount.atomic_io import atomic_write_bytes
 from windowcount.camera import CameraIntrinsics
 from windowcount.detections_csv import write_detections_csv
-from windowcount.drawing import detections_sheet as draw_sheet  # the parameter below has the plain name
+from windowcount.drawing import compose_sheet, sheet_frames, sheet_tile
 from windowcount.flights.flight import Flight, load_frame
 from windowcount.image_io import write_image_atomic
 from windowcount.mapping.counting import CountParams, FlightCount
@@ -30,7 +33,7 @@ from windowcount.provenance import SCHEMA_VERSION
 from windowcount.structures import Detections
 
 __all__ = ["CountReport", "OUTPUT_FILES", "prepare_output_dir", "write_count_report", "unique_windows_csv",
-           "run_detections", "render_panorama"]
+           "run_detections", "render_panorama", "prefetched"]
 
 # what a run owns in its folder
 OUTPUT_FILES = ("count.json", "unique_windows.csv", "detections.csv", "detections.png", "panorama.png")
@@ -162,37 +165,104 @@ def _enabled(opts: Mapping[str, Any] | None) -> bool:
     return opts is not None and bool(opts.get("enabled", True))
 
 
+def prefetched(frame: Callable[[int], np.ndarray | None], positions: Iterable[int], ahead: int = 1) -> Iterator[np.ndarray | None]:
+    """``frame(k)`` for each position in order, the next ``ahead`` decoded by a background thread
+    while the caller works on the current one (decoding releases the GIL); at most ``ahead + 1``
+    frames alive."""
+    positions = list(positions)
+    if ahead < 1 or len(positions) < 2:
+        for k in positions:
+            yield frame(k)
+        return
+    pending: deque = deque()
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="count-report") as pool:
+        try:
+            it = iter(positions)
+            for k in it:
+                pending.append(pool.submit(frame, k))
+                if len(pending) > ahead:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for f in pending:
+                f.cancel()
+
+
 def write_count_report(report: CountReport, out_dir: str | Path,
                        images: Sequence[np.ndarray | None] | Callable[[int], np.ndarray | None] | None = None, *,
                        detections_sheet: Mapping[str, Any] | None = None, panorama: Mapping[str, Any] | None = None,
                        progress: bool = False) -> dict[str, Path]:
-    """Write ``out_dir/count.json``, ``unique_windows.csv`` and ``detections.csv``
-    (:func:`run_detections`, by the one detections-CSV writer), and, when asked,
-    ``detections.png`` (``detections_sheet``: ``{cols, cell, max_frames}``) and ``panorama.png``
-    (``panorama``: ``{px_per_m, max_side}``); an options mapping with ``enabled: false`` is off,
-    as the ``detections_sheet:`` / ``panorama:`` nodes of ``conf/count.yaml``. ``images``: the
-    frames of ``report.flight`` by position, a sequence or a function (default: read from disk,
-    :meth:`CountReport.image`); both pictures take them one at a time, so memory holds one frame
-    and the pictures (each capped in size). Returns the paths written by name."""
+    """Write ``out_dir/unique_windows.csv``, ``detections.csv`` (:func:`run_detections`, by the
+    one detections-CSV writer), when asked ``detections.png`` (``detections_sheet``: ``{cols,
+    cell, max_frames}``) and ``panorama.png`` (``panorama``: ``{px_per_m, max_side}``), and last
+    ``count.json`` (its ``timings_s`` with the writing's, ``report.summary`` updated too); an
+    options mapping with ``enabled: false`` is off, as the ``detections_sheet:`` / ``panorama:``
+    nodes of ``conf/count.yaml``. ``images``: the frames of ``report.flight`` by position, a
+    sequence or a function (default: read from disk, :meth:`CountReport.image`); each frame is
+    taken once for both pictures (the next one decoded meanwhile), so memory holds two frames and
+    the pictures (each capped in size). Returns the paths written by name."""
+    t0 = perf_counter()
     out_dir = Path(out_dir)
     written = {"count.json": out_dir / "count.json", "unique_windows.csv": out_dir / "unique_windows.csv"}
-    atomic_write_bytes(written["count.json"], json.dumps(report.to_json(), indent=1).encode("utf-8"))
     atomic_write_bytes(written["unique_windows.csv"], unique_windows_csv(report.result))
     written["detections.csv"] = write_detections_csv(out_dir / "detections.csv", run_detections(report))
+    timings = {"report_files": perf_counter() - t0}
     want_sheet, want_pano = _enabled(detections_sheet), _enabled(panorama)
-    if not (want_sheet or want_pano):
-        return written
+    if want_sheet or want_pano:
+        t1 = perf_counter()
+        written.update(_write_pictures(report, out_dir, images, detections_sheet if want_sheet else None,
+                                       panorama if want_pano else None, progress))
+        timings["report_pictures"] = perf_counter() - t1
+    if isinstance(report.summary.get("timings_s"), dict):  # a report built by build_count_report
+        report.summary["timings_s"].update({k: round(v, 4) for k, v in timings.items()})
+    atomic_write_bytes(written["count.json"], json.dumps(report.to_json(), indent=1).encode("utf-8"))
+    return {k: written[k] for k in ("count.json", "unique_windows.csv", "detections.csv", "detections.png", "panorama.png")
+            if k in written}
+
+
+def _write_pictures(report: CountReport, out_dir: Path, images: Any, sheet_opts: Mapping[str, Any] | None,
+                    pano_opts: Mapping[str, Any] | None, progress: bool) -> dict[str, Path]:
+    """detections.png and / or panorama.png, every frame decoded once for both: the sheet's tiles
+    (small) are made as the panorama takes the frames."""
     frame = report.image if images is None else images if callable(images) else images.__getitem__
-    if want_sheet:
-        names = list(report.flight.images)
-        cap = detections_sheet.get("max_frames", 60)  # None: every frame
-        sheet = draw_sheet(frame, [report.detections[n] for n in names], names, cols=int(detections_sheet.get("cols", 5)),
-                           cell=int(detections_sheet.get("cell", 384)), max_frames=None if cap is None else int(cap))
+    names = list(report.flight.images)
+    n = len(names)
+    shown = sheet_frames(n, None if sheet_opts is None or sheet_opts.get("max_frames", 60) is None
+                         else int(sheet_opts.get("max_frames", 60))) if sheet_opts is not None else np.zeros(0, np.int64)
+    on_sheet = set(shown.tolist())
+    cell = int(sheet_opts.get("cell", 384)) if sheet_opts is not None else 0
+    tiles: dict[int, np.ndarray] = {}
+    positions = range(n) if pano_opts is not None else shown.tolist()
+
+    def frames() -> Iterator[np.ndarray | None]:
+        src = prefetched(frame, positions)
+        for k in positions:  # no zip: its reused tuple would keep the last frame alive
+            img = next(src)
+            if k in on_sheet:
+                tiles[k] = sheet_tile(img, report.detections[names[k]], names[k], cell)
+            yield img
+            del img  # one frame alive here (the next one is being decoded)
+
+    def with_bar() -> Iterator[np.ndarray | None]:
+        src = frames()
+        for _ in progress_bar(range(n), n, "panorama", progress, unit="frame"):
+            img = next(src)
+            yield img
+            del img
+
+    written = {}
+    if pano_opts is not None:
+        pano = render_panorama(report, with_bar(), float(pano_opts.get("px_per_m", 40.0)), int(pano_opts.get("max_side", 6000)))
+    else:
+        for _ in frames():
+            pass
+    if sheet_opts is not None:
+        sheet = compose_sheet([tiles[int(k)] for k in shown], [report.detections[names[int(k)]].sources for k in shown], n,
+                              int(sheet_opts.get("cols", 5)), cell)
+        tiles.clear()
         written["detections.png"] = write_image_atomic(out_dir / "detections.png", sheet, order="bgr")
         del sheet
-    if want_pano:
-        n = len(report.flight)
-        frames = (frame(k) for k in progress_bar(range(n), n, "panorama", progress, unit="frame"))
-        pano = render_panorama(report, frames, float(panorama.get("px_per_m", 40.0)), int(panorama.get("max_side", 6000)))
+    if pano_opts is not None:
         written["panorama.png"] = write_image_atomic(out_dir / "panorama.png", pano, order="rgb")
     return written

@@ -17,16 +17,26 @@ camera, heights or boxes stop with ``SystemExit("count: ...")`` naming the file 
 what the count can go on with (a frame of another size, boxes of unknown images, the depth
 fallback) is warned and recorded in count.json's ``warnings``.
 
-Frames are streamed (:class:`FrameSource`): each stage decodes the frames it needs one at a time
-and drops them (feature matching holds at most ``depth.max_gap + 1``), and the report holds no
-pixels, so memory does not grow with the flight's length.
+Frames are streamed (:class:`FrameSource`): one pass (:func:`scan_frames`) decodes each frame once,
+a few frames ahead in worker threads, and runs every per-frame stage on it (the detector in this
+thread; the attitude from line segments and the ORB features in the workers, the features matched
+with the earlier frames as they come); it keeps only those small results (attitudes, matches, at
+most ``depth.max_gap`` frames' features), never pixels beyond the ``FRAME_WORKERS + 1`` frames in
+flight. The report holds no pixels either (the writer decodes the frames once more, for both
+pictures), so memory does not grow with the flight's length. count.json's ``timings_s``: seconds
+per stage (``frames``: the pass's wall time; ``decode``, ``detect``, ``postproc``,
+``line_segments``, ``attitude``, ``orb_features``, ``match``: the per-frame work inside it, summed
+over frames and threads, so they overlap).
 """
 from __future__ import annotations
 
 import dataclasses
 import logging
 import warnings
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
+from time import perf_counter
 from typing import Any, Callable, Mapping, Sequence
 
 import hydra
@@ -36,10 +46,12 @@ from omegaconf.errors import OmegaConfBaseException
 
 from windowcount.camera import CameraIntrinsics
 from windowcount.detections_csv import DetectionsCSVError, check_for_frames, is_legacy, parse_legacy, parse_plain, read_lines
-from windowcount.flights.flight import Flight, FlightError, FlightWarning, load_frame, read_detections, read_flight
+from windowcount.flights.flight import Flight, FlightError, FlightWarning, load_frame, read_detections, read_flight, read_frame
 from windowcount.flights.validation import check_depth, check_frame_sizes
 from windowcount.image_io import image_size
+from windowcount.mapping.attitude import LINE_MAX_SIDE
 from windowcount.mapping.counting import CountParams, FlightCount, count_flight, flatten
+from windowcount.mapping.depth import ORB_FEATURES
 from windowcount.mapping.plane import PITCH_SOURCES, camera_attitude
 from windowcount.pipelines.count_report import CountReport, prepare_output_dir, write_count_report
 from windowcount.progress import progress_bar
@@ -48,7 +60,8 @@ from windowcount.structures import Detections, Detector
 
 __all__ = ["CountReport", "FrameSource", "build_count_report", "run_count", "count_flight_folder", "compose_count",
            "read_count_flight", "read_given_detections", "frame_sizes", "fit_camera", "detect_frames", "attitude_candidates",
-           "estimate_depth", "camera_tracks", "count_params", "choose_attitude", "write_count_report"]
+           "estimate_depth", "camera_tracks", "count_params", "choose_attitude", "write_count_report", "PairRule", "FramePass",
+           "scan_frames", "FRAME_WORKERS"]
 
 log = logging.getLogger("count")
 
@@ -73,6 +86,18 @@ class FrameSource:
         if img is None:
             self.unreadable.add(name)
         return img
+
+    def read(self, i: int) -> tuple[np.ndarray | None, str | None]:
+        """Frame ``i`` and None, or None and the warning why it is unreadable (None when known
+        already), nothing recorded: safe in a decoding thread; :meth:`record` records it."""
+        if self.flight.images[i] in self.unreadable:
+            return None, None
+        return read_frame(self.flight, i)
+
+    def record(self, i: int, msg: str) -> None:
+        """Frame ``i`` found unreadable by :meth:`read`: warned and named once."""
+        self.unreadable.add(self.flight.images[i])
+        _note(self.flight.warnings, msg)
 
     def __len__(self) -> int:
         return len(self.flight)
@@ -202,15 +227,10 @@ def _takes(fn: Callable, name: str) -> bool:
     return any(p.name == name or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
 
 
-def detect_frames(detector: Detector, frames: FrameSource, predict: Mapping[str, Any], score_threshold: float,
-                  postproc: Callable[[np.ndarray, Detections], Detections] | None = None, progress: bool = False,
-                  peak_threshold: float | None = None,
-                  ) -> tuple[dict[str, Detections], list[str], int | None, dict[str, Detections]]:
-    """Every readable frame's windows (scores >= ``score_threshold``, then ``postproc``), the
-    unreadable frames' names, the input long side used (None: the model's own) and the low-score
-    peaks (``peak_threshold <= score < score_threshold``, source ``peak``) that the fusion looks
-    up where a window is expected but was not found: one network pass gives both."""
-    flight = frames.flight
+def _prepare_predict(detector: Detector, frames: FrameSource, predict: Mapping[str, Any], score_threshold: float,
+                     peak_threshold: float | None) -> tuple[dict[str, Any], float | None]:
+    """The detector's keyword arguments for the flight (the input size measured first when
+    predict.window_px asks for it) and the low-score peak threshold (None: no peaks)."""
     predict = dict(predict)
     side = _flight_long_side(detector, frames, predict)
     if side is not None:
@@ -218,32 +238,220 @@ def detect_frames(detector: Detector, frames: FrameSource, predict: Mapping[str,
     low = None if peak_threshold is None else min(float(peak_threshold), float(score_threshold))
     if low is not None and predict.get("score_threshold") is None and _takes(detector.predict, "score_threshold"):
         predict["score_threshold"] = low  # decoded once at the lower threshold, split below
-    out, peaks, skipped = {}, {}, []
-    for i in progress_bar(range(len(flight)), len(flight), "detecting", progress, unit="frame"):
-        img = frames[i]
-        name = flight.images[i]
-        if img is None:
-            skipped.append(name)
-            continue
-        det = detector.predict(img, **predict)
-        high = det.scores >= float(score_threshold)
-        if low is not None:
-            weak = det.select(~high & (det.scores >= low))
-            peaks[name] = Detections(weak.quads, weak.scores, "peak")
+    return predict, low
+
+
+class _DetectStep:
+    """The detector's part of the frame pass (main thread): a frame's windows (scores >=
+    ``score_threshold``, then ``postproc``) and its low-score peaks, kept by image name."""
+
+    def __init__(self, detector: Detector, predict: Mapping[str, Any], score_threshold: float,
+                 postproc: Callable[[np.ndarray, Detections], Detections] | None, low: float | None):
+        self.detector, self.predict, self.score_threshold = detector, dict(predict), float(score_threshold)
+        self.postproc, self.low = postproc, low
+        self.out: dict[str, Detections] = {}
+        self.peaks: dict[str, Detections] = {}
+        self.seconds = {"detect": 0.0, "postproc": 0.0}
+
+    def __call__(self, name: str, img: np.ndarray) -> None:
+        t0 = perf_counter()
+        det = self.detector.predict(img, **self.predict)
+        high = det.scores >= self.score_threshold
+        if self.low is not None:
+            weak = det.select(~high & (det.scores >= self.low))
+            self.peaks[name] = Detections(weak.quads, weak.scores, "peak")
         det = det.select(high)
-        if postproc is not None:
-            det = postproc(img, det)
-        out[name] = det
-    return out, skipped, predict.get("long_side"), peaks
+        t1 = perf_counter()
+        if self.postproc is not None:
+            det = self.postproc(img, det)
+        self.out[name] = det
+        self.seconds["detect"] += t1 - t0
+        self.seconds["postproc"] += perf_counter() - t1
 
 
-def _run_detector(cfg: DictConfig, detector: Detector, frames: FrameSource
+def detect_frames(detector: Detector, frames: FrameSource, predict: Mapping[str, Any], score_threshold: float,
+                  postproc: Callable[[np.ndarray, Detections], Detections] | None = None, progress: bool = False,
+                  peak_threshold: float | None = None,
                   ) -> tuple[dict[str, Detections], list[str], int | None, dict[str, Detections]]:
+    """Every readable frame's windows (scores >= ``score_threshold``, then ``postproc``), the
+    unreadable frames' names, the input long side used (None: the model's own) and the low-score
+    peaks (``peak_threshold <= score < score_threshold``, source ``peak``) that the fusion looks
+    up where a window is expected but was not found: one network pass gives both.
+    (:func:`build_count_report` runs the detector inside :func:`scan_frames`, beside the other
+    per-frame work.)"""
+    predict, low = _prepare_predict(detector, frames, predict, score_threshold, peak_threshold)
+    step = _DetectStep(detector, predict, score_threshold, postproc, low)
+    scan = scan_frames(frames, detect=step, progress=progress, label="detecting")
+    return step.out, scan.unreadable, predict.get("long_side"), step.peaks
+
+
+def _detect_step(cfg: DictConfig, detector: Detector, frames: FrameSource) -> tuple[_DetectStep, int | None]:
+    """count.yaml's detector settings for ``frames``: the pass's detection step and the input long side."""
     post = hydra.utils.instantiate(cfg.postproc) if "postproc" in cfg and cfg.postproc is not None else None
     predict = OmegaConf.to_container(cfg.predict, resolve=True) or {}
     peak = cfg.get("peak_threshold") if bool(cfg.mapping.get("redetection", True)) else None
-    return detect_frames(detector, frames, predict, float(cfg.score_threshold), post, bool(cfg.progress),
-                         None if peak is None else float(peak))
+    predict, low = _prepare_predict(detector, frames, predict, float(cfg.score_threshold), None if peak is None else float(peak))
+    return _DetectStep(detector, predict, float(cfg.score_threshold), post, low), predict.get("long_side")
+
+
+# ----------------------------------------------------------------------------- the frame pass
+# threads decoding the next frames (and finding their line segments, features, matches) while one is
+# detected: cv2 releases the GIL; the results do not depend on the number. 3 even on 2 cores: the
+# network's threads leave gaps (Bakul flight 1: 4.6 s with 3, 4.7 s with 2, 5.7 s with 1)
+FRAME_WORKERS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class PairRule:
+    """Which kept frames are feature-matched (:func:`windowcount.mapping.depth.pair_indices` for
+    the depth, and every consecutive pair for the height steps)."""
+
+    depth: bool
+    steps: bool
+    min_dh_m: float = 0.4
+    max_dh_m: float = 2.5
+    max_gap: int = 4
+    n_features: int = ORB_FEATURES  # ORB keypoints per frame
+
+    def pairs(self, heights_m: np.ndarray) -> set[tuple[int, int]]:
+        """All pairs of a flight with these heights (what :func:`scan_frames` matches as it goes)."""
+        from windowcount.mapping.depth import pair_indices
+
+        out = set()
+        if self.depth:
+            out |= set(pair_indices(heights_m, self.min_dh_m, self.max_dh_m, self.max_gap))
+        if self.steps:
+            out |= {(k, k + 1) for k in range(len(heights_m) - 1)}
+        return out
+
+    def wants(self, a: int, b: int, h_a: float, h_b: float) -> bool:
+        """Pair (a, b), a < b, in :meth:`pairs`, from the two frames alone."""
+        return (self.steps and b == a + 1) or (self.depth and b - a <= self.max_gap
+                                              and self.min_dh_m <= abs(h_b - h_a) <= self.max_dh_m)
+
+
+@dataclasses.dataclass
+class FramePass:
+    """What :func:`scan_frames` keeps of a flight's frames: no pixels, only small per-frame results."""
+
+    unreadable: list[str]  # names of the frames that could not be decoded, in frame order
+    kept: np.ndarray  # positions (in the source) of the readable frames ``wanted``
+    image_attitude: np.ndarray | None  # (len(kept), 3) attitude from line segments; None: not asked
+    matches: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]  # by pair of kept positions (0..len(kept)-1), sorted
+    seconds: dict[str, float]  # per-frame work summed over the frames (and threads) and the pass's wall time
+
+
+class _Inline:
+    """An executor that runs each task at once (``workers=0``)."""
+
+    def submit(self, fn: Callable, *args: Any) -> Future:
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(*args))
+        except BaseException as e:  # re-raised by result(), as a thread's would be
+            fut.set_exception(e)
+        return fut
+
+    def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
+        pass
+
+
+def _frame_work(frames: FrameSource, i: int, work: bool, lines: bool, features: bool,
+                cam: CameraIntrinsics | None, line_max_side: int, n_features: int) -> tuple[np.ndarray | None, str | None, np.ndarray | None, Any, dict[str, float]]:
+    """One frame decoded, then (``work``) its attitude from line segments and its ORB features;
+    runs in a worker thread (cv2 releases the GIL), records nothing."""
+    from windowcount.mapping.attitude import estimate_attitude, line_segments
+    from windowcount.mapping.depth import orb_features
+
+    t0 = perf_counter()
+    img, msg = frames.read(i)
+    sec = {"decode": perf_counter() - t0}
+    att = feats = None
+    if img is not None and work and lines:
+        t0 = perf_counter()
+        seg = line_segments(img, max_side=line_max_side)
+        t1 = perf_counter()
+        att = np.asarray(estimate_attitude(seg, cam), np.float64)
+        sec["line_segments"], sec["attitude"] = t1 - t0, perf_counter() - t1
+    if img is not None and work and features:
+        t0 = perf_counter()
+        feats = orb_features(img, n_features)
+        sec["orb_features"] = perf_counter() - t0
+    return img, msg, att, feats, sec
+
+
+def _timed_match(fa: Any, fb: Any) -> tuple[tuple[np.ndarray, np.ndarray], float]:
+    from windowcount.mapping.depth import match_feature_sets
+
+    t0 = perf_counter()
+    return match_feature_sets(fa, fb), perf_counter() - t0
+
+
+def scan_frames(frames: FrameSource, cam: CameraIntrinsics | None = None, *, wanted: Callable[[str], bool] | None = None,
+                detect: Callable[[str, np.ndarray], None] | None = None, lines: bool = False,
+                pairs: PairRule | None = None, workers: int = FRAME_WORKERS, progress: bool = False,
+                label: str = "reading frames", line_max_side: int | None = None) -> FramePass:
+    """One pass over ``frames``: each frame decoded once, by ``workers`` threads a few frames
+    ahead (0: in this thread), and every per-frame stage run on it: ``detect(name, image)`` in
+    this thread (the network), and, for the readable frames ``wanted`` (default all) (kept),
+    the attitude from line segments (``lines``, needs ``cam``; LSD at ``line_max_side``, default
+    ``windowcount.mapping.attitude.LINE_MAX_SIDE``) and ORB features (``pairs.n_features``), matched as
+    they come with the earlier kept frames ``pairs`` names. Only the attitudes and matches are
+    kept, never pixels: at most ``workers + 1`` decoded frames and ``pairs.max_gap`` frames'
+    features are alive, whatever the flight's length. Unreadable frames are warned and named
+    once (``frames.record``), in frame order as they are met."""
+    n = len(frames)
+    names, heights = frames.flight.images, frames.flight.height_m
+    features = pairs is not None and (pairs.depth or pairs.steps)
+    side = int(LINE_MAX_SIDE if line_max_side is None else line_max_side)
+    n_feat = pairs.n_features if pairs is not None else 0
+    ahead = max(1, int(workers))
+    pool = ThreadPoolExecutor(max_workers=int(workers), thread_name_prefix="count-frames") if workers > 0 else _Inline()
+    sec = dict.fromkeys(["decode", "line_segments", "attitude", "orb_features", "match"], 0.0)
+    unreadable, kept, atts, match_futs = [], [], [], {}
+    recent: deque = deque(maxlen=max(1, pairs.max_gap if pairs is not None and pairs.depth else 1))
+    pending: deque = deque()
+    t_start, nxt = perf_counter(), 0
+    try:
+        for i in progress_bar(range(n), n, label, progress, unit="frame"):
+            while nxt < n and len(pending) < ahead:  # bounded look-ahead: memory holds ahead + 1 frames
+                work = wanted is None or wanted(names[nxt])
+                pending.append(pool.submit(_frame_work, frames, nxt, work, lines, features, cam, side, n_feat))
+                nxt += 1
+            img, msg, att, feats, took = pending.popleft().result()
+            for k, v in took.items():
+                sec[k] += v
+            if img is None:
+                if msg is not None:
+                    frames.record(i, msg)
+                unreadable.append(names[i])
+                continue
+            if detect is not None:
+                detect(names[i], img)
+            del img  # the pixels go; what is kept is small
+            if wanted is not None and not wanted(names[i]):
+                continue
+            j = len(kept)
+            kept.append(i)
+            if lines:
+                atts.append(att)
+            if features:
+                h = float(heights[i])
+                for a, h_a, f_a in recent:
+                    if pairs.wants(a, j, h_a, h):
+                        match_futs[(a, j)] = pool.submit(_timed_match, f_a, feats)
+                recent.append((j, h, feats))
+        matches = {}
+        for p in sorted(match_futs):
+            matches[p], dt = match_futs[p].result()
+            sec["match"] += dt
+    finally:
+        for f in pending:
+            f.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+    sec["pass"] = perf_counter() - t_start
+    att_arr = (np.array(atts, np.float64).reshape(-1, 3) if lines else None)
+    return FramePass(unreadable, np.array(kept, np.int64), att_arr, matches, sec)
 
 
 PEAK_SOURCES = ("peak", "redetect")  # rows of a detections file that are candidates, not windows
@@ -276,10 +484,12 @@ def _image_attitude(frames: FrameSource, cam: CameraIntrinsics, progress: bool) 
 
 
 def attitude_candidates(frames: FrameSource, cam: CameraIntrinsics, candidates: list[str],
-                        progress: bool = False) -> dict[str, np.ndarray]:
-    """The (F, 3) camera attitude of the flight under each pitch source in ``candidates``."""
+                        progress: bool = False, image_est: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The (F, 3) camera attitude of the flight under each pitch source in ``candidates``;
+    ``image_est``: the frames' attitudes from line segments when already found (:func:`scan_frames`)."""
     fl = frames.flight
-    image_est = _image_attitude(frames, cam, progress) if "image" in candidates else None
+    if image_est is None and "image" in candidates:
+        image_est = _image_attitude(frames, cam, progress)
     return {c: camera_attitude(fl.pitch_deg, fl.roll_deg, fl.yaw_deg, fl.pitch_offset_deg, fl.pitch_is_camera, c, image_est)
             for c in candidates}
 
@@ -287,24 +497,22 @@ def attitude_candidates(frames: FrameSource, cam: CameraIntrinsics, candidates: 
 def match_pairs(frames: FrameSource, depth_opts: Mapping[str, Any], need_depth: bool, need_steps: bool,
                 progress: bool = False) -> dict[tuple[int, int], tuple]:
     """Feature matches of the frame pairs depth estimation and height refinement use, in pair
-    order: each frame decoded once, at most ``max_gap + 1`` of them in memory."""
-    from windowcount.mapping.depth import match_features, pair_indices
+    order: each frame decoded once and its features computed once, at most ``max_gap + 1``
+    frames' features in memory. (:func:`scan_frames` does the same inside the frame pass.)"""
+    from windowcount.mapping.depth import match_feature_sets, orb_features
 
-    flight = frames.flight
-    pairs = set()
-    if need_depth:
-        pairs |= set(pair_indices(flight.height_m, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"]))
-    if need_steps:
-        pairs |= {(k, k + 1) for k in range(len(flight) - 1)}
+    rule = PairRule(need_depth, need_steps, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"])
+    pairs = rule.pairs(frames.flight.height_m)
     out, live = {}, {}
     for a, b in progress_bar(sorted(pairs), len(pairs), "matching frames", progress, unit="frame"):
         for k in [k for k in live if k < a]:  # pairs in order: no later pair needs a frame before a
             del live[k]
-        for k in (a, b):  # each frame decoded once; at most max_gap + 1 alive
+        for k in (a, b):
             if k not in live:
-                live[k] = frames[k]
+                img = frames[k]
+                live[k] = None if img is None else orb_features(img)
         if live[a] is not None and live[b] is not None:
-            out[(a, b)] = match_features(live[a], live[b])
+            out[(a, b)] = match_feature_sets(live[a], live[b])
     return out
 
 
@@ -480,6 +688,23 @@ def _provenance(cfg: DictConfig, model: str | Path | None, inputs: Mapping[str, 
         return provenance(config=OmegaConf.to_container(cfg, resolve=False), models=model, inputs=inputs)
 
 
+def _positive_int(value: Any, key: str) -> int:
+    """A count.yaml size key as an int >= 1; SystemExit naming the key otherwise."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise SystemExit(f"count: {key} must be a whole number >= 1, got {value!r}")
+    return int(value)
+
+
+def _frame_workers(cfg: DictConfig) -> int:
+    """``frame_workers`` (null or absent: :data:`FRAME_WORKERS`; 0: no threads)."""
+    w = cfg.get("frame_workers")
+    if w is None:
+        return FRAME_WORKERS
+    if isinstance(w, bool) or not isinstance(w, int) or w < 0:
+        raise SystemExit(f"count: frame_workers must be a whole number >= 0 (0: no decoding threads), got {w!r}")
+    return w
+
+
 # ----------------------------------------------------------------------------- the pipeline
 def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, model: str | Path | None = None,
                        detections: Mapping[str, Detections] | None = None) -> CountReport:
@@ -490,11 +715,24 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     file it was loaded from, for the provenance), else the one ``cfg.detector`` / ``cfg.ckpt``
     load. Bad input stops with ``SystemExit("count: ...")``.
     """
+    t0, timings = perf_counter(), {}
     opts = _options(cfg)
     flight = read_count_flight(cfg)
     one_size, cam = fit_camera(flight, frame_sizes(flight))
     sized = np.flatnonzero(one_size)
     frames = FrameSource(flight).select(sized)  # frames of another size are never decoded nor detected
+
+    candidates = opts["candidates"]
+    depth_arg = cfg.depth_m
+    need_depth = depth_arg == "auto" or frames.flight.depth_m is None
+    need_steps = opts["heights"] == "visual"
+    rule = PairRule(need_depth, need_steps, float(cfg.depth.min_dh_m), float(cfg.depth.max_dh_m), int(cfg.depth.max_gap),
+                    _positive_int(cfg.depth.get("orb_features", PairRule.n_features), "depth.orb_features")) \
+        if (need_depth or need_steps) else None
+    attitude_opts = cfg.get("attitude") or {}
+    scan_opts = {"lines": "image" in candidates, "pairs": rule, "workers": _frame_workers(cfg), "progress": bool(cfg.progress),
+                 "line_max_side": _positive_int(attitude_opts.get("line_max_side", LINE_MAX_SIDE), "attitude.line_max_side")}
+    timings["read"] = perf_counter() - t0
 
     input_long_side, inputs = None, None
     if detections is not None or cfg.detections:
@@ -502,22 +740,38 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
         if detections is None:
             detections = read_given_detections(cfg.detections, flight)  # checked against every frame of the folder
             inputs = {"detections": Path(str(cfg.detections)).expanduser()}  # traced like a model file
-        unreadable = [n for i, n in enumerate(frames.flight.images) if frames[i] is None]  # decoded, dropped; named
         dets, peaks = split_peaks(detections)
         model = None
+        timings["read"] = perf_counter() - t0
+        # every frame decoded once (unreadable ones named); the per-frame geometry of the counted ones
+        scan = scan_frames(frames, cam, wanted=dets.__contains__, **scan_opts)
     else:
         label = "model"
         if detector is None:  # imported here: torch alone is ~0.7 GB resident, not needed for given boxes
             from windowcount.pipelines.detector_loading import load_detector
 
+            t1 = perf_counter()
             detector, model = load_detector(cfg, "count", alternative=DETECTIONS_INSTEAD)
-        dets, unreadable, input_long_side, peaks = _run_detector(cfg, detector, frames)
+            timings["load_detector"] = perf_counter() - t1
+        t1 = perf_counter()
+        step, input_long_side = _detect_step(cfg, detector, frames)
+        if input_long_side is not None:
+            timings["input_size"] = perf_counter() - t1
+        scan = scan_frames(frames, cam, detect=step, label="detecting", **scan_opts)
+        dets, peaks = step.out, step.peaks
+        timings.update(step.seconds)
+    unreadable = scan.unreadable
+    timings["frames"] = scan.seconds.pop("pass")
+    timings.update({k: v for k, v in scan.seconds.items() if v})
+    t1 = perf_counter()
     dropped = set(unreadable) | {n for n, ok in zip(flight.images, one_size) if not ok}
     skipped = [n for n in flight.images if n in dropped]  # flight order
     keep = np.array([n in dets and n not in dropped for n in frames.flight.images])
     if not keep.any():
         raise SystemExit(f"count: no readable frame in {flight.image_dir}")
     idx = np.flatnonzero(keep)
+    if not np.array_equal(idx, scan.kept):  # the pass kept exactly the frames counted (its attitudes, matches)
+        raise RuntimeError(f"count: frame pass kept {scan.kept.tolist()}, expected {idx.tolist()}")
     sub = frames.select(idx)
     used = sub.flight
     boxes, frame_of_box, scores = flatten([dets[n].boxes for n in used.images], [dets[n].scores for n in used.images])
@@ -526,15 +780,12 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     pk_boxes, pk_frame, pk_scores = flatten([peaks.get(n, no_peak).boxes for n in used.images],
                                             [peaks.get(n, no_peak).scores for n in used.images])
 
-    candidates = opts["candidates"]
-    atts = attitude_candidates(sub, cam, candidates, bool(cfg.progress))
+    atts = attitude_candidates(sub, cam, candidates, bool(cfg.progress), image_est=scan.image_attitude)
 
     # depth: given > sequence.yaml > estimated from the flight; heights: refined by the images
     depth_arg = cfg.depth_m
     depth, depth_source, depth_info = used.depth_m, "given" if depth_arg not in (None, "auto") else "sequence.yaml", {}
-    need_depth = depth_arg == "auto" or depth is None
-    need_steps = opts["heights"] == "visual"
-    matches = match_pairs(sub, cfg.depth, need_depth, need_steps, bool(cfg.progress)) if (need_depth or need_steps) else {}
+    matches = scan.matches
     reliable = reliable_heights(used)
     if need_depth:
         depth, depth_source, depth_info = estimate_depth(matches, used, reliable, atts[candidates[0]], cam,
@@ -552,6 +803,9 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
 
     summary = summarize(results[chosen], results, chosen, flight, used, frame_of_box, heights_m, camera_x_m, depth,
                         depth_source, depth_info, opts, label, input_long_side, skipped)
+    timings["mapping"] = perf_counter() - t1
+    timings["build"] = perf_counter() - t0
+    summary["timings_s"] = {k: round(float(v), 4) for k, v in timings.items()}
     return CountReport(
         summary=summary, provenance=_provenance(cfg, model, inputs), result=results[chosen], candidates=results, params=params,
         flight=used, frame_index=sized[idx], camera=cam, attitude=atts[chosen],

@@ -83,7 +83,9 @@ def test_run_count_is_build_plus_write(flight, tmp_path):
     assert doc == json.loads((out / "count.json").read_text())
     assert (doc["windows"], doc["storeys"], doc["windows_per_storey"]) == (rep.windows, rep.storeys, rep.result.windows_per_storey)
     lib = rep.to_json()
-    assert {k: v for k, v in doc.items() if k != "provenance"} == {k: v for k, v in lib.items() if k != "provenance"}
+    run_only = ("provenance", "timings_s")  # how and how fast it ran, not what it found
+    assert {k: v for k, v in doc.items() if k not in run_only} == {k: v for k, v in lib.items() if k not in run_only}
+    assert doc["timings_s"]["frames"] >= 0 and "report_files" in doc["timings_s"]
     assert sorted(p.name for p in out.iterdir()) == ["count.json", "detections.csv", "detections.png", "unique_windows.csv"]
 
 
@@ -245,22 +247,28 @@ def long_flight(tmp_path_factory):
 
 
 class _LiveFrames:
-    """Wraps ``load_frame``: every frame decoded, and the most alive at once (weak references)."""
+    """Wraps ``load_frame`` (or ``read_frame``, ``tuple_out``): every frame decoded, and the most
+    alive at once (weak references); called from the decoding threads too."""
 
-    def __init__(self):
-        from windowcount.flights.flight import load_frame
+    def __init__(self, tuple_out: bool = False):
+        import threading
 
-        self.load, self.refs, self.decoded, self.peak = load_frame, [], 0, 0
+        from windowcount.flights.flight import load_frame, read_frame
+
+        self.load, self.refs, self.decoded, self.peak = read_frame if tuple_out else load_frame, [], 0, 0
+        self.lock = threading.Lock()
 
     def __call__(self, flight, i):
         import weakref
 
-        img = self.load(flight, i)
+        out = self.load(flight, i)
+        img = out[0] if isinstance(out, tuple) else out
         if img is not None:
-            self.refs = [r for r in self.refs if r() is not None] + [weakref.ref(img)]
-            self.decoded += 1
-            self.peak = max(self.peak, len(self.refs))
-        return img
+            with self.lock:
+                self.refs = [r for r in self.refs if r() is not None] + [weakref.ref(img)]
+                self.decoded += 1
+                self.peak = max(self.peak, len(self.refs))
+        return out
 
     def alive(self) -> int:
         import gc
@@ -293,13 +301,14 @@ def test_frames_are_streamed_never_all_kept(long_flight, tmp_path, monkeypatch, 
     import windowcount.pipelines.count_report as cr
     import windowcount.pipelines.counting_pipeline as cp
 
-    live = _LiveFrames()
-    monkeypatch.setattr(cp, "load_frame", live)
+    live, reads = _LiveFrames(), _LiveFrames(tuple_out=True)
+    monkeypatch.setattr(cp, "load_frame", live)  # the detector's measuring pass
+    monkeypatch.setattr(cp, "read_frame", reads)  # the frame pass (decoding threads)
     monkeypatch.setattr(cr, "load_frame", live)
     seq, det_csv = long_flight
     over = {"depth_m": "auto", "pitch_source": "auto", "heights": "visual"}  # every stage that reads frames
-    cfg = _cfg(sequence=seq, output_dir=tmp_path)
-    most = cfg.depth.max_gap + 1  # feature matching holds the most: pairs up to max_gap apart
+    most = cp.FRAME_WORKERS + 1  # the frame pass: the frames decoded ahead and the one detected
+    measured = 0
     if boxes == "given":
         rep = _report(_cfg(sequence=seq, detections=det_csv, output_dir=tmp_path, **over))
     else:
@@ -309,11 +318,13 @@ def test_frames_are_streamed_never_all_kept(long_flight, tmp_path, monkeypatch, 
         from windowcount.models.detector import ADAPTIVE_MAX_IMAGES
 
         assert _FixedBoxes.measured == [ADAPTIVE_MAX_IMAGES]  # the evenly spaced frames it measures, not all 40
-        most = max(most, ADAPTIVE_MAX_IMAGES)
+        measured = 40 + ADAPTIVE_MAX_IMAGES  # readability, then the frames measured
+        assert live.peak <= ADAPTIVE_MAX_IMAGES
     assert len(rep.flight) == 40 and rep.summary["depth_source"] == "auto"
-    assert live.decoded >= 3 * 40  # boxes or readability, line segments, feature matches: frame by frame
-    assert live.peak <= most
-    assert live.alive() == 0  # nothing kept them: not the report, not a cache
+    assert rep.summary["pitch_source"] in ("fixed", "telemetry", "image") and len(rep.candidates) == 3
+    assert reads.decoded == 40 and live.decoded == measured  # one pass: boxes, line segments, features of one decoding
+    assert reads.peak <= most
+    assert live.alive() == 0 and reads.alive() == 0  # nothing kept them: not the report, not a cache
     assert "frames" not in {f.name for f in dataclasses.fields(CountReport)}
     assert not [k for k, v in vars(rep).items() if isinstance(v, np.ndarray) and v.ndim == 3]
 
@@ -321,7 +332,8 @@ def test_frames_are_streamed_never_all_kept(long_flight, tmp_path, monkeypatch, 
     written = write_count_report(rep, tmp_path / "out", detections_sheet={"cols": 4, "cell": 80, "max_frames": 8},
                                  panorama={"px_per_m": 20.0, "max_side": 800})
     assert {"detections.png", "panorama.png"} <= set(written)
-    assert live.peak == 1 and live.decoded == 40 + 8 and live.alive() == 0  # one frame at a time, read again
+    # read again once for both pictures: the one drawn and the next one being decoded
+    assert live.peak <= 2 and live.decoded == 40 and live.alive() == 0
     import cv2
 
     from windowcount.drawing import detections_sheet, sheet_frames
