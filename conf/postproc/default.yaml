@@ -17,3 +17,4 @@ max_candidates_per_template: 200  # strongest peaks kept per template and scale
 templates_per_storey: 0         # >0: only the N best-scoring windows of a storey are templates (speed; costs recall)
 min_contrast: 0.5               # drop matches whose gray std is < this x their source window's (faint wall patterns); 0 = off
 known_iou: 0.5                  # peaks on an input window (IoU above this) dropped early: duplicates; null keeps them
+workers: 1                      # threads matching a frame's templates at once (same result); 2 gave no gain on 2 cores

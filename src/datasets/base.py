@@ -15,7 +15,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from torch.utils.data import Dataset
 
 from windowcount.datasets.splits import check_split
 from windowcount.image_io import (  # noqa: F401  (the datasets' names for them)
@@ -168,7 +167,7 @@ def zero_area_mask(quads: np.ndarray) -> np.ndarray:
     return np.abs(area) < ZERO_AREA_PX2
 
 
-class FacadeDataset(Dataset):
+class FacadeDataset:  # a map-style dataset (len + getitem): DataLoader takes it; no torch import for evaluate
     """Base of every window dataset: ``Dataset(root, split, ...)`` -> :class:`FacadeSample`.
 
     ``on_bad_image``: what to do with an image that exists but cannot be read. ``"warn"``

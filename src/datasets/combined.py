@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from torch.utils.data import Dataset
 
 from windowcount.datasets.base import require_dir
 from windowcount.datasets.splits import check_split
@@ -43,7 +42,7 @@ def build_part(cfg: Any, root: Path, split: str) -> Any:
     return instantiate(d)
 
 
-class CombinedDataset(Dataset):
+class CombinedDataset:  # a map-style dataset (len + getitem): DataLoader takes it; no torch import for evaluate
     """Concatenation of named parts with per-source sampling weights."""
 
     def __init__(

@@ -7,7 +7,8 @@ many facades); here the cap of the AP is lifted to ``max_dets`` (default 10,000)
 ``params.maxDets`` (AR100 keeps COCO's 100). It compares boxes (``iouType="bbox"``: the quads'
 axis-aligned hulls), treats ignored regions as ``iscrowd: 1`` and samples the PR curve at 101
 recall points, so its AP50 agrees with ``average_precision`` of ``iou_type="box"`` matching
-within 0.01 (docs/evaluation.md).
+within 0.01 (docs/evaluation.md). Its per-image matching runs vectorised (:func:`_evaluate_img`,
+the same results as pycocotools' Python loop, tested against it); the rest is pycocotools'.
 """
 from __future__ import annotations
 
@@ -86,10 +87,90 @@ def coco_ground_truth(ground_truths: Sequence[FacadeSample], image_shapes: Seque
     return {"images": images, "annotations": anns, "categories": CATEGORIES}
 
 
+def _evaluate_img(self, imgId, catId, aRng, maxDet):  # noqa: N803  (pycocotools' names)
+    """``COCOeval.evaluateImg`` with the greedy matching vectorised over IoU thresholds and ground
+    truths (pycocotools loops over thresholds x detections x ground truths in Python, ~30 ms per
+    facade). The same rule, so the same dict: per threshold, detections by decreasing score take
+    the free ground truth of highest IoU (>= the threshold; the last of equal ones, as the loop's
+    ``>=`` keeps it), a regular one if any, else an ignored one; crowd ground truths stay free."""
+    p = self.params
+    if p.useCats:
+        gt = self._gts[imgId, catId]
+        dt = self._dts[imgId, catId]
+    else:
+        gt = [_ for cId in p.catIds for _ in self._gts[imgId, cId]]
+        dt = [_ for cId in p.catIds for _ in self._dts[imgId, cId]]
+    if len(gt) == 0 and len(dt) == 0:
+        return None
+    for g in gt:
+        g["_ignore"] = 1 if g["ignore"] or (g["area"] < aRng[0] or g["area"] > aRng[1]) else 0
+    # sort dt highest score first, sort gt ignore last
+    gtind = np.argsort([g["_ignore"] for g in gt], kind="mergesort")
+    gt = [gt[i] for i in gtind]
+    dtind = np.argsort([-d["score"] for d in dt], kind="mergesort")
+    dt = [dt[i] for i in dtind[0:maxDet]]
+    crowd = np.array([bool(int(o["iscrowd"])) for o in gt], dtype=bool)
+    ious = self.ious[imgId, catId][:, gtind] if len(self.ious[imgId, catId]) > 0 else self.ious[imgId, catId]
+    T, G, D = len(p.iouThrs), len(gt), len(dt)
+    gtm = np.zeros((T, G))
+    dtm = np.zeros((T, D))
+    gtIg = np.array([g["_ignore"] for g in gt])
+    dtIg = np.zeros((T, D))
+    if not len(ious) == 0:
+        thr = np.array([min([t, 1 - 1e-10]) for t in p.iouThrs])[:, None]  # the loop's starting iou
+        regular = (gtIg == 0)[None, :]
+        gt_ids = np.array([g["id"] for g in gt], dtype=np.float64)
+        rows = np.arange(T)
+        for dind, d in enumerate(dt):
+            v = np.broadcast_to(ious[dind][None, :], (T, G))
+            ok = ~((gtm > 0) & ~crowd[None, :]) & (v >= thr)  # free (or crowd) and good enough
+            ok_reg = ok & regular
+            # a regular match ends the search before the ignored ones; only without one do they count
+            cand = np.where(ok_reg.any(axis=1)[:, None], ok_reg, ok)
+            has = cand.any(axis=1)
+            if not has.any():
+                continue
+            vals = np.where(cand, v, -np.inf)
+            best = cand & (vals == vals.max(axis=1, keepdims=True))
+            m = G - 1 - np.argmax(best[:, ::-1], axis=1)  # the last of equal ious
+            t, m = rows[has], m[has]
+            dtIg[t, dind] = gtIg[m]
+            dtm[t, dind] = gt_ids[m]
+            gtm[t, m] = d["id"]
+    # set unmatched detections outside of area range to ignore
+    a = np.array([d["area"] < aRng[0] or d["area"] > aRng[1] for d in dt]).reshape((1, len(dt)))
+    dtIg = np.logical_or(dtIg, np.logical_and(dtm == 0, np.repeat(a, T, 0)))
+    return {
+        "image_id": imgId,
+        "category_id": catId,
+        "aRng": aRng,
+        "maxDet": maxDet,
+        "dtIds": [d["id"] for d in dt],
+        "gtIds": [g["id"] for g in gt],
+        "dtMatches": dtm,
+        "gtMatches": gtm,
+        "dtScores": [d["score"] for d in dt],
+        "gtIgnore": gtIg,
+        "dtIgnore": dtIg,
+    }
+
+
+_FAST_COCOEVAL = []
+
+
+def _cocoeval_class():
+    """``COCOeval`` with :func:`_evaluate_img` (made once; pycocotools is imported on first use)."""
+    if not _FAST_COCOEVAL:
+        from pycocotools.cocoeval import COCOeval
+
+        _FAST_COCOEVAL.append(type("FastCOCOeval", (COCOeval,), {"evaluateImg": _evaluate_img}))
+    return _FAST_COCOEVAL[0]
+
+
 def _cocoeval(predictions: Sequence[Detections], ground_truths: Sequence[FacadeSample], iou_thrs: np.ndarray,
-              max_dets: int):
+              max_dets: int, fast: bool = True):
     """The accumulated ``COCOeval`` (maxDets 1, 100, ``max_dets``; one area range); None
-    without detections."""
+    without detections. ``fast``: :func:`_evaluate_img` (same numbers) instead of pycocotools' loop."""
     from pycocotools.coco import COCO
     from pycocotools.cocoeval import COCOeval
 
@@ -103,7 +184,7 @@ def _cocoeval(predictions: Sequence[Detections], ground_truths: Sequence[FacadeS
         gt.dataset = coco_ground_truth(ground_truths)
         gt.createIndex()
         dt = gt.loadRes(dets)
-        ev = COCOeval(gt, dt, iouType="bbox")
+        ev = (_cocoeval_class() if fast else COCOeval)(gt, dt, iouType="bbox")
         ev.params.maxDets = [1, min(100, int(max_dets)), int(max_dets)]
         ev.params.iouThrs = np.asarray(iou_thrs, dtype=np.float64)
         ev.params.areaRng = [[0.0, 1e12]]

@@ -12,6 +12,7 @@ import io
 import json
 import math
 import re
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
@@ -164,6 +165,11 @@ def draw_pr_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray, float, tu
     def px(r, p):
         return (int(round(x0 + r * (x1 - x0))), int(round(y1 - p * (y1 - y0))))
 
+    def px_array(r: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """(N, 2) int32 :func:`px` of many points at once (np.rint rounds half to even, as round)."""
+        r, p = np.asarray(r, np.float64), np.asarray(p, np.float64)
+        return np.stack([np.rint(x0 + r * (x1 - x0)), np.rint(y1 - p * (y1 - y0))], axis=1).astype(np.int32)
+
     for k in range(11):
         v = k / 10
         cv2.line(img, px(v, 0), px(v, 1), (225, 225, 225), 1)
@@ -178,13 +184,12 @@ def draw_pr_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray, float, tu
         if len(rec):
             # Step curve of the monotone precision, as the AP integrates it.
             env = np.maximum.accumulate(prec[::-1])[::-1]
-            pts = [px(0, env[0])]
-            prev_r = 0.0
-            for r, p in zip(rec, env):
-                pts += [px(prev_r, p), px(r, p)]
-                prev_r = r
-            cv2.polylines(img, [np.asarray(pts, np.int32)], False, col, 2, cv2.LINE_AA)
-            cv2.polylines(img, [np.asarray([px(r, p) for r, p in zip(rec, prec)], np.int32)], False, col, 1, cv2.LINE_AA)
+            # the steps: (0, env[0]), then per detection (previous recall, p) and (recall, p)
+            prev_r = np.concatenate([[0.0], rec[:-1]])
+            step_r = np.concatenate([[0.0], np.stack([prev_r, rec], axis=1).reshape(-1)])
+            step_p = np.concatenate([[env[0]], np.repeat(env, 2)])
+            cv2.polylines(img, [px_array(step_r, step_p)], False, col, 2, cv2.LINE_AA)
+            cv2.polylines(img, [px_array(rec, prec)], False, col, 1, cv2.LINE_AA)
         if op is not None and all(math.isfinite(v) for v in op):
             cv2.circle(img, px(*op), 6, col, 2, cv2.LINE_AA)
         ap_s = "n/a" if not math.isfinite(ap) else f"{ap:.3f}"
@@ -299,10 +304,16 @@ def write_report(
         use_post = m.match_postproc is not None
         match = m.match_postproc if use_post else m.match_model
         dets = run.postproc if use_post else run.model
-        for rank, i in enumerate(worst_images(match, score_threshold, n_worst)):
+        def overlay(rank: int, i: int) -> None:
             s = result.samples[i]
             shown = dets[i].select(dets[i].scores >= score_threshold)
             title = f"#{rank + 1} {Path(s.path).name}"
             img = draw_overlay(load_image(i), s, shown, title)
             write_image_atomic(out / "worst" / f"{rank + 1:02d}_{_safe_name(Path(s.path).stem)}.png", img, order="bgr")
+
+        worst = list(enumerate(worst_images(match, score_threshold, n_worst)))
+        # decoding, drawing and PNG encoding release the GIL: two at a time (each file on its own)
+        with ThreadPoolExecutor(max_workers=min(2, max(1, len(worst)))) as pool:
+            for f in [pool.submit(overlay, rank, i) for rank, i in worst]:
+                f.result()  # an error is raised here, not lost
     return tables

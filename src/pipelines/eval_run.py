@@ -4,7 +4,10 @@ Pure functions over plain callables, so tests can pass a fake predictor:
 
 - ``run_evaluation(predictors, postproc_fn, dataset)`` decodes each image once, runs every
   predictor (``image -> Detections``) and the post-processor (``(image, Detections) ->
-  Detections``) on it, and keeps the annotations (image dropped) and the detections.
+  Detections``) on it, and keeps the annotations (image dropped) and the detections. The next
+  images are decoded in a background thread and each image is post-processed in another while
+  the detectors run on the next one (bounded: a few images in flight); the order of the calls,
+  and so every number, is that of a plain loop.
 - ``compute_metrics(result)`` gives the content of ``metrics.json``.
 
 Which detections feed which number (per checkpoint):
@@ -23,8 +26,9 @@ import math
 import sys
 import time
 import warnings
+from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -68,17 +72,52 @@ def _check_detections(d, what: str) -> Detections:
     return d
 
 
+def _prefetched(dataset, n: int, depth: int) -> Iterator[FacadeSample]:
+    """``dataset[0] .. dataset[n - 1]`` in order; with ``depth > 0`` the next ``depth`` items are
+    decoded in a background thread (bounded: at most ``depth`` waiting) while the current one is
+    used. Image decoding (OpenCV, PIL) releases the GIL, so it overlaps the detector."""
+    if depth <= 0:
+        for i in range(n):
+            yield dataset[i]
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="evaluate-decode")
+    pending: deque = deque()
+    try:
+        for j in range(min(depth, n)):
+            pending.append(pool.submit(dataset.__getitem__, j))
+        for i in range(n):
+            item = pending.popleft().result()  # a decoding error is raised here, in order
+            if i + depth < n:
+                pending.append(pool.submit(dataset.__getitem__, i + depth))
+            yield item
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _timed(fn: Callable, *args) -> tuple[Any, float]:
+    t0 = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - t0
+
+
 def run_evaluation(
     predictors: Mapping[str, PredictFn],
     postproc_fn: PostprocFn | None,
     dataset,
     limit: int | None = None,
     progress: bool = True,
+    prefetch: int = 2,
+    overlap_postproc: bool = True,
 ) -> EvalResult:
     """Run every predictor (and the post-processor) on every image of ``dataset``.
 
     ``dataset``: anything with ``__len__`` and ``__getitem__(i) -> FacadeSample``. ``limit``:
-    only the first N images (quick checks).
+    only the first N images (quick checks). ``prefetch``: images decoded ahead in a background
+    thread (0: none). ``overlap_postproc``: post-process image i in a worker thread while the
+    detectors run on image i + 1 (at most one image waits); the detectors are always called from
+    this thread, in order, and the post-processor one image at a time, so results do not change.
     """
     n = len(dataset) if limit is None else min(int(limit), len(dataset))
     if not predictors:
@@ -87,30 +126,57 @@ def run_evaluation(
     samples, shapes = [], []
     t_start, last_print = time.perf_counter(), 0.0
     skipped = []
-    for i in range(n):
-        s = dataset[i]
-        if not isinstance(s, FacadeSample):
-            raise TypeError(f"dataset item {i} is {type(s).__name__}, expected FacadeSample")
-        # loaders replace an unreadable image by the next readable one during training; here that
-        # would score one image twice: skip it (and say so) instead
-        expected = dataset.annotations(i).path if hasattr(dataset, "annotations") else s.path
-        if s.path != expected:
-            skipped.append(expected)
-            continue
-        for name, fn in predictors.items():
-            t0 = time.perf_counter()
-            d = _check_detections(fn(s.image), f"predictor {name!r} on {s.path}")
-            runs[name].model.append(d)
-            if postproc_fn is not None:
-                runs[name].postproc.append(_check_detections(postproc_fn(s.image, d), f"post-processing on {s.path}"))
-            runs[name].seconds += time.perf_counter() - t0
-        samples.append(_strip_image(s))
-        shapes.append(tuple(s.image.shape[:2]))
-        now = time.perf_counter()
-        if progress and (now - last_print > 2.0 or i == n - 1):
-            last_print = now
-            print(f"\revaluate: {i + 1}/{n} images ({now - t_start:.0f} s)", end="\n" if i == n - 1 else "",
-                  file=sys.stderr, flush=True)
+    post_pool = None
+    if postproc_fn is not None and overlap_postproc:
+        from concurrent.futures import ThreadPoolExecutor
+
+        post_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="evaluate-postproc")
+    waiting: list[tuple[str, str, Any]] = []  # (checkpoint, image path, future) of the previous image
+
+    def collect() -> None:
+        for name, path, fut in waiting:
+            d, dt = fut.result()
+            runs[name].postproc.append(_check_detections(d, f"post-processing on {path}"))
+            runs[name].seconds += dt
+        waiting.clear()
+
+    try:
+        for i, s in enumerate(_prefetched(dataset, n, int(prefetch))):
+            if not isinstance(s, FacadeSample):
+                raise TypeError(f"dataset item {i} is {type(s).__name__}, expected FacadeSample")
+            # loaders replace an unreadable image by the next readable one during training; here that
+            # would score one image twice: skip it (and say so) instead
+            expected = dataset.annotations(i).path if hasattr(dataset, "annotations") else s.path
+            if s.path != expected:
+                skipped.append(expected)
+                continue
+            current = []
+            for name, fn in predictors.items():
+                d, dt = _timed(fn, s.image)
+                d = _check_detections(d, f"predictor {name!r} on {s.path}")
+                runs[name].model.append(d)
+                runs[name].seconds += dt
+                if postproc_fn is None:
+                    continue
+                if post_pool is None:
+                    p, dt = _timed(postproc_fn, s.image, d)
+                    runs[name].postproc.append(_check_detections(p, f"post-processing on {s.path}"))
+                    runs[name].seconds += dt
+                else:
+                    current.append((name, s.path, post_pool.submit(_timed, postproc_fn, s.image, d)))
+            collect()  # the previous image's post-processing (done meanwhile): keeps the order, bounds memory
+            waiting.extend(current)
+            samples.append(_strip_image(s))
+            shapes.append(tuple(s.image.shape[:2]))
+            now = time.perf_counter()
+            if progress and (now - last_print > 2.0 or i == n - 1):
+                last_print = now
+                print(f"\revaluate: {i + 1}/{n} images ({now - t_start:.0f} s)", end="\n" if i == n - 1 else "",
+                      file=sys.stderr, flush=True)
+        collect()
+    finally:
+        if post_pool is not None:
+            post_pool.shutdown(wait=True, cancel_futures=True)
     if skipped:
         warnings.warn(f"evaluate: {len(skipped)} unreadable images skipped: {skipped[:5]}", stacklevel=2)
     return EvalResult(samples, runs, shapes)
@@ -191,11 +257,15 @@ def compute_run_metrics(
     g_post = summarize_groups(mp, groups, iou_threshold, score_threshold) if mp is not None else None
     # one pycocotools run gives the summary and AP at iou_threshold (ap50_coco, as before)
     coco_all = coco_summary(run.model, samples, iou_threshold)
+    coco_whole = dict(coco_all)  # before ap_iou leaves it: a group of every image reuses it
     all_row = _metric_row(s_model, s_post, coco_all.pop("ap_iou"))
     per, coco_per = {}, {}
     for g in g_model:
         idx = np.nonzero(garr == g)[0]
-        if coco_per_building:
+        if coco_per_building and len(idx) == len(samples):
+            # one group holding every image, in order (cmp, spb by source): the same pycocotools run
+            coco_per[g] = dict(coco_whole)
+        elif coco_per_building:
             coco_per[g] = coco_summary([run.model[i] for i in idx], [samples[i] for i in idx], iou_threshold)
         else:
             coco_per[g] = {k: float("nan") for k in ("ap", "ap50", "ap75", "ar100", "ap_iou")}

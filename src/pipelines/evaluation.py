@@ -14,7 +14,6 @@ import numpy as np
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from windowcount.structures import Detections, Detector
-from windowcount.pipelines.eval_report import write_counting_tables
 
 log = logging.getLogger(__name__)
 
@@ -75,12 +74,13 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
 
     from windowcount.atomic_io import atomic_write_text
     from windowcount.eval.counting_metrics import evaluate_sequences
-    from windowcount.pipelines.eval_report import OUTPUT_FILES, OUTPUT_PATTERNS, write_report
+    from windowcount.pipelines.eval_report import OUTPUT_FILES, OUTPUT_PATTERNS, write_counting_tables, write_report
+    from windowcount.pipelines.detector_loading import detector_factory
     from windowcount.pipelines.eval_run import compute_metrics, json_safe, metrics_document, run_evaluation
     from windowcount.pipelines.output_folder import prepare_output_folder
     from windowcount.provenance import SCHEMA_VERSION, provenance
 
-    if cfg.get("threads"):
+    if cfg.get("threads") and cfg.get("backend", "torch") == "torch":  # other backends take threads themselves
         import torch
 
         torch.set_num_threads(int(cfg.threads))
@@ -128,7 +128,7 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
         return doc
 
     dataset = instantiate(cfg.data)
-    factory = instantiate(cfg.detector)
+    factory = detector_factory(cfg)  # with the task's backend / threads
     predict_kwargs = OmegaConf.to_container(cfg.predict, resolve=True)
     predictors = {}
     for name, path in ckpts.items():

@@ -24,6 +24,8 @@ class PostProcessor:
     Input windows keep their source and score and are all kept (they win ties); new windows
     have source ``"template"`` and their match score. ``enabled=False`` returns the input as is.
     ``last_stats`` holds the counts of the latest call (templates used, skipped, candidates).
+    ``workers`` > 1 matches a frame's templates in that many threads (same result, less wall time
+    where cores are free).
     """
 
     def __init__(
@@ -44,6 +46,7 @@ class PostProcessor:
         refine_side: int = 64,
         templates_per_storey: int = 0,
         min_contrast: float = 0.0,
+        workers: int = 1,
     ) -> None:
         if not 0.0 < float(nms_iou) <= 1.0:
             raise ValueError(f"postproc.nms_iou must be in (0, 1], got {nms_iou}")
@@ -55,6 +58,8 @@ class PostProcessor:
             raise ValueError(f"postproc.padding and strip_margin must be >= 0, got {padding}, {strip_margin}")
         if any(float(s) <= 0 for s in scales):
             raise ValueError(f"postproc.scales must be > 0, got {list(scales)}")
+        if int(workers) < 1:
+            raise ValueError(f"postproc.workers must be >= 1 (threads matching templates at once), got {workers}")
         self.enabled = bool(enabled)
         self.match_kwargs = dict(
             angles=[float(a) for a in angles],
@@ -70,6 +75,7 @@ class PostProcessor:
             refine_side=int(refine_side),
             templates_per_storey=int(templates_per_storey),
             min_contrast=float(min_contrast),
+            workers=int(workers),
         )
         self.nms_iou = float(nms_iou)
         self.max_overlap = float(max_overlap)

@@ -11,6 +11,9 @@ later by :func:`windowcount.postproc.nms.merge`.
 from __future__ import annotations
 
 import math
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -113,9 +116,12 @@ def find_peaks(score: np.ndarray, threshold: float, window: tuple[int, int]) -> 
     """
     if score.size == 0:
         return np.zeros((0, 2), np.int64)
+    above = score >= threshold
+    if not above.any():  # most strips: no dilation needed to know there is no peak
+        return np.zeros((0, 2), np.int64)
     kw, kh = max(1, int(window[0])) | 1, max(1, int(window[1])) | 1  # odd, so centred
     dil = cv2.dilate(score, cv2.getStructuringElement(cv2.MORPH_RECT, (kw, kh)))
-    ys, xs = np.nonzero((score >= dil) & (score >= threshold))
+    ys, xs = np.nonzero((score >= dil) & above)
     order = np.argsort(-score[ys, xs], kind="stable")
     return np.stack([xs[order], ys[order]], axis=1).astype(np.int64)
 
@@ -125,19 +131,42 @@ def subpixel_offsets(score: np.ndarray, xy: np.ndarray) -> np.ndarray:
     peak and its two neighbours, per axis (0 where a neighbour is outside the map)."""
     xy = np.asarray(xy, np.int64).reshape(-1, 2)
     off = np.zeros(xy.shape, np.float64)
+    if len(xy) == 0:
+        return off
     h, w = score.shape
+    x, y = xy[:, 0], xy[:, 1]
+    c = score[y, x].astype(np.float64)
     for axis, size in ((0, w), (1, h)):
-        ok = (xy[:, axis] > 0) & (xy[:, axis] < size - 1)
-        p = xy[ok]
-        step = np.zeros(2, np.int64)
-        step[axis] = 1
-        c = score[p[:, 1], p[:, 0]].astype(np.float64)
-        lo = score[p[:, 1] - step[1], p[:, 0] - step[0]].astype(np.float64)
-        hi = score[p[:, 1] + step[1], p[:, 0] + step[0]].astype(np.float64)
+        v = xy[:, axis]
+        ok = (v > 0) & (v < size - 1)
+        if not ok.any():
+            continue
+        # neighbours at clamped positions: the entries they are wrong for are masked out below
+        lo_i, hi_i = np.maximum(v - 1, 0), np.minimum(v + 1, size - 1)
+        lo = (score[y, lo_i] if axis == 0 else score[lo_i, x]).astype(np.float64)
+        hi = (score[y, hi_i] if axis == 0 else score[hi_i, x]).astype(np.float64)
         den = lo - 2.0 * c + hi
-        d = np.where(den < -1e-12, 0.5 * (lo - hi) / np.where(den < -1e-12, den, -1.0), 0.0)
-        off[ok, axis] = np.clip(d, -0.5, 0.5)
+        curved = den < -1e-12
+        d = np.where(curved, 0.5 * (lo - hi) / np.where(curved, den, -1.0), 0.0)
+        off[:, axis] = np.where(ok, np.clip(d, -0.5, 0.5), 0.0)
     return off
+
+
+def _parabola(lo: float, c: float, hi: float) -> float:
+    """:func:`subpixel_offsets`' offset for one peak and axis, in Python floats (the same IEEE
+    double operations in the same order, so the same result, without numpy's per-call cost)."""
+    den = lo - 2.0 * c + hi
+    d = 0.5 * (lo - hi) / den if den < -1e-12 else 0.0
+    return min(max(d, -0.5), 0.5)
+
+
+def _subpixel_one(score: np.ndarray, x: int, y: int) -> tuple[float, float]:
+    """:func:`subpixel_offsets` of the one integer peak ``(x, y)``."""
+    h, w = score.shape
+    c = float(score[y, x])
+    dx = _parabola(float(score[y, x - 1]), c, float(score[y, x + 1])) if 0 < x < w - 1 else 0.0
+    dy = _parabola(float(score[y - 1, x]), c, float(score[y + 1, x])) if 0 < y < h - 1 else 0.0
+    return dx, dy
 
 
 def storey_groups(boxes: np.ndarray, min_overlap: float = 0.5) -> np.ndarray:
@@ -176,13 +205,29 @@ def pick_templates(boxes: np.ndarray, scores: np.ndarray, per_storey: int) -> np
     return pick
 
 
-def _match_all_angles(strip: np.ndarray, templates: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Max over angles of the TM_CCOEFF_NORMED maps, and which angle gave it."""
-    maps = np.stack([cv2.matchTemplate(strip, t, cv2.TM_CCOEFF_NORMED) for t in templates])
-    # Flat regions of the frame give NaN/inf in normalised correlation on some builds.
-    maps = np.nan_to_num(maps, nan=-1.0, posinf=-1.0, neginf=-1.0)
-    best = maps.argmax(axis=0)
-    return np.take_along_axis(maps, best[None], axis=0)[0], best
+def _match_all_angles(strip: np.ndarray, templates: list[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Max over angles of the TM_CCOEFF_NORMED maps, and the maps (see :func:`_best_angle`)."""
+    maps = []
+    for t in templates:
+        m = cv2.matchTemplate(strip, t, cv2.TM_CCOEFF_NORMED)
+        # Flat regions of the frame give NaN/inf in normalised correlation on some builds.
+        if not np.isfinite(m).all():
+            m = np.nan_to_num(m, nan=-1.0, posinf=-1.0, neginf=-1.0)
+        maps.append(m)
+    if len(maps) == 1:
+        return maps[0], maps
+    score = np.maximum(maps[0], maps[1])
+    for m in maps[2:]:
+        np.maximum(score, m, out=score)
+    return score, maps
+
+
+def _best_angle(maps: list[np.ndarray], xy: np.ndarray) -> np.ndarray:
+    """(K,) index of the map that is highest at each integer ``(x, y)`` (the first one on ties):
+    the argmax over angles, taken only where peaks are."""
+    if len(maps) == 1 or len(xy) == 0:
+        return np.zeros(len(xy), np.int64)
+    return np.argmax(np.stack([m[xy[:, 1], xy[:, 0]] for m in maps]), axis=0).astype(np.int64)
 
 
 def box_std(integrals: tuple[np.ndarray, np.ndarray], boxes: np.ndarray) -> np.ndarray:
@@ -221,6 +266,7 @@ def match_templates(
     templates_per_storey: int = 0,
     min_contrast: float = 0.0,
     stats: MatchStats | None = None,
+    workers: int = 1,
 ) -> Detections:
     """Candidate windows found by matching every detected window along its own storey.
 
@@ -241,6 +287,7 @@ def match_templates(
     min_contrast: a candidate whose box has a gray-level standard deviation below this fraction
     of its source window's is dropped: normalised correlation ignores contrast, so a faint wall
     pattern (panel joints, a cornice shadow) can match a window's outline; 0 disables.
+    workers: threads matching templates at once (1: in this thread); the result is the same.
 
     Returns the candidates (quads = the source window's quad rotated/scaled/moved to the match,
     scores = match score, source "template"). Candidates that overlap detections less than
@@ -266,40 +313,79 @@ def match_templates(
     usable &= ~small
     chosen = np.zeros(len(detections), dtype=bool)
     chosen[usable] = pick_templates(clipped[usable], detections.scores[usable], templates_per_storey)
-    out_quads: list[np.ndarray] = []
-    out_scores: list[np.ndarray] = []
-    integrals = cv2.integral2(gray, sdepth=cv2.CV_64F) if min_contrast > 0 else None
-    for i in np.flatnonzero(chosen):
+    known_boxes = boxes[finite]
+    lock, cache = threading.Lock(), []
+
+    def integrals() -> tuple[np.ndarray, np.ndarray]:
+        """The frame's integral images, made on the first candidate (many frames have none)."""
+        with lock:
+            if not cache:
+                cache.append(cv2.integral2(gray, sdepth=cv2.CV_64F))
+            return cache[0]
+
+    def one(i: int) -> tuple[bool, list[np.ndarray], list[np.ndarray], int]:
+        """Window i as a template: (flat, candidate quads and scores per scale, low-contrast drops)."""
         base_templates, rect = make_templates(gray, clipped[i], padding, angles)
         if float(base_templates[0].std()) < 1e-3:
-            stats.skipped_flat += 1
-            continue
-        stats.templates += 1
+            return True, [], [], 0
         # Where the window's quad sits relative to the template's centre (rotation pivot).
         tw0, th0 = int(rect[2] - rect[0]), int(rect[3] - rect[1])
         tc = np.array([rect[0] + (tw0 - 1) / 2.0, rect[1] + (th0 - 1) / 2.0])
         rel = quads[i] - tc
         win_h = wh[i, 1]
+        qs, ss, dropped = [], [], 0
         for s in scales:
             cq, cs = _match_one_scale(
                 gray, base_templates, rect, rel, win_h, s, angles, match_threshold,
                 strip_margin, peak_window, match_side, max_candidates_per_template,
-                boxes[finite], known_iou, refine_side,
+                known_boxes, known_iou, refine_side,
             )
-            if len(cs) and integrals is not None:
+            if len(cs) and min_contrast > 0:
                 cand_boxes = np.concatenate([cq.min(axis=1), cq.max(axis=1)], axis=1)
-                ok = box_std(integrals, cand_boxes) >= min_contrast * box_std(integrals, clipped[i])[0]
-                stats.low_contrast += int((~ok).sum())
+                ints = integrals()
+                ok = box_std(ints, cand_boxes) >= min_contrast * box_std(ints, clipped[i])[0]
+                dropped += int((~ok).sum())
                 cq, cs = cq[ok], cs[ok]
             if len(cs):
-                out_quads.append(cq)
-                out_scores.append(cs)
+                qs.append(cq)
+                ss.append(cs)
+        return False, qs, ss, dropped
+
+    todo = [int(i) for i in np.flatnonzero(chosen)]
+    # Templates are independent and OpenCV releases the GIL: with workers > 1 they run in a
+    # thread pool; results are gathered in template order, so the output does not change.
+    results = _pool(workers).map(one, todo) if workers > 1 and len(todo) > 1 else map(one, todo)
+    out_quads: list[np.ndarray] = []
+    out_scores: list[np.ndarray] = []
+    for flat, qs, ss, dropped in results:
+        if flat:
+            stats.skipped_flat += 1
+            continue
+        stats.templates += 1
+        stats.low_contrast += dropped
+        out_quads += qs
+        out_scores += ss
     if not out_quads:
         return Detections()
     q = np.concatenate(out_quads).astype(np.float32)
     sc = np.concatenate(out_scores).astype(np.float32)
     stats.candidates += len(sc)
     return Detections(q, sc, "template")
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+# a forked child (data loader workers) has none of the parent's threads: it makes its own pools
+os.register_at_fork(after_in_child=_POOLS.clear)
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """One long-lived pool per size: a frame's templates take milliseconds, a new pool per call
+    would cost a good part of that."""
+    with _POOLS_LOCK:
+        if workers not in _POOLS:
+            _POOLS[workers] = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="template-match")
+        return _POOLS[workers]
 
 
 def _match_one_scale(
@@ -359,14 +445,18 @@ def _match_one_scale(
         coarse = _Level.build(strip, templates, f)
         if coarse.strip.shape[0] < coarse.templates[0].shape[0] or coarse.strip.shape[1] < coarse.templates[0].shape[1]:
             return empty
-        score, best = _match_all_angles(coarse.strip, coarse.templates)
+        score, maps = _match_all_angles(coarse.strip, coarse.templates)
         ctw, cth = coarse.templates[0].shape[1], coarse.templates[0].shape[0]
         # Lower threshold at the coarse level: downscaling changes scores a little both ways.
         peaks = find_peaks(score, threshold * 0.9, (peak_window * ctw, peak_window * cth))[:max_candidates]
-        ang_idx = best[peaks[:, 1], peaks[:, 0]]
+        if len(peaks) == 0:
+            return empty
+        ang_idx = _best_angle(maps, peaks)
         xy = coarse.to_full(peaks + subpixel_offsets(score, peaks))
         new = unknown(place(xy, ang_idx))  # re-locating known windows would be wasted time
         xy, ang_idx = xy[new], ang_idx[new]
+        if len(xy) == 0:  # nothing left to re-locate: the finer level is not even built
+            return empty
         # Re-locate at a finer level: full resolution, or where the template's shorter side is
         # ``refine_side`` px (a 1/4 px error there is still well under a pixel of a big window).
         g = 1.0 if refine_side <= 0 else max(f, min(1.0, refine_side / float(min(tw, th))))
@@ -376,11 +466,13 @@ def _match_one_scale(
         keep = sc >= threshold
         xy, sc, ang_idx = fine.to_full(fxy[keep]), sc[keep], ang_idx[keep]
     else:
-        score, best = _match_all_angles(strip, templates)
+        score, maps = _match_all_angles(strip, templates)
         peaks = find_peaks(score, threshold, (peak_window * tw, peak_window * th))[:max_candidates]
+        if len(peaks) == 0:
+            return empty
         xy = peaks.astype(np.float64) + subpixel_offsets(score, peaks)
         sc = score[peaks[:, 1], peaks[:, 0]].astype(np.float64)
-        ang_idx = best[peaks[:, 1], peaks[:, 0]]
+        ang_idx = _best_angle(maps, peaks)
     if len(sc) == 0:
         return empty
     out = place(xy, ang_idx)
@@ -443,8 +535,8 @@ def _refine(
             continue
         m = np.nan_to_num(cv2.matchTemplate(roi, level.templates[int(a)], cv2.TM_CCOEFF_NORMED), nan=-1.0)
         _, v, _, loc = cv2.minMaxLoc(m)
-        d = subpixel_offsets(m, np.array([loc]))[0]
-        xy.append((x0 + loc[0] + d[0], y0 + loc[1] + d[1]))
+        dx, dy = _subpixel_one(m, loc[0], loc[1])
+        xy.append((x0 + loc[0] + dx, y0 + loc[1] + dy))
         sc.append(v)
         ai.append(int(a))
     if not xy:

@@ -232,3 +232,60 @@ def test_coco_summary_perfect_and_shifted_boxes(tmp_path):
     ev.accumulate()
     ev.summarize()
     assert ev.stats[0] == pytest.approx(0.5) and ev.stats[1] == pytest.approx(1.0)
+
+
+def _same_detections(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.quads, y.quads)
+        np.testing.assert_array_equal(x.scores, y.scores)
+        np.testing.assert_array_equal(x.sources, y.sources)
+
+
+def test_background_decoding_and_overlapped_postprocessing_change_nothing():
+    ds = TinyFacades(n=7)
+    out = []
+    for prefetch, overlap in ((0, False), (2, True), (1, False), (3, True)):
+        det = FakeDetector(drop=0.3, jitter=0.5, seed=4)  # its random draws follow the call order
+        out.append(run_evaluation({"a": det.predict, "b": oracle(ds)}, FakePostprocessor(), ds, progress=False,
+                                  prefetch=prefetch, overlap_postproc=overlap))
+    ref = out[0]
+    for res in out[1:]:
+        assert [s.path for s in res.samples] == [s.path for s in ref.samples] and res.image_shapes == ref.image_shapes
+        for name in ("a", "b"):
+            _same_detections(res.runs[name].model, ref.runs[name].model)
+            _same_detections(res.runs[name].postproc, ref.runs[name].postproc)
+
+
+def test_errors_of_the_background_threads_reach_the_caller():
+    ds = TinyFacades(n=5)
+
+    class Broken:
+        def __len__(self):
+            return len(ds)
+
+        def __getitem__(self, i):
+            if i == 3:
+                raise OSError("img03.png: cannot decode")
+            return ds[i]
+
+    with pytest.raises(OSError, match="img03.png"):
+        run_evaluation({"m": oracle(ds)}, None, Broken(), progress=False, prefetch=2)
+
+    def bad_post(image, d):
+        return "not detections"
+
+    with pytest.raises(TypeError, match="post-processing on"):
+        run_evaluation({"m": oracle(ds)}, bad_post, ds, progress=False, overlap_postproc=True)
+
+
+def test_one_group_of_every_image_reuses_the_whole_coco_run():
+    from windowcount.eval.coco_metrics import coco_summary
+
+    ds = TinyFacades(n=6)
+    res = run_evaluation({"m": FakeDetector(drop=0.3, jitter=1.0, seed=2).predict}, None, ds, progress=False)
+    m = compute_metrics(res, group_by="none")["m"]
+    direct = coco_summary(res.runs["m"].model, res.samples, 0.5)
+    assert m.detail["coco_per_building"]["all"] == {k: v for k, v in direct.items() if k != "ap_iou"}
+    assert m.per_building["all"]["ap50_coco"] == direct["ap_iou"] == m.all["ap50_coco"]
+    assert m.coco == m.detail["coco_per_building"]["all"]
