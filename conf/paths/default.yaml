@@ -7,3 +7,5 @@ root_dir: ${project_root:}
 data_dir: ${default_data_dir:}
 cache_dir: ${default_cache_dir:}
 checkpoint_dir: ${shipped_checkpoint_dir:}   # the shipped model files, inside the package
+default_model: window_detector.safetensors   # the model count, predict, evaluate, calibrate use when none is named:
+                                             #   a file in checkpoint_dir (or a path); null, or a folder without it: its first model file, sorted

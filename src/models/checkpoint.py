@@ -112,30 +112,42 @@ def export(checkpoint: str | Path, out: str | Path) -> Path:
 
 
 SHIPPED_PATTERNS = ("*.safetensors", "*.ckpt", "*.pt", "*.pth")
+# The default model's file name (``paths.default_model``): named, so that shipping a second model
+# file beside it (another network, a pre-trained parent) cannot change what the tasks use.
+DEFAULT_MODEL_NAME = "window_detector.safetensors"
 
 
-def resolve_checkpoint(ckpt: str | Path | None, checkpoint_dir: str | Path | None, hint: str = "pass ckpt=PATH") -> Path:
-    """The model file a task uses: ``ckpt`` when given (it must exist), else the shipped model in
-    ``checkpoint_dir``; FileNotFoundError naming the file or the folder otherwise (``hint``: what
-    the user can do instead, ending the folder's message)."""
+def resolve_checkpoint(ckpt: str | Path | None, checkpoint_dir: str | Path | None, hint: str = "pass ckpt=PATH",
+                       default_model: str | None = DEFAULT_MODEL_NAME) -> Path:
+    """The model file a task uses: ``ckpt`` when given (it must exist), else the default model of
+    ``checkpoint_dir`` (:func:`find_shipped_checkpoint` with ``default_model``); FileNotFoundError
+    naming the file or the folder otherwise (``hint``: what the user can do instead, ending the
+    folder's message)."""
     if ckpt:
         p = Path(str(ckpt)).expanduser()
         if not p.is_file():
             raise FileNotFoundError(f"checkpoint {p} not found (ckpt=PATH)")
         return p
-    found = find_shipped_checkpoint(checkpoint_dir)
+    found = find_shipped_checkpoint(checkpoint_dir, default_model)
     if found is None:  # (the shipped model is NAME.safetensors + NAME.yaml; it wins over training checkpoints)
         raise FileNotFoundError(f"no detector model in {checkpoint_dir}; {hint}")
     return found
 
 
-def find_shipped_checkpoint(directory: str | Path | None) -> Path | None:
-    """The default model of count, predict, evaluate and the demo: the first file (sorted) of the
-    first pattern that matches, so a shipped ``NAME.safetensors`` wins over training checkpoints.
+def find_shipped_checkpoint(directory: str | Path | None, name: str | Path | None = DEFAULT_MODEL_NAME) -> Path | None:
+    """The default model of count, predict, evaluate, calibrate and the demo: ``name``
+    (``paths.default_model``; relative to ``directory``, or a path) when that file exists; else
+    (no name, or a folder without it, e.g. a training run's checkpoints/) the first file (sorted)
+    of the first pattern that matches, so a ``NAME.safetensors`` wins over training checkpoints.
     None when ``directory`` is None, not a folder or holds no model file."""
     if directory is None:
         return None
     d = Path(str(directory))
+    if name:
+        named = Path(str(name)).expanduser()
+        named = named if named.is_absolute() else d / named
+        if named.is_file():
+            return named
     if not d.is_dir():
         return None
     for pattern in SHIPPED_PATTERNS:

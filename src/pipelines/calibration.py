@@ -108,7 +108,7 @@ def calibrate_from_config(cfg: DictConfig) -> dict:
         raise ValueError("calibrate: ckpt=PATH takes one model file (one threshold per model)")
     data_doc = OmegaConf.to_container(cfg.data, resolve=True)
     check_calibration_data(data_doc, list(cfg.get("allowed_splits") or ["val"]))
-    default = find_default_checkpoint(cfg.get("default_ckpt"), cfg.paths.get("checkpoint_dir"))
+    default = find_default_checkpoint(cfg.get("default_ckpt"), cfg.paths.get("checkpoint_dir"), cfg.paths.get("default_model"))
     ckpts = resolve_checkpoints(cfg.get("ckpt"), None, default)
     if not ckpts:
         raise ValueError(f"calibrate: no model in {cfg.paths.get('checkpoint_dir')}; give ckpt=PATH")

@@ -10,7 +10,7 @@ from typing import Any, Callable
 import hydra
 from omegaconf import DictConfig
 
-from windowcount.models.checkpoint import resolve_checkpoint
+from windowcount.models.checkpoint import DEFAULT_MODEL_NAME, resolve_checkpoint
 from windowcount.structures import Detector
 
 TASK_KEYS = ("backend", "threads")  # top-level task keys handed to a detector factory that takes them
@@ -41,7 +41,8 @@ def load_detector(cfg: DictConfig, task: str, *, alternative: str | None = None)
     ``alternative`` (e.g. count's ``detections=FILE``) is offered instead of a model."""
     instead = f" or {alternative}" if alternative else ""
     try:
-        ckpt = resolve_checkpoint(cfg.get("ckpt"), cfg.paths.checkpoint_dir, hint=f"pass ckpt=PATH{instead}")
+        ckpt = resolve_checkpoint(cfg.get("ckpt"), cfg.paths.checkpoint_dir, hint=f"pass ckpt=PATH{instead}",
+                                  default_model=cfg.paths.get("default_model", DEFAULT_MODEL_NAME))
     except FileNotFoundError as e:
         raise SystemExit(f"{task}: {e}") from None
     try:

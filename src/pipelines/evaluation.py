@@ -52,15 +52,17 @@ def resolve_checkpoints(ckpt: str | Path | Sequence[str | Path] | None, ckpts: M
     return named
 
 
-def find_default_checkpoint(default_ckpt: str | Path | None, checkpoint_dir: str | Path | None) -> str | None:
+def find_default_checkpoint(default_ckpt: str | Path | None, checkpoint_dir: str | Path | None,
+                            default_model: str | None = None) -> str | None:
     """``default_ckpt`` (``default_ckpt: auto|PATH|null``) when neither ckpt nor ckpts is given:
     a path as it is (resolve_checkpoints checks it), ``auto`` the shipped model of
-    ``checkpoint_dir`` that count and predict use too (None when it holds none), null None."""
+    ``checkpoint_dir`` that count and predict use too (``default_model``: ``paths.default_model``,
+    None: the shipped name; None when the folder holds no model), null None."""
     if default_ckpt is None or str(default_ckpt) != "auto":
         return None if default_ckpt is None else str(default_ckpt)
-    from windowcount.models.checkpoint import find_shipped_checkpoint
+    from windowcount.models.checkpoint import DEFAULT_MODEL_NAME, find_shipped_checkpoint
 
-    found = find_shipped_checkpoint(checkpoint_dir)
+    found = find_shipped_checkpoint(checkpoint_dir, default_model or DEFAULT_MODEL_NAME)
     return None if found is None else str(found)
 
 
@@ -87,7 +89,8 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
     out_dir = Path(str(cfg.output_dir))
     sequences = list(cfg.get("sequences") or [])
     # With sequences=[...] and no checkpoint named, only the counting is evaluated.
-    default = None if sequences else find_default_checkpoint(cfg.get("default_ckpt"), cfg.paths.get("checkpoint_dir"))
+    default = None if sequences else find_default_checkpoint(cfg.get("default_ckpt"), cfg.paths.get("checkpoint_dir"),
+                                                                  cfg.paths.get("default_model"))
     ckpts = resolve_checkpoints(cfg.get("ckpt"), cfg.get("ckpts"), default)
     if not ckpts and not sequences:
         raise ValueError(f"nothing to evaluate: no model in {cfg.paths.get('checkpoint_dir')}; give ckpt=PATH "
