@@ -57,11 +57,33 @@ def task_argv(task: str, args: Sequence[str]) -> list[str]:
     return out
 
 
+# config options that were renamed, with the message that replaces Hydra's "could not find"
+RENAMED_OPTIONS = {
+    ("model", "shipped"): "model=shufflenet_small (ShuffleNetV2 0.5 from scratch: it never was the shipped "
+                          "detector, which is model=lite0_fpn, trained by experiment=drone_fpn)",
+}
+
+
+def renamed_option(args: Sequence[str]) -> str | None:
+    """The message for the first ``group=old`` override (also inside a sweep's comma list) whose
+    option was renamed, else None."""
+    for a in args:
+        key, sep, value = a.lstrip("+").partition("=")
+        for v in value.split(",") if sep else ():
+            if (key, v.strip()) in RENAMED_OPTIONS:
+                return f"{key}={v.strip()} was renamed: use {RENAMED_OPTIONS[(key, v.strip())]}"
+    return None
+
+
 def run_task(task: str, args: Sequence[str], prog: str | None = None) -> int:
     from windowcount.cli.tasks import TASKS
 
     if task not in TASKS:
         sys.stderr.write(f"windowcount: unknown task {task!r}\n\n{usage()}")
+        return 2
+    renamed = renamed_option(args)
+    if renamed:
+        sys.stderr.write(f"{prog or f'windowcount {task}'}: {renamed}\n")
         return 2
     saved = sys.argv
     sys.argv = [prog or f"windowcount {task}", *task_argv(task, args)]

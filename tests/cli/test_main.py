@@ -120,3 +120,15 @@ def test_scripts_are_thin_wrappers():
     for name in ("train.py", "evaluate.py", "count.py"):
         text = (root / name).read_text()
         assert "run_task(" in text and len(text.splitlines()) <= 30, name
+
+
+def test_a_renamed_model_option_gets_a_clear_message(tmp_path):
+    from windowcount.cli.main import renamed_option, run_task
+
+    assert renamed_option(["model=paper", "data=cmp"]) is None
+    assert "use model=shufflenet_small" in renamed_option(["data=cmp", "model=shipped"])
+    assert "use model=shufflenet_small" in renamed_option(["-m", "model=paper,shipped"])  # inside a sweep
+    assert renamed_option(["+model=shipped"]) is not None
+    assert renamed_option(["data=shipped"]) is None  # another group's option of that name is not renamed
+    assert run_task("train", ["model=shipped", f"output_dir={tmp_path}"], prog="train.py") == 2
+    assert not any(tmp_path.iterdir())  # stopped before any work
