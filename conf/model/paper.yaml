@@ -42,6 +42,9 @@ loss:
   push_margin: 12.0
   push_sigma: 1.0
   offset_weight: 0.1         # corner-offset L1 (only with head.offsets)
+distill:                     # heatmap distillation: a trained model's heatmaps as soft targets beside the labels
+  teacher: null              # a model file (.safetensors + yaml, or .ckpt) with the same stride and heatmaps; null = off
+  weight: 1.0                # weight of its term (squared error per labelled window) in the loss
 optim:
   lr: 1.0e-3
   weight_decay: 0.0

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from windowcount.codec.window_codec import CodecConfig, decode
-from windowcount.models.losses import WindowLoss
+from windowcount.models.losses import WindowLoss, distill_heatmap_loss
 from windowcount.models.network import NetOutput, WindowNet, predict_maps
 from windowcount.structures import Detections, FacadeSample
 
@@ -35,6 +35,7 @@ class WindowDetectorModule(L.LightningModule):
         val_score_threshold: float = 0.5,
         log_images: int = 4,
         name: str = "custom",
+        distill: dict | None = None,
     ) -> None:
         super().__init__()
         self.save_hyperparameters()
@@ -48,6 +49,10 @@ class WindowDetectorModule(L.LightningModule):
         self.channels_last = channels_last
         if channels_last:
             self.net = self.net.to(memory_format=torch.channels_last)
+        self.distill_cfg = _distill_config(distill)
+        # the teacher stays out of the module's registry: not trained, not in the checkpoint's
+        # state dict, not counted as the student's parameters
+        object.__setattr__(self, "_teacher", load_teacher(self.distill_cfg["teacher"]) if self.distill_cfg else None)
         self._val_preds: list[Detections] = []
         self._val_gts: list[FacadeSample] = []
         self._val_images: list[tuple[np.ndarray, Detections, FacadeSample, np.ndarray]] = []
@@ -67,12 +72,19 @@ class WindowDetectorModule(L.LightningModule):
 
     # ------------------------------------------------------------------ training
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        out = self(batch["image"])
+        x = self._prepare(batch["image"])
+        out = self.net(x)
         losses = self.criterion(out.heatmaps, out.tags, batch, out.offsets)
+        if self._teacher is not None:
+            teacher = self._teacher.to(x.device)
+            with torch.no_grad():
+                t_prob = torch.sigmoid(teacher(x).heatmaps.float())
+            losses["distill"] = distill_heatmap_loss(out.heatmaps, t_prob, batch["tag_mask"].any(-1).sum())
+            losses["loss"] = losses["loss"] + self.distill_cfg["weight"] * losses["distill"]
         bs = batch["image"].shape[0]
         self.log("train/loss", losses["loss"], prog_bar=True, batch_size=bs)
         # spared_negatives comes only with model.loss.incomplete_negative_weight != 1 (incomplete labels)
-        for k in ("heatmap", "pull", "push", "offset", "spared_negatives"):
+        for k in ("heatmap", "pull", "push", "offset", "spared_negatives", "distill"):
             if k in losses:
                 self.log(f"train/{k}", losses[k], batch_size=bs)
         return losses["loss"]
@@ -113,6 +125,33 @@ class WindowDetectorModule(L.LightningModule):
             return
         for k, (img, det, gt, scale) in enumerate(self._val_images):
             tb.add_image(f"val/prediction_{k}", draw_windows(img, det, gt, scale), self.global_step, dataformats="HWC")
+
+
+def _distill_config(distill: dict | None) -> dict | None:
+    """``model.distill``: null / no teacher -> None; else ``teacher`` (a model file) and ``weight`` (> 0)."""
+    if not distill or not distill.get("teacher"):
+        return None
+    unknown = set(distill) - {"teacher", "weight"}
+    if unknown:
+        raise ValueError(f"model.distill: unknown keys {sorted(unknown)} (expected teacher, weight)")
+    weight = distill.get("weight", 1.0)
+    if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not weight > 0:
+        raise ValueError(f"model.distill.weight: expected a number > 0, got {weight!r}")
+    return {"teacher": str(distill["teacher"]), "weight": float(weight)}
+
+
+def load_teacher(path: str) -> WindowNet:
+    """A trained model file (``.safetensors`` + yaml, or a ``.ckpt``) as a frozen network in eval
+    mode: the teacher of ``model.distill``."""
+    from windowcount.models.checkpoint import read_model_file
+
+    cfg, sd = read_model_file(path)
+    net = WindowNet(cfg["backbone"], cfg["head"])
+    net.load_state_dict(sd)
+    net.eval()
+    for p in net.parameters():
+        p.requires_grad_(False)
+    return net
 
 
 def score_detections(preds: list[Detections], gts: list[FacadeSample], score_threshold: float = 0.5) -> dict[str, float]:

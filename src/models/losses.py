@@ -104,6 +104,18 @@ def offset_loss(offsets: torch.Tensor, index: torch.Tensor, target: torch.Tensor
     return ((pred - target.float()).abs().sum(-1) * m).sum() / m.sum().clamp_min(1)
 
 
+def distill_heatmap_loss(student_logits: torch.Tensor, teacher_prob: torch.Tensor, num_windows: torch.Tensor | float) -> torch.Tensor:
+    """Squared error between the student's heatmap probabilities and a teacher's, summed over the
+    map and divided by the batch's number of labelled windows (as the focal loss is by its
+    positives, so the two weigh alike). The teacher's maps are dense soft targets: every peak it
+    finds and how sure it is, also where the labels are missing or the window is cut."""
+    if student_logits.shape != teacher_prob.shape:
+        raise ValueError(f"distillation: student heatmaps {tuple(student_logits.shape)} and teacher heatmaps "
+                         f"{tuple(teacher_prob.shape)} differ (both networks need stride 4 and 5 heatmaps)")
+    err = torch.sigmoid(student_logits.float()) - teacher_prob.float()
+    return (err * err).sum() / torch.clamp(torch.as_tensor(num_windows, dtype=err.dtype, device=err.device), min=1.0)
+
+
 class WindowLoss(nn.Module):
     """Weighted sum of the heatmap loss, the tag pull/push losses and, with an offset head, the
     corner-offset loss (the ``model.loss`` config).
