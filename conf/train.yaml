@@ -1,4 +1,7 @@
-# Root config of train.py:  python train.py [data=cmp] [model=shufflenet_small] [trainer=default] ...
+# Root config of train.py:  python train.py [data=cmp] [model=lite0_fpn] [trainer=default] ...
+# The default model is the shipped detector's network (ImageNet EfficientNet-Lite0 + FPN): on the
+# default data it reached val AP50 0.78 in 15 minutes on 2 CPU cores; model=shufflenet_small (from
+# scratch) made no progress in 15 minutes (issue 16).
 # Groups: data/ (datasets), model/ (network + codec + loss + schedule), trainer/, callbacks/,
 # logger/, experiment/ (whole recipes), hparams_search/ (Optuna sweeps).
 defaults:
@@ -6,7 +9,7 @@ defaults:
   - paths: default
   - hydra: default
   - data: cmp
-  - model: shufflenet_small
+  - model: lite0_fpn
   - trainer: default
   - callbacks: default
   - logger: tensorboard
