@@ -8,6 +8,8 @@
 # (model.distill.teacher; it was trained on the train splits only) as dense soft targets beside
 # the labels. Losses as model=shufflenet_small (focal heatmaps, Newell's exp push: tags of one
 # window within ~1, hence codec.tag_threshold 1). Network and decoder are the paper's.
+# Measured (fp32, 2 CPU cores, 1.4-1.7 img/s): val AP50 0.000 through epoch 14, 0.031 at epoch 16,
+# 0.123 when stopped by time (68 min, epoch 18): rising, not yet useful; it needs its 40 epochs.
 defaults:
   - override /data: rectified
   - override /model: paper
