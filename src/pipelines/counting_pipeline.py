@@ -494,28 +494,6 @@ def attitude_candidates(frames: FrameSource, cam: CameraIntrinsics, candidates: 
             for c in candidates}
 
 
-def match_pairs(frames: FrameSource, depth_opts: Mapping[str, Any], need_depth: bool, need_steps: bool,
-                progress: bool = False) -> dict[tuple[int, int], tuple]:
-    """Feature matches of the frame pairs depth estimation and height refinement use, in pair
-    order: each frame decoded once and its features computed once, at most ``max_gap + 1``
-    frames' features in memory. (:func:`scan_frames` does the same inside the frame pass.)"""
-    from windowcount.mapping.depth import match_feature_sets, orb_features
-
-    rule = PairRule(need_depth, need_steps, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"])
-    pairs = rule.pairs(frames.flight.height_m)
-    out, live = {}, {}
-    for a, b in progress_bar(sorted(pairs), len(pairs), "matching frames", progress, unit="frame"):
-        for k in [k for k in live if k < a]:  # pairs in order: no later pair needs a frame before a
-            del live[k]
-        for k in (a, b):
-            if k not in live:
-                img = frames[k]
-                live[k] = None if img is None else orb_features(img)
-        if live[a] is not None and live[b] is not None:
-            out[(a, b)] = match_feature_sets(live[a], live[b])
-    return out
-
-
 def reliable_heights(flight: Flight) -> np.ndarray:
     """Logged heights to trust: the Tello's ToF ground sensor in range (above it the height is
     barometric and drifts); every frame when the log has no ToF at all."""

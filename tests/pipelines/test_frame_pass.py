@@ -17,6 +17,25 @@ def frames(tmp_path_factory):
     return cp.FrameSource(read_flight(seq))
 
 
+def match_pairs(frames, depth_opts, need_depth, need_steps):
+    """The matching stage as it was before the single pass (the reference the pass must equal):
+    each pair's frames decoded again, features computed per frame, in pair order."""
+    from windowcount.mapping.depth import match_feature_sets, orb_features
+
+    rule = cp.PairRule(need_depth, need_steps, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"])
+    out, live = {}, {}
+    for a, b in sorted(rule.pairs(frames.flight.height_m)):
+        for k in [k for k in live if k < a]:
+            del live[k]
+        for k in (a, b):
+            if k not in live:
+                img = frames[k]
+                live[k] = None if img is None else orb_features(img)
+        if live[a] is not None and live[b] is not None:
+            out[(a, b)] = match_feature_sets(live[a], live[b])
+    return out
+
+
 def _pass(frames, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -32,7 +51,7 @@ def test_the_pass_gives_what_the_stages_gave_one_by_one(frames, workers):
     # the stages as they were: the attitude from each frame's lines, matches of each pair decoded again
     ref_att = cp._image_attitude(frames, frames.flight.camera, False)
     assert np.array_equal(got.image_attitude, ref_att, equal_nan=True)
-    ref = cp.match_pairs(frames, {"min_dh_m": 0.1, "max_dh_m": 3.0, "max_gap": 3}, True, True)
+    ref = match_pairs(frames, {"min_dh_m": 0.1, "max_dh_m": 3.0, "max_gap": 3}, True, True)
     assert list(got.matches) == sorted(ref) == sorted(rule.pairs(frames.flight.height_m))
     assert any(k[1] - k[0] > 1 for k in got.matches)  # depth pairs, not only the consecutive ones
     for p in ref:
