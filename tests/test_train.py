@@ -206,8 +206,21 @@ def test_basic_and_optuna_sweeps_run(tmp_path: Path) -> None:
     assert "best_params" in best and "best_value" in best
 
 
-def test_combined_experiment_requires_the_source_weights(tmp_path: Path) -> None:
+@pytest.mark.parametrize("experiment", ["combined", "paper_combined"])
+def test_combined_experiment_requires_the_source_weights(tmp_path: Path, experiment: str) -> None:
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=["experiment=combined", f"output_dir={tmp_path}", "logger=none", "callbacks=none"])
+        cfg = compose("train", overrides=[f"experiment={experiment}", f"output_dir={tmp_path}", "logger=none", "callbacks=none"])
     with pytest.raises(ValueError, match="init_from"):
         build(cfg)
+
+
+def test_paper_experiments_keep_the_paper_network_and_decoder(tmp_path: Path) -> None:
+    # issue 16: both columns of Table I train model=paper unchanged (no added heads), decoded by tags
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        source = compose("train", overrides=["experiment=paper_source", f"output_dir={tmp_path}"])
+        combined = compose("train", overrides=["experiment=paper_combined", f"output_dir={tmp_path}", "init_from=x.ckpt"])
+    for cfg in (source, combined):
+        assert cfg.model.name == "paper" and cfg.model.backbone.name == "shufflenet_v2" and cfg.model.backbone.width == 1.0
+        assert cfg.model.head.neck == "none" and not cfg.model.head.offsets and cfg.model.codec.decoder == "corners"
+    assert source.data.source == "rectified" and combined.data.source == "drone"
+    assert combined.datamodule.augment.drone_p > 0 and source.datamodule.augment.drone_p == 0
