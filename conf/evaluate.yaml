@@ -16,8 +16,8 @@ ckpt: null            # a path, or a list [A, B]; named by file stem
 ckpts:                # named checkpoints, in order: ckpts.pretrained=A ckpts.trained=B (+ckpts.other=C)
   pretrained: null
   trained: null
-default_ckpt: auto    # when neither ckpt nor ckpts is given: auto = the shipped model in ${paths.checkpoint_dir}
-                      # (first *.safetensors|*.ckpt|*.pt|*.pth, sorted, as count.py), a path, or null
+default_ckpt: auto    # when neither ckpt nor ckpts is given: auto = ${paths.default_model} in ${paths.checkpoint_dir}
+                      # (a folder without it: its first *.safetensors|*.ckpt|*.pt|*.pth, sorted; as count.py), a path, or null
 backend: onnxruntime  # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
                       #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
 
