@@ -228,6 +228,13 @@ class WindowDetector:
             off = None if off is None else flip_merge_offsets(off, off_f)
         return hm, tg, off
 
+    def maps_at(self, image: np.ndarray, long_side: int | None = None, flip_tta: bool = False) -> tuple[Maps, Letterbox]:
+        """The network's maps (heatmaps, tags, offsets; batch of one) of one image at ``long_side``
+        (default the model's) and its letterbox: :func:`decode` turns them into windows with any
+        codec config, so decoding choices can be compared on one network pass."""
+        batch, lbs = self._letterboxed([to_rgb3(image)], long_side, None)
+        return self._maps(batch, flip_tta), lbs[0]
+
     def _decode(self, maps: Maps, lbs: Sequence[Letterbox], codec: CodecConfig) -> list[Detections]:
         hm, tg, off = maps
         return decode(hm, tg, list(lbs), codec, off)
