@@ -13,10 +13,10 @@ defaults:
 task_name: paper_combined
 require_init_from: true   # init_from=PATH (a paper_source .ckpt or exported .safetensors) is required
 model:
-  epochs: 8
+  epochs: 6
   optim:
     lr: 5.0e-4
-    milestones: [6]
+    milestones: [5]
   loss:
     heatmap: focal
     push: exp
@@ -24,6 +24,7 @@ model:
     incomplete_confidence: 0.3
   codec:
     tag_threshold: 1.0
+    center_threshold: 0.3   # the centre check: best of 0 / 0.3 / 0.5 on the rectified val split (benchmarks/decoder_sweep.py)
     label_region_margin: 0.5
   distill:
     teacher: ${paths.checkpoint_dir}/${paths.default_model}
@@ -57,4 +58,4 @@ datamodule:
     compress_p: 0.5
     exposure_p: 0.3
 trainer:
-  check_val_every_n_epoch: 8   # one val pass (597 drone val images, ~5 min for this network here) at the end
+  check_val_every_n_epoch: 6   # one val pass (597 drone val images, ~5 min for this network here) at the end

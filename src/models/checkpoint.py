@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pickle
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Mapping
 
 import yaml
 
@@ -99,11 +99,21 @@ def read_model_file(path: str | Path) -> tuple[dict, dict[str, "torch.Tensor"]]:
     return (_read_safetensors if path.suffix == ".safetensors" else _read_ckpt)(path)
 
 
-def export(checkpoint: str | Path, out: str | Path) -> Path:
-    """Write ``out`` (.safetensors, float16) and its config ``out.yaml`` from any checkpoint form."""
+def export(checkpoint: str | Path, out: str | Path, codec: Mapping[str, Any] | None = None) -> Path:
+    """Write ``out`` (.safetensors, float16) and its config ``out.yaml`` from any checkpoint form.
+    ``codec``: decoding keys to write into the config over the checkpoint's (choices made on a
+    val split after training, e.g. ``center_threshold``); checked as a whole codec config."""
     from safetensors.torch import save_file
 
+    from windowcount.codec.window_codec import CodecConfig
+
     cfg, sd = read_model_file(checkpoint)
+    if codec:
+        cfg = {**cfg, "codec": {**(cfg.get("codec") or {}), **dict(codec)}}
+        try:
+            CodecConfig.from_dict(cfg["codec"])
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"export codec overrides {dict(codec)}: {e}") from None
     out = Path(out).with_suffix(".safetensors")
     half = {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in sd.items()}
     atomic_write_with(out, lambda tmp: save_file(half, str(tmp)))

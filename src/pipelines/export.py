@@ -26,8 +26,14 @@ def export_from_config(cfg: Any) -> Path:
     if not Path(str(cfg.ckpt)).is_file():
         raise SystemExit(f"export: checkpoint {cfg.ckpt} not found")
     if fmt == "safetensors":
-        out = export(str(cfg.ckpt), str(cfg.out))
+        codec = cfg.get("codec")
+        try:
+            out = export(str(cfg.ckpt), str(cfg.out), dict(codec) if codec else None)
+        except ValueError as e:
+            raise SystemExit(f"export: {e}") from None
     else:
+        if cfg.get("codec"):
+            raise SystemExit("export: codec=... overrides apply to format=safetensors (export that file, then its .onnx)")
         out = export_onnx(str(cfg.ckpt), str(cfg.out), int(cfg.onnx.long_side), int(cfg.onnx.opset), str(cfg.onnx.get("weights", "float16")))
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and {out.with_suffix('.yaml')}")
     return out

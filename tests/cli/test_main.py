@@ -132,3 +132,20 @@ def test_a_renamed_model_option_gets_a_clear_message(tmp_path):
     assert renamed_option(["data=shipped"]) is None  # another group's option of that name is not renamed
     assert run_task("train", ["model=shipped", f"output_dir={tmp_path}"], prog="train.py") == 2
     assert not any(tmp_path.iterdir())  # stopped before any work
+
+
+def test_export_writes_codec_overrides_into_the_yaml_and_checks_them(tmp_path):
+    import yaml
+
+    src = CHECKPOINT_DIR / "window_detector.safetensors"
+    if not src.is_file():
+        pytest.skip("no shipped model")
+    r = wc("export", f"ckpt={src}", f"out={tmp_path / 'm'}", "+codec.center_threshold=0.1", "+codec.snap_radius=0.3", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    codec = yaml.safe_load((tmp_path / "m.yaml").read_text())["codec"]
+    original = yaml.safe_load(src.with_suffix(".yaml").read_text())["codec"]
+    assert codec == {**original, "center_threshold": 0.1, "snap_radius": 0.3}
+    r = wc("export", f"ckpt={src}", f"out={tmp_path / 'n'}", "+codec.centre_threshold=0.1", cwd=tmp_path)
+    assert r.returncode != 0 and "centre_threshold" in r.stderr and not (tmp_path / "n.yaml").exists()
+    r = wc("export", f"ckpt={src}", f"out={tmp_path / 'o'}", "+codec.decoder=sideways", cwd=tmp_path)
+    assert r.returncode != 0 and "decoder must be one of" in r.stderr
