@@ -8,8 +8,13 @@
 # (model.distill.teacher; it was trained on the train splits only) as dense soft targets beside
 # the labels. Losses as model=shufflenet_small (focal heatmaps, Newell's exp push: tags of one
 # window within ~1, hence codec.tag_threshold 1). Network and decoder are the paper's.
-# Measured (fp32, 2 CPU cores, 1.4-1.7 img/s): val AP50 0.000 through epoch 14, 0.031 at epoch 16,
-# 0.123 when stopped by time (68 min, epoch 18): rising, not yet useful; it needs its 40 epochs.
+# Measured (fp32, 2 CPU cores, 1.4-1.7 img/s, bf16 is emulated on this CPU), two resumed stages
+# (sessions): 18 epochs at lr 1e-3 (x0.1 at 17; 68 min, val AP50 0.000 through epoch 14, 0.123 at
+# the stop), then init_from its last.ckpt, seed 7, 18 epochs at 1e-3, x0.1 at 13 and 16 (80 min):
+# val AP50 0.045 / 0.218 / 0.304 / 0.270 / 0.394 / 0.354 / 0.456 / 0.446 / 0.464 after epochs
+# 2-18 (centre check 0.5). Decoding chosen on this val split afterwards (benchmarks/decoder_sweep.py):
+# centre check 0.1, windows ~24 px (evaluate.py predict.window_px=24): val AP50 0.676.
+# The single 40-epoch schedule below (x0.1 at 32 and 38, ~2.7 h here) was not run as one.
 defaults:
   - override /data: rectified
   - override /model: paper
@@ -24,6 +29,7 @@ model:
     push: exp
   codec:
     tag_threshold: 1.0
+    center_threshold: 0.1   # the centre check, chosen on val after the run (0 / 0.1 / 0.2 / 0.3 / 0.5)
   distill:
     teacher: ${paths.checkpoint_dir}/${paths.default_model}
     weight: 1.0
