@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import time
 
@@ -33,6 +32,8 @@ from windowcount.codec.letterbox import make_letterbox  # noqa: E402
 from windowcount.models.detector import WindowDetector  # noqa: E402
 from windowcount.models.lit_module import WindowDetectorModule  # noqa: E402
 from windowcount.structures import boxes_to_quads  # noqa: E402
+
+from benchmarks.machine import cpu_model  # noqa: E402
 
 
 def model_config(name: str) -> dict:
@@ -116,11 +117,13 @@ def main() -> None:
     p.add_argument("--size", type=int, default=384)
     p.add_argument("--steps", type=int, default=5)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--precisions", nargs="+", choices=["fp32", "bf16"], default=["fp32", "bf16"],
+                   help="fp32 only on a CPU without bf16 instructions (bf16 is emulated there, far slower)")
     p.add_argument("--out", default=None, help="also write the results as JSON here")
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     res = {
-        "machine": {"cpu": platform.processor() or platform.machine(), "threads": a.threads, "torch": torch.__version__,
+        "machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "threads": a.threads, "torch": torch.__version__,
                     "loadavg_at_start": os.getloadavg()[0]},
         "decode_ms": {str(n): round(bench_decode(n, 20), 2) for n in (10, 30, 60)},
         "models": {},
@@ -129,8 +132,8 @@ def main() -> None:
     for name in a.models:
         cfg = model_config(name)
         r = {"params_M": round(sum(p.numel() for p in WindowDetectorModule(**cfg).parameters()) / 1e6, 3)}
-        for bf16 in (False, True):
-            tag = "bf16" if bf16 else "fp32"
+        for tag in a.precisions:
+            bf16 = tag == "bf16"
             r[f"train_img_s_{tag}"] = round(bench_training(cfg, a.batch, a.size, a.steps, bf16), 2)
             r[f"infer_ms_{tag}"] = round(bench_inference(cfg, a.steps * 2, bf16), 1)
         res["models"][name] = r
