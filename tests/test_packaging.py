@@ -8,7 +8,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_FILES = ["window_detector.safetensors", "window_detector.yaml", "window_detector.onnx", "pretrained/source_fpn.safetensors", "pretrained/source_fpn.yaml",
-               "pretrained/combined_fpn.safetensors", "pretrained/combined_fpn.yaml"]  # the last: experiment=drone_fpn's init_from
+               "pretrained/combined_fpn.safetensors", "pretrained/combined_fpn.yaml",  # experiment=drone_fpn's init_from
+               "paper_shufflenet.safetensors", "paper_shufflenet.yaml"]  # the paper's network (issue 16)
 
 
 @pytest.fixture(scope="module")

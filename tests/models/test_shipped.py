@@ -100,3 +100,29 @@ def test_the_table_one_pretrained_model_loads_and_is_small():
     from windowcount.models.checkpoint import find_shipped_checkpoint
 
     assert find_shipped_checkpoint(PROJECT_ROOT / "checkpoints") == SHIPPED  # the default stays the shipped model
+
+
+PAPER = PROJECT_ROOT / "checkpoints" / "paper_shufflenet.safetensors"
+
+
+def test_the_paper_network_file_is_the_papers_model_and_finds_windows(shared_data):
+    """checkpoints/paper_shufflenet (issue 16): float16, <= 30 MB, model=paper with its tag-grouping
+    decoder, not the default model. Measured on the 5 cmp test images (132 windows) at windows
+    ~24 px (chosen on val) and score 0.32 (its val best-F1 point): recall 0.674, precision 0.873."""
+    from safetensors.torch import load_file
+
+    from windowcount.datasets.cmp import CmpFacade
+
+    assert PAPER.stat().st_size <= 30 * 2**20
+    cfg = yaml.safe_load(PAPER.with_suffix(".yaml").read_text())
+    assert cfg["name"] == "paper" and cfg["backbone"] == {"name": "shufflenet_v2", "width": 1.0, "weights": None}
+    assert cfg["head"]["neck"] == "none" and not cfg["head"]["offsets"] and cfg["codec"]["decoder"] == "corners"
+    assert all(v.dtype == torch.float16 for v in load_file(str(PAPER)).values() if v.is_floating_point())
+    assert yaml.safe_load((PROJECT_ROOT / "conf" / "paths" / "default.yaml").read_text())["default_model"] == SHIPPED.name
+    torch.set_num_threads(1)
+    det = WindowDetector.from_checkpoint(PAPER)
+    ds = CmpFacade(str(shared_data / "cmp_facade"), split="test")
+    samples = [ds[i] for i in range(CMP_IMAGES)]
+    m = evaluate_detections([det.predict(s.image, window_px=24) for s in samples], samples, iou_threshold=0.5,
+                            score_threshold=0.32, iou_type="box")
+    assert m["recall"] >= 0.6 and m["precision"] >= 0.8, m
