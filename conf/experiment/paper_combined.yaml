@@ -7,6 +7,10 @@
 # Network and decoder stay the paper's (model=paper: ShuffleNetV2 1.0, corners + tags). The
 # shipped detector (trained on data=drone's train splits only) stays the distillation teacher:
 # its heatmaps cover the windows spb / LabelMeFacade leave unlabelled and those cut by the frame.
+# Measured (fp32, 2 CPU cores; from the shipped paper_shufflenet's checkpoint, 33 min incl. generating
+# the flights): it lost ground on every val split (rectified val 0.587 at 32 px vs 0.676; drone val at
+# 384 px 0.509 vs 0.565) and on test (cmp 0.475 vs 0.590): a fresh Adam at 5e-4 dips first (as
+# paper_source's restart did) and 6 epochs do not recover it. Try model.optim.lr=1e-4, more epochs.
 defaults:
   - override /data: drone
   - override /model: paper
@@ -24,7 +28,7 @@ model:
     incomplete_confidence: 0.3
   codec:
     tag_threshold: 1.0
-    center_threshold: 0.3   # the centre check: best of 0 / 0.3 / 0.5 on the rectified val split (benchmarks/decoder_sweep.py)
+    center_threshold: 0.1   # the centre check, chosen on val (benchmarks/decoder_sweep.py; the run below validated at 0.3)
     label_region_margin: 0.5
   distill:
     teacher: ${paths.checkpoint_dir}/${paths.default_model}
