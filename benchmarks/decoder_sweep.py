@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import os
 import json
+import os
 import sys
 import time
 
@@ -23,6 +23,7 @@ import yaml
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
+from windowcount.atomic_io import atomic_write_text
 from windowcount.codec.window_codec import CodecConfig, decode
 from windowcount.config import CONFIG_DIR, register_resolvers
 from windowcount.eval.detection import match_samples, summarize
@@ -97,8 +98,7 @@ def main(argv: list[str]) -> None:
            "rows": rows, "machine": {"cpu": cpu_model(), "cores": os.cpu_count()}}
     print(json.dumps({"best": best, "images": n, "network_s": doc["network_s"], "decode_s": doc["decode_s"]}))
     if "out" in opts:
-        with open(opts["out"], "w") as f:
-            json.dump(doc, f, indent=1)
+        atomic_write_text(opts["out"], json.dumps(doc, indent=1))
 
 
 if __name__ == "__main__":
