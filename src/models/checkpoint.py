@@ -14,6 +14,8 @@ from windowcount.text_io import read_text
 if TYPE_CHECKING:  # torch is imported where weights are read: reading a model's config needs none
     import torch
 
+    from windowcount.models.network import WindowNet
+
 _CONFIG_KEYS = ("name", "backbone", "head", "codec", "channels_last")
 
 
@@ -97,6 +99,17 @@ def read_model_file(path: str | Path) -> tuple[dict, dict[str, "torch.Tensor"]]:
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path}: file not found")
     return (_read_safetensors if path.suffix == ".safetensors" else _read_ckpt)(path)
+
+
+def load_network(path: str | Path) -> tuple[dict, "WindowNet"]:
+    """A model file (``.safetensors`` + yaml, or a ``.ckpt``) as its config and its network with
+    the file's weights (strict), in eval mode."""
+    from windowcount.models.network import WindowNet
+
+    cfg, sd = read_model_file(path)
+    net = WindowNet(cfg["backbone"], cfg["head"])
+    net.load_state_dict(sd)
+    return cfg, net.eval()
 
 
 def export(checkpoint: str | Path, out: str | Path, codec: Mapping[str, Any] | None = None) -> Path:

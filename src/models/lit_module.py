@@ -143,12 +143,9 @@ def _distill_config(distill: dict | None) -> dict | None:
 def load_teacher(path: str) -> WindowNet:
     """A trained model file (``.safetensors`` + yaml, or a ``.ckpt``) as a frozen network in eval
     mode: the teacher of ``model.distill``."""
-    from windowcount.models.checkpoint import read_model_file
+    from windowcount.models.checkpoint import load_network
 
-    cfg, sd = read_model_file(path)
-    net = WindowNet(cfg["backbone"], cfg["head"])
-    net.load_state_dict(sd)
-    net.eval()
+    _, net = load_network(path)
     for p in net.parameters():
         p.requires_grad_(False)
     return net

@@ -121,15 +121,12 @@ def export_onnx(checkpoint: str | Path, out: str | Path, long_side: int = 384, o
         import onnx
     except ImportError as e:
         raise SystemExit("export: format=onnx needs the onnx package (pip install onnx==1.23.2)") from e
-    from windowcount.models.checkpoint import read_model_file
-    from windowcount.models.network import WindowNet
+    from windowcount.models.checkpoint import load_network
 
     if weights not in WEIGHT_DTYPES:
         raise ValueError(f"export onnx: weights must be one of {WEIGHT_DTYPES}, got {weights!r}")
     checkpoint = Path(checkpoint)
-    cfg, sd = read_model_file(checkpoint)
-    net = WindowNet(backbone=cfg["backbone"], head=cfg["head"]).eval()
-    net.load_state_dict(sd)
+    cfg, net = load_network(checkpoint)
     graph = _InferenceGraph(net).eval()
     out = Path(out).with_suffix(".onnx")
     x = torch.zeros(1, long_side, long_side, 3, dtype=torch.uint8)
