@@ -31,6 +31,7 @@ predict:              # as evaluate.yaml, so the threshold is chosen at the regi
   long_side: null     # a fixed input long side (wins over window_px)
   window_px: 40       # adapt the input size per image so its windows are ~40 px wide; null: off
   flip_tta: false
+  tta_scales: null        # multi-scale testing, e.g. [0.8,1,1.2]: a pass at each factor x the size above, merged by NMS
   score_threshold: 0.05   # decode down to here: every threshold above it is a candidate
   # +predict.tiles.tile_scale=2.0: the opt-in tiled small-window pass (WindowDetector TileConfig)
 

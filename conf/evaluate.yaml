@@ -35,6 +35,7 @@ predict:
   long_side: null     # a fixed input long side (wins over window_px); null: window_px, else the checkpoint's size
   window_px: 40       # adapt the input size per image so its windows are ~40 px wide (chosen on the val splits); null: off
   flip_tta: false
+  tta_scales: null        # multi-scale testing, e.g. [0.8,1,1.2]: a pass at each factor x the size above, merged by NMS
   score_threshold: 0.05   # decode down to here so AP sees the low-score tail (P/R use score_threshold below)
 
 iou_threshold: 0.5    # a detection matches a window at IoU >= this

@@ -27,6 +27,7 @@ predict:
   long_side: null           # a fixed input long side (wins over window_px); null: window_px, else the model's size
   window_px: 40             # adapt the input size per image so its windows are ~40 px wide (as evaluate.py); null: off
   flip_tta: false
+  tta_scales: null        # multi-scale testing, e.g. [0.8,1,1.2]: a pass at each factor x the size above, merged by NMS
 score_threshold: 0.4        # operating point: the shipped model's best-F1 threshold on the val splits (as count.py)
 
 batch_size: 4               # images per network call; with the default window_px: 40 the size adapts per

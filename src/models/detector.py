@@ -23,6 +23,7 @@ from windowcount.codec.letterbox import Letterbox, apply_letterbox, make_letterb
 from windowcount.codec.window_codec import CodecConfig, decode, flip_merge, flip_merge_offsets
 from windowcount.models.backends import MapsBackend, check_backend, onnx_backend
 from windowcount.models.checkpoint import read_model_config, read_model_file
+from windowcount.geometry import nms
 from windowcount.postproc.nms import suppress_candidates
 from windowcount.structures import Detections
 
@@ -111,6 +112,29 @@ def merge_tile_detections(normal: Detections, tiled: Detections, normal_scale: f
     return out.select(np.argsort(-out.scores, kind="stable"))
 
 
+def check_tta_scales(value: Sequence[float] | None) -> tuple[float, ...]:
+    """``predict.tta_scales`` -> its factors; ``(1.0,)`` (one pass) for None."""
+    if value is None:
+        return (1.0,)
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) == 0:
+        raise ValueError(f"predict.tta_scales: expected null or a list of input-size factors such as [0.8, 1.0, 1.2], got {value!r}")
+    factors = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+            raise ValueError(f"predict.tta_scales: every factor must be a number > 0, got {value!r}")
+        factors.append(float(v))
+    return tuple(factors)
+
+
+def merge_scale_detections(parts: Sequence[Detections], iou: float) -> Detections:
+    """The windows of one image found at several input sizes (multi-scale testing, as CornerNet
+    evaluates): all of them, duplicates (box IoU above ``iou`` with a better one) suppressed, best first."""
+    both = Detections.concat(list(parts))
+    if len(both) > 1:
+        both = both.select(nms(both.boxes, both.scores, iou))
+    return both.select(np.argsort(-both.scores, kind="stable"))
+
+
 class WindowDetector:
     """The trained network + codec, for single images or batches of original-size RGB images.
 
@@ -197,16 +221,26 @@ class WindowDetector:
 
     def predict_batch(self, images: Sequence[np.ndarray], long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
                       score_threshold: float | None = None, window_px: float | None = None,
-                      tiles: TileConfig | Mapping[str, Any] | None = None) -> list[Detections]:
+                      tiles: TileConfig | Mapping[str, Any] | None = None,
+                      tta_scales: Sequence[float] | None = None) -> list[Detections]:
         """Windows in each image's own pixels (``source="model"``). Images may differ in size;
         grayscale and RGBA are converted to RGB. ``window_px``: adapt the scale to each image (see
-        :meth:`predict`); ``tiles``: the opt-in small-window pass (:class:`TileConfig`)."""
+        :meth:`predict`); ``tiles``: the opt-in small-window pass (:class:`TileConfig`);
+        ``tta_scales``: multi-scale testing (see :meth:`predict`)."""
         tile_cfg = TileConfig.from_value(tiles)
+        factors = check_tta_scales(tta_scales)
         if len(images) == 0:
             return []
         imgs = [to_rgb3(im) for im in images]
         if window_px is not None and long_side is None and scale is None:  # an explicit size wins
-            return [self._predict_adaptive(im, float(window_px), flip_tta, score_threshold, tile_cfg) for im in imgs]
+            return [self._predict_adaptive(im, float(window_px), flip_tta, score_threshold, tile_cfg, factors) for im in imgs]
+        if factors != (1.0,):  # one batch per factor, on the size given (a scale, a long side or the model's)
+            if scale is not None and long_side is None:
+                parts = [self.predict_batch(imgs, None, flip_tta, scale * f, score_threshold, tiles=tile_cfg) for f in factors]
+            else:
+                base = int(long_side or self.codec.input_long_side)
+                parts = [self.predict_batch(imgs, self.scaled_long_side(base, f), flip_tta, scale, score_threshold, tiles=tile_cfg) for f in factors]
+            return [merge_scale_detections(found, self._merge_iou) for found in zip(*parts)]
         batch, lbs = self._letterboxed(imgs, long_side, scale)
         out = self._run(batch, lbs, self._thresholded(score_threshold), flip_tta)
         return self._with_tiles(imgs, lbs, out, tile_cfg, flip_tta, score_threshold)
@@ -327,9 +361,28 @@ class WindowDetector:
                 break
         return int(side), last
 
+    @property
+    def _merge_iou(self) -> float:
+        return 0.5 if self.codec.nms_iou is None else float(self.codec.nms_iou)
+
+    def scaled_long_side(self, side: int, factor: float) -> int:
+        """``factor`` x the input long side ``side``, on the padding grid (``side`` itself at 1)."""
+        if factor == 1.0:
+            return int(side)
+        pad = self.codec.pad_multiple
+        return max(pad, int(round(side * factor / pad)) * pad)
+
     def _predict_adaptive(self, image: np.ndarray, window_px: float, flip_tta: bool, score_threshold: float | None,
-                          tiles: TileConfig | None = None) -> Detections:
+                          tiles: TileConfig | None = None, factors: tuple[float, ...] = (1.0,)) -> Detections:
         side, last = self._measure_long_side([image], window_px, flip_tta)  # measured without tiles
+        if factors != (1.0,):
+            parts = [self._predict_at(image, self.scaled_long_side(side, f), last, flip_tta, score_threshold, tiles) for f in factors]
+            return merge_scale_detections(parts, self._merge_iou)
+        return self._predict_at(image, side, last, flip_tta, score_threshold, tiles)
+
+    def _predict_at(self, image: np.ndarray, side: int, last: tuple[int, Maps, list[Letterbox]] | None, flip_tta: bool,
+                    score_threshold: float | None, tiles: TileConfig | None) -> Detections:
+        """One RGB image's windows at input long side ``side``; ``last``: the last measuring pass."""
         if last is None or last[0] != side:
             return self.predict_batch([image], side, flip_tta, None, score_threshold, tiles=tiles)[0]
         # the final pass would run the network on the very batch of the last measuring pass: decode
@@ -340,7 +393,7 @@ class WindowDetector:
 
     def predict(self, image: np.ndarray, long_side: int | None = None, flip_tta: bool = False, scale: float | None = None,
                 score_threshold: float | None = None, window_px: float | None = None,
-                tiles: TileConfig | Mapping[str, Any] | None = None) -> Detections:
+                tiles: TileConfig | Mapping[str, Any] | None = None, tta_scales: Sequence[float] | None = None) -> Detections:
         """Windows in one HxWx3 uint8 RGB image, in its pixels. ``long_side`` (or ``scale``, a
         factor on the image's own size) sets the network input size; default the model's.
         ``window_px`` (when neither is given) adapts the size to the image: a first pass finds the
@@ -349,5 +402,8 @@ class WindowDetector:
         gain most).
         ``score_threshold`` overrides the model's decoding threshold.
         ``tiles`` (off by default): also run the image upscaled in overlapping tiles and add the
-        small windows found there (:class:`TileConfig`, e.g. ``{"tile_scale": 2.0}``)."""
-        return self.predict_batch([image], long_side, flip_tta, scale, score_threshold, window_px, tiles)[0]
+        small windows found there (:class:`TileConfig`, e.g. ``{"tile_scale": 2.0}``).
+        ``tta_scales`` (off by default; e.g. ``[0.8, 1.0, 1.2]``): multi-scale testing -- one pass
+        at each factor x the input size chosen above, windows merged by NMS
+        (:func:`merge_scale_detections`); the cost grows with the sum of the factors squared."""
+        return self.predict_batch([image], long_side, flip_tta, scale, score_threshold, window_px, tiles, tta_scales)[0]

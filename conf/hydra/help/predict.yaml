@@ -18,6 +18,7 @@ template: |
     predict.long_side=640      fixed network input long side (wins over window_px)
     predict.window_px=40       adapt the input size per image so windows are ~40 px (null: the model's size)
     predict.flip_tta=true      average with the horizontally flipped image
+    'predict.tta_scales=[0.8,1,1.2]'  multi-scale testing: a pass at each factor x the input size, merged by NMS
     batch_size=4               images per network call; only with predict.long_side=N or predict.window_px=null
                                (the default window_px=40 sizes each image apart: one image a call)
     video_stride=5             videos: every 5th frame
