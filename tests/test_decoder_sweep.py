@@ -58,3 +58,17 @@ def test_sweep_rows_match_evaluate_and_follow_the_grid(cmp_val):
     assert rows[1]["codec"] == {"peak_threshold": 0.9} and rows[1]["ap50"]["all"] < rows[0]["ap50"]["all"]
     stripped = [dataclasses.replace(s, image=s.image[:0, :0]) for s in samples]
     assert sweep_tool.sweep(det, stripped, maps, {"peak_threshold": [det.codec.peak_threshold]})[0] == rows[0]
+
+
+def test_test_scale_maps_decode_as_predict_merges_them(cmp_val):
+    det, samples = cmp_val
+    s = samples[0]
+    side = det.adaptive_long_side(s.image, 40, flip_tta=True)
+    maps = [det.maps_at(s.image, det.scaled_long_side(side, f), flip_tta=True) for f in (0.75, 1.0)]
+    codec = dataclasses.replace(det.codec, score_threshold=0.05)
+    got = sweep_tool.decode_sample(maps, codec)
+    ref = det.predict(s.image, window_px=40, flip_tta=True, tta_scales=[0.75, 1.0], score_threshold=0.05)
+    one = det.predict(s.image, window_px=40, flip_tta=True, score_threshold=0.05)
+    assert len(ref) > 5 and len(got) == len(ref) != len(one)
+    np.testing.assert_allclose(got.quads, ref.quads, atol=1e-4)
+    np.testing.assert_allclose(got.scores, ref.scores, atol=1e-6)
