@@ -7,7 +7,9 @@ Training: Adam steps on batch ``--batch`` of ``--size`` x ``--size`` images with
 model config says. Inference: ``WindowDetector.predict`` on a 960x720 frame at the model's
 input long side (resize + network + decoding), batch 1. Decoding alone: ideal maps of 30
 windows. Timings are medians over ``--steps`` after one warm-up. CPU load from other processes
-changes the numbers: run on an idle machine.
+changes the numbers: run on an idle machine. Also the FLOPs of a training step per image (torch's
+flop counter) and the GFLOP/s achieved, beside the CPU's vector flags: the peak they allow bounds
+the training speed (2 AVX2 cores at 2.45 GHz: 2 x 2 FMA x 8 fp32 x 2 FLOP x 2.45 GHz = 157 GFLOP/s).
 """
 from __future__ import annotations
 
@@ -33,7 +35,7 @@ from windowcount.models.detector import WindowDetector  # noqa: E402
 from windowcount.models.lit_module import WindowDetectorModule  # noqa: E402
 from windowcount.structures import boxes_to_quads  # noqa: E402
 
-from benchmarks.machine import cpu_model  # noqa: E402
+from benchmarks.machine import cpu_flags, cpu_model  # noqa: E402
 
 
 def model_config(name: str) -> dict:
@@ -64,7 +66,8 @@ def _median_time(fn, steps: int) -> float:
     return statistics.median(times)
 
 
-def bench_training(cfg: dict, batch: int, size: int, steps: int, bf16: bool) -> float:
+def _training_step(cfg: dict, batch: int, size: int, bf16: bool):
+    """One Adam step of the model on a batch of random images with 30 windows each (a closure)."""
     module = WindowDetectorModule(**cfg)
     module.train()
     opt = torch.optim.Adam(module.parameters(), lr=1e-3)
@@ -83,7 +86,25 @@ def bench_training(cfg: dict, batch: int, size: int, steps: int, bf16: bool) -> 
         loss.backward()
         opt.step()
 
-    return batch / _median_time(step, steps)
+    return step
+
+
+def bench_training(cfg: dict, batch: int, size: int, steps: int, bf16: bool) -> float:
+    return batch / _median_time(_training_step(cfg, batch, size, bf16), steps)
+
+
+def training_gflop(cfg: dict, batch: int, size: int) -> float:
+    """GFLOP per image of one training step: 3 x the forward pass's (the backward costs about twice
+    the forward) as torch's flop counter counts them (convolutions and matrix products, 2 FLOP per
+    multiply-add; its count of the backward itself is too high for grouped convolutions): what a
+    CPU's peak bounds."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    module = WindowDetectorModule(**cfg)
+    module.train()
+    with FlopCounterMode(display=False) as counter, torch.no_grad():
+        module(torch.randint(0, 256, (batch, 3, size, size), dtype=torch.uint8))
+    return 3 * counter.get_total_flops() / batch / 1e9
 
 
 def bench_inference(cfg: dict, steps: int, bf16: bool) -> float:
@@ -124,6 +145,7 @@ def main() -> None:
     torch.set_num_threads(a.threads)
     res = {
         "machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "threads": a.threads, "torch": torch.__version__,
+                    "cpu_flags": cpu_flags(),
                     "loadavg_at_start": os.getloadavg()[0]},
         "decode_ms": {str(n): round(bench_decode(n, 20), 2) for n in (10, 30, 60)},
         "models": {},
@@ -132,9 +154,11 @@ def main() -> None:
     for name in a.models:
         cfg = model_config(name)
         r = {"params_M": round(sum(p.numel() for p in WindowDetectorModule(**cfg).parameters()) / 1e6, 3)}
+        r["train_gflop_per_img"] = round(training_gflop(cfg, a.batch, a.size), 1)
         for tag in a.precisions:
             bf16 = tag == "bf16"
             r[f"train_img_s_{tag}"] = round(bench_training(cfg, a.batch, a.size, a.steps, bf16), 2)
+            r[f"train_gflop_s_{tag}"] = round(r[f"train_img_s_{tag}"] * r["train_gflop_per_img"], 1)  # achieved
             r[f"infer_ms_{tag}"] = round(bench_inference(cfg, a.steps * 2, bf16), 1)
         res["models"][name] = r
         print(name, json.dumps(r), flush=True)
