@@ -175,8 +175,10 @@ def test_cli(tmp_path):
     assert doc["all"]["accuracy_postproc"] == doc["all"]["accuracy_model"]
 
 
-def test_real_detector_checkpoint(tmp_path):
-    """The default detector factory on a random-weight checkpoint: the interface, not the accuracy."""
+@pytest.mark.parametrize("extra", [[], ["predict.flip_tta=true", "predict.tta_scales=[0.75,1.0]"]])
+def test_real_detector_checkpoint(tmp_path, extra):
+    """The default detector factory on a random-weight checkpoint: the interface, not the accuracy
+    (also with test-time flip and scales, which reach ``predict`` from the config)."""
     pytest.importorskip("windowcount.models.detector")
     import torch
     import yaml
@@ -191,9 +193,10 @@ def test_real_detector_checkpoint(tmp_path):
     save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(tmp_path / "rand.safetensors"))
     (tmp_path / "rand.yaml").write_text(yaml.safe_dump(cfg))
     out = tmp_path / "out"
-    c = compose_eval([f"ckpt={tmp_path / 'rand.safetensors'}", f"output_dir={out}", "limit=2", "n_worst=1"])
+    c = compose_eval([f"ckpt={tmp_path / 'rand.safetensors'}", f"output_dir={out}", "limit=2", "n_worst=1", *extra])
     doc = evaluate_from_config(c)
     assert doc["config"]["n_images"] == 2
+    assert doc["config"]["predict"]["tta_scales"] == ([0.75, 1.0] if extra else None)
     assert set(doc["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
     assert (out / "table1.md").is_file()
 
