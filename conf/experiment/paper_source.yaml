@@ -8,12 +8,18 @@
 # (model.distill.teacher; it was trained on the train splits only) as dense soft targets beside
 # the labels. Losses as model=shufflenet_small (focal heatmaps, Newell's exp push: tags of one
 # window within ~1, hence codec.tag_threshold 1). Network and decoder are the paper's.
-# Measured (fp32, 2 CPU cores, 1.4-1.7 img/s, bf16 is emulated on this CPU), two resumed stages
-# (sessions): 18 epochs at lr 1e-3 (x0.1 at 17; 68 min, val AP50 0.000 through epoch 14, 0.123 at
-# the stop), then init_from its last.ckpt, seed 7, 18 epochs at 1e-3, x0.1 at 13 and 16 (80 min):
-# val AP50 0.045 / 0.218 / 0.304 / 0.270 / 0.394 / 0.354 / 0.456 / 0.446 / 0.464 after epochs
-# 2-18 (centre check 0.5). Decoding chosen on this val split afterwards (benchmarks/decoder_sweep.py):
-# centre check 0.1, windows ~24 px (evaluate.py predict.window_px=24): val AP50 0.676.
+# Measured (fp32, 2 CPU cores, 1.4-1.7 img/s, bf16 is emulated on this CPU), three resumed stages
+# (sessions), 236 min in all; each stage init_from the last.ckpt of the one before (a fresh Adam):
+#   1. 18 epochs at lr 1e-3 (x0.1 at 17; 68 min): val AP50 0.000 through epoch 14, 0.123 at the stop.
+#   2. seed=7 model.epochs=18 'model.optim.milestones=[13,16]' (80 min): 0.045 / 0.218 / 0.304 /
+#      0.270 / 0.394 / 0.354 / 0.456 / 0.446 / 0.464 after epochs 2-18.
+#   3. seed=11 model.epochs=22 model.optim.lr=5e-4 'model.optim.milestones=[18]' (88 min; no dip
+#      after the restart at the lower rate): 0.523 / 0.554 / 0.586 / 0.575 / 0.547 / 0.599 / 0.609 /
+#      0.590 / 0.656 / 0.650 / 0.634 after epochs 2-22 (centre check 0.5, 384 px, as train.py logs it).
+# The shipped checkpoints/paper_shufflenet is stage 3's last.ckpt. Decoding chosen on this val split
+# afterwards (benchmarks/decoder_sweep.py): centre check 0.1; one pass with windows ~24 px
+# (evaluate.py predict.window_px=24) val AP50 0.701; with test-time flip and scales
+# (predict.window_px=30 predict.flip_tta=true 'predict.tta_scales=[0.8,1,1.2]') 0.853.
 # The single 40-epoch schedule below (x0.1 at 32 and 38, ~2.7 h here) was not run as one.
 defaults:
   - override /data: rectified

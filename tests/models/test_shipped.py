@@ -107,8 +107,9 @@ PAPER = PROJECT_ROOT / "checkpoints" / "paper_shufflenet.safetensors"
 
 def test_the_paper_network_file_is_the_papers_model_and_finds_windows(shared_data):
     """checkpoints/paper_shufflenet (issue 16): float16, <= 30 MB, model=paper with its tag-grouping
-    decoder, not the default model. Measured on the 5 cmp test images (132 windows) at windows
-    ~24 px (chosen on val) and score 0.32 (its val best-F1 point): recall 0.674, precision 0.873."""
+    decoder, not the default model. Measured on the 5 cmp test images (132 windows) at score 0.43
+    (its val best-F1 point): one pass at windows ~24 px (chosen on val) recall 0.667, precision
+    0.946; with test-time flip and scales [0.8, 1, 1.2] at ~30 px recall 0.811, precision 0.930."""
     from safetensors.torch import load_file
 
     from windowcount.datasets.cmp import CmpFacade
@@ -123,6 +124,9 @@ def test_the_paper_network_file_is_the_papers_model_and_finds_windows(shared_dat
     det = WindowDetector.from_checkpoint(PAPER)
     ds = CmpFacade(str(shared_data / "cmp_facade"), split="test")
     samples = [ds[i] for i in range(CMP_IMAGES)]
-    m = evaluate_detections([det.predict(s.image, window_px=24) for s in samples], samples, iou_threshold=0.5,
-                            score_threshold=0.32, iou_type="box")
-    assert m["recall"] >= 0.6 and m["precision"] >= 0.8, m
+    one = evaluate_detections([det.predict(s.image, window_px=24) for s in samples], samples, iou_threshold=0.5,
+                              score_threshold=0.43, iou_type="box")
+    assert one["recall"] >= 0.6 and one["precision"] >= 0.85, one
+    tta = evaluate_detections([det.predict(s.image, window_px=30, flip_tta=True, tta_scales=[0.8, 1.0, 1.2]) for s in samples],
+                              samples, iou_threshold=0.5, score_threshold=0.43, iou_type="box")
+    assert tta["recall"] >= 0.75 and tta["precision"] >= 0.85 and tta["recall"] > one["recall"] + 0.05, tta
