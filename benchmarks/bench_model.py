@@ -18,6 +18,7 @@ import json
 import os
 import statistics
 import time
+from typing import Callable
 
 os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 
@@ -66,7 +67,7 @@ def _median_time(fn, steps: int) -> float:
     return statistics.median(times)
 
 
-def _training_step(cfg: dict, batch: int, size: int, bf16: bool):
+def _training_step(cfg: dict, batch: int, size: int, bf16: bool) -> Callable[[], None]:
     """One Adam step of the model on a batch of random images with 30 windows each (a closure)."""
     module = WindowDetectorModule(**cfg)
     module.train()

@@ -29,7 +29,9 @@ from windowcount.atomic_io import atomic_write_text
 from windowcount.codec.window_codec import CodecConfig, decode
 from windowcount.config import CONFIG_DIR, register_resolvers
 from windowcount.eval.detection import match_samples, summarize
-from windowcount.models.detector import WindowDetector, check_tta_scales, merge_scale_detections
+from windowcount.codec.letterbox import Letterbox
+from windowcount.models.detector import Maps, WindowDetector, check_tta_scales, merge_scale_detections, scale_merge_iou
+from windowcount.structures import Detections
 
 from benchmarks.machine import cpu_model
 
@@ -50,12 +52,11 @@ def parse_grid(argv: list[str]) -> dict[str, list]:
     return grid
 
 
-def decode_sample(maps, codec: CodecConfig):
+def decode_sample(maps: tuple[Maps, Letterbox] | list[tuple[Maps, Letterbox]], codec: CodecConfig) -> Detections:
     """One sample's windows from its maps: one ((heatmaps, tags, offsets), letterbox), or a list of
-    them (test scales) merged by NMS at ``codec.nms_iou``."""
+    them (test scales) merged as ``predict(tta_scales=...)`` merges them."""
     if isinstance(maps, list):
-        iou = 0.5 if codec.nms_iou is None else float(codec.nms_iou)
-        return merge_scale_detections([decode(hm, tg, [lb], codec, off)[0] for (hm, tg, off), lb in maps], iou)
+        return merge_scale_detections([decode(hm, tg, [lb], codec, off)[0] for (hm, tg, off), lb in maps], scale_merge_iou(codec))
     (hm, tg, off), lb = maps
     return decode(hm, tg, [lb], codec, off)[0]
 
@@ -98,8 +99,12 @@ def main(argv: list[str]) -> None:
     n = min(len(ds), int(opts.get("limit", len(ds))))
     t0 = time.time()
     samples, maps = [], []
-    flip = str(opts.get("flip_tta", "false")).lower() == "true"
+    flip = yaml.safe_load(opts.get("flip_tta", "false"))
+    if not isinstance(flip, bool):
+        raise SystemExit(f"flip_tta={opts['flip_tta']}: expected true or false")
     factors = check_tta_scales(yaml.safe_load(opts["tta_scales"])) if "tta_scales" in opts else None
+    if factors == (1.0,):
+        factors = None  # one pass, as predict runs it
     for i in range(n):
         s = ds[i]
         side = int(opts["long_side"]) if "long_side" in opts else det.adaptive_long_side(s.image, float(opts.get("window_px", 40)), flip)

@@ -175,6 +175,24 @@ def test_cli(tmp_path):
     assert doc["all"]["accuracy_postproc"] == doc["all"]["accuracy_model"]
 
 
+PREDICT_CALLS: list[dict] = []
+
+
+def kwargs_recording_factory(path, **kwargs):
+    """WindowDetector.from_checkpoint, its predict recording the keyword arguments it is called with."""
+    from windowcount.models.detector import WindowDetector
+
+    det = WindowDetector.from_checkpoint(path, **kwargs)
+    run = det.predict
+
+    def predict(image, **kw):
+        PREDICT_CALLS.append(kw)
+        return run(image, **kw)
+
+    det.predict = predict
+    return det
+
+
 @pytest.mark.parametrize("extra", [[], ["predict.flip_tta=true", "predict.tta_scales=[0.75,1.0]"]])
 def test_real_detector_checkpoint(tmp_path, extra):
     """The default detector factory on a random-weight checkpoint: the interface, not the accuracy
@@ -193,10 +211,14 @@ def test_real_detector_checkpoint(tmp_path, extra):
     save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(tmp_path / "rand.safetensors"))
     (tmp_path / "rand.yaml").write_text(yaml.safe_dump(cfg))
     out = tmp_path / "out"
-    c = compose_eval([f"ckpt={tmp_path / 'rand.safetensors'}", f"output_dir={out}", "limit=2", "n_worst=1", *extra])
+    PREDICT_CALLS.clear()
+    c = compose_eval([f"ckpt={tmp_path / 'rand.safetensors'}", f"output_dir={out}", "limit=2", "n_worst=1",
+                      "detector._target_=tests.test_evaluate.kwargs_recording_factory", *extra])
     doc = evaluate_from_config(c)
     assert doc["config"]["n_images"] == 2
-    assert doc["config"]["predict"]["tta_scales"] == ([0.75, 1.0] if extra else None)
+    assert len(PREDICT_CALLS) == 2
+    for kw in PREDICT_CALLS:  # what reached WindowDetector.predict
+        assert kw.get("tta_scales") == ([0.75, 1.0] if extra else None) and kw.get("flip_tta") is bool(extra)
     assert set(doc["all"]) == {"ap", "ap50_coco", "precision", "recall", "accuracy_model", "accuracy_postproc"}
     assert (out / "table1.md").is_file()
 

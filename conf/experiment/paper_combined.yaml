@@ -7,10 +7,12 @@
 # Network and decoder stay the paper's (model=paper: ShuffleNetV2 1.0, corners + tags). The
 # shipped detector (trained on data=drone's train splits only) stays the distillation teacher:
 # its heatmaps cover the windows spb / LabelMeFacade leave unlabelled and those cut by the frame.
-# Measured (fp32, 2 CPU cores; from the shipped paper_shufflenet's checkpoint, 33 min incl. generating
-# the flights): it lost ground on every val split (rectified val 0.587 at 32 px vs 0.676; drone val at
-# 384 px 0.509 vs 0.565) and on test (cmp 0.475 vs 0.590): a fresh Adam at 5e-4 dips first (as
-# paper_source's restart did) and 6 epochs do not recover it. Try model.optim.lr=1e-4, more epochs.
+# Measured (fp32, 2 CPU cores; from paper_source's stage-2 checkpoint, 33 min incl. generating
+# the flights): it lost ground on every val split (rectified val 0.587 at 32 px vs the stage-2
+# file's 0.676; drone val at 384 px 0.509 vs 0.565) and on test (cmp 0.475 vs 0.590, one pass):
+# the fresh Adam at 5e-4 dipped and 6 epochs did not recover it. paper_source's stage 3 (a restart
+# at 5e-4 from a later checkpoint) did not dip, so the next try is more epochs at <= 5e-4 from
+# the shipped (stage-3) file; not run yet.
 defaults:
   - override /data: drone
   - override /model: paper

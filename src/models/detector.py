@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -21,9 +22,9 @@ import numpy as np
 
 from windowcount.codec.letterbox import Letterbox, apply_letterbox, make_letterbox, to_rgb3
 from windowcount.codec.window_codec import CodecConfig, decode, flip_merge, flip_merge_offsets
+from windowcount.geometry import nms
 from windowcount.models.backends import MapsBackend, check_backend, onnx_backend
 from windowcount.models.checkpoint import read_model_config, read_model_file
-from windowcount.geometry import nms
 from windowcount.postproc.nms import suppress_candidates
 from windowcount.structures import Detections
 
@@ -120,10 +121,17 @@ def check_tta_scales(value: Sequence[float] | None) -> tuple[float, ...]:
         raise ValueError(f"predict.tta_scales: expected null or a list of input-size factors such as [0.8, 1.0, 1.2], got {value!r}")
     factors = []
     for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and v > 0):
             raise ValueError(f"predict.tta_scales: every factor must be a number > 0, got {value!r}")
         factors.append(float(v))
     return tuple(factors)
+
+
+def scale_merge_iou(codec: CodecConfig) -> float:
+    """The box IoU above which windows of different test scales are one: the codec's ``nms_iou``,
+    or 0.5 where that is off (the passes find the same windows again, so they must be merged
+    even when one pass's duplicate groups are kept)."""
+    return 0.5 if codec.nms_iou is None else float(codec.nms_iou)
 
 
 def merge_scale_detections(parts: Sequence[Detections], iou: float) -> Detections:
@@ -240,7 +248,7 @@ class WindowDetector:
             else:
                 base = int(long_side or self.codec.input_long_side)
                 parts = [self.predict_batch(imgs, self.scaled_long_side(base, f), flip_tta, scale, score_threshold, tiles=tile_cfg) for f in factors]
-            return [merge_scale_detections(found, self._merge_iou) for found in zip(*parts)]
+            return [merge_scale_detections(found, scale_merge_iou(self.codec)) for found in zip(*parts)]
         batch, lbs = self._letterboxed(imgs, long_side, scale)
         out = self._run(batch, lbs, self._thresholded(score_threshold), flip_tta)
         return self._with_tiles(imgs, lbs, out, tile_cfg, flip_tta, score_threshold)
@@ -361,10 +369,6 @@ class WindowDetector:
                 break
         return int(side), last
 
-    @property
-    def _merge_iou(self) -> float:
-        return 0.5 if self.codec.nms_iou is None else float(self.codec.nms_iou)
-
     def scaled_long_side(self, side: int, factor: float) -> int:
         """``factor`` x the input long side ``side``, on the padding grid (``side`` itself at 1)."""
         if factor == 1.0:
@@ -377,7 +381,7 @@ class WindowDetector:
         side, last = self._measure_long_side([image], window_px, flip_tta)  # measured without tiles
         if factors != (1.0,):
             parts = [self._predict_at(image, self.scaled_long_side(side, f), last, flip_tta, score_threshold, tiles) for f in factors]
-            return merge_scale_detections(parts, self._merge_iou)
+            return merge_scale_detections(parts, scale_merge_iou(self.codec))
         return self._predict_at(image, side, last, flip_tta, score_threshold, tiles)
 
     def _predict_at(self, image: np.ndarray, side: int, last: tuple[int, Maps, list[Letterbox]] | None, flip_tta: bool,

@@ -123,7 +123,9 @@ def calibrate_from_config(cfg: DictConfig) -> dict:
                          "P / R there would miss the windows scoring in between; lower predict.score_threshold")
     dataset = instantiate(cfg.data)
     detector = instantiate(cfg.detector)(path)
-    predict_kwargs = OmegaConf.to_container(cfg.predict, resolve=True)
+    from windowcount.pipelines.detector_loading import predict_options
+
+    predict_kwargs = predict_options(cfg.predict)
     result = run_evaluation({name: lambda image: detector.predict(image, **predict_kwargs)}, None, dataset,
                             limit=cfg.get("limit"), progress=bool(cfg.progress))
     samples = result.samples
@@ -137,7 +139,7 @@ def calibrate_from_config(cfg: DictConfig) -> dict:
         "recommended_threshold": rows["all"]["best_f1_threshold"],
         "operating_threshold": op,
         "seconds_per_image": result.runs[name].seconds / max(len(samples), 1),
-        "config": {"checkpoint": {name: path}, "data": data_doc, "predict": predict_kwargs, "iou_threshold": iou,
+        "config": {"checkpoint": {name: path}, "data": data_doc, "predict": OmegaConf.to_container(cfg.predict, resolve=True), "iou_threshold": iou,
                    "score_threshold": op, "iou_type": iou_type, "limit": cfg.get("limit"), "n_images": len(samples)},
         "schema_version": SCHEMA_VERSION,
         "provenance": provenance(config=cfg, models={name: path}),

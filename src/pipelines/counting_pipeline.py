@@ -288,7 +288,9 @@ def detect_frames(detector: Detector, frames: FrameSource, predict: Mapping[str,
 def _detect_step(cfg: DictConfig, detector: Detector, frames: FrameSource) -> tuple[_DetectStep, int | None]:
     """count.yaml's detector settings for ``frames``: the pass's detection step and the input long side."""
     post = hydra.utils.instantiate(cfg.postproc) if "postproc" in cfg and cfg.postproc is not None else None
-    predict = OmegaConf.to_container(cfg.predict, resolve=True) or {}
+    from windowcount.pipelines.detector_loading import predict_options
+
+    predict = predict_options(cfg.predict)
     peak = cfg.get("peak_threshold") if bool(cfg.mapping.get("redetection", True)) else None
     predict, low = _prepare_predict(detector, frames, predict, float(cfg.score_threshold), None if peak is None else float(peak))
     return _DetectStep(detector, predict, float(cfg.score_threshold), post, low), predict.get("long_side")

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from windowcount.models.checkpoint import DEFAULT_MODEL_NAME, resolve_checkpoint
 from windowcount.structures import Detector
@@ -22,6 +22,14 @@ def _takes(fn: Callable[..., Any], name: str) -> bool:
     except (TypeError, ValueError):  # a builtin without a signature
         return False
     return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+
+
+def predict_options(predict: Any) -> dict[str, Any]:
+    """A task's ``predict:`` node as the detector's keyword arguments. Keys left null are left out:
+    null means the detector's own default, so a detector need not take every key (a fake, or one
+    written before a key such as ``tta_scales`` existed)."""
+    node = OmegaConf.to_container(predict, resolve=True) if isinstance(predict, DictConfig) else predict
+    return {k: v for k, v in dict(node or {}).items() if v is not None}
 
 
 def detector_factory(cfg: DictConfig) -> Callable[[str], Detector]:

@@ -77,7 +77,7 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
     from windowcount.atomic_io import atomic_write_text
     from windowcount.eval.counting_metrics import evaluate_sequences
     from windowcount.pipelines.eval_report import OUTPUT_FILES, OUTPUT_PATTERNS, write_counting_tables, write_report
-    from windowcount.pipelines.detector_loading import detector_factory
+    from windowcount.pipelines.detector_loading import detector_factory, predict_options
     from windowcount.pipelines.eval_run import compute_metrics, json_safe, metrics_document, run_evaluation
     from windowcount.pipelines.output_folder import prepare_output_folder
     from windowcount.provenance import SCHEMA_VERSION, provenance
@@ -132,7 +132,7 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
 
     dataset = instantiate(cfg.data)
     factory = detector_factory(cfg)  # with the task's backend / threads
-    predict_kwargs = OmegaConf.to_container(cfg.predict, resolve=True)
+    predict_kwargs = predict_options(cfg.predict)
     predictors = {}
     for name, path in ckpts.items():
         predictors[name] = _predictor(factory(path), predict_kwargs)

@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterator, Sequence
 
 import cv2
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from windowcount.atomic_io import atomic_write_text
 from windowcount.drawing import draw_detections
@@ -234,7 +234,7 @@ def run_predict(cfg: DictConfig) -> dict:
 
     from windowcount.detections_csv import write_detections_csv
     from windowcount.eval.coco_metrics import coco_results_text
-    from windowcount.pipelines.detector_loading import load_detector
+    from windowcount.pipelines.detector_loading import load_detector, predict_options
     from windowcount.pipelines.output_folder import prepare_output_folder
     from windowcount.provenance import provenance
 
@@ -251,8 +251,7 @@ def run_predict(cfg: DictConfig) -> dict:
     post = hydra.utils.instantiate(cfg.postproc) if cfg.get("postproc") is not None else None
     if post is not None and getattr(post, "enabled", True) is False:
         post = None  # postproc=off: nothing to call per image
-    # keys left null mean the detector's own default; fakes need not accept them
-    kwargs = {k: v for k, v in (OmegaConf.to_container(cfg.predict, resolve=True) or {}).items() if v is not None}
+    kwargs = predict_options(cfg.predict)
     thr = float(cfg.score_threshold)
     batch_size = max(1, int(cfg.batch_size))
 

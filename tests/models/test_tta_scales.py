@@ -3,6 +3,8 @@ that would be used otherwise (a fixed long side, a scale, the model's size or th
 window_px size), windows merged by NMS."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -130,3 +132,10 @@ def test_bad_factors_are_refused(bad):
 def test_factors_are_read_as_floats():
     assert check_tta_scales(None) == (1.0,)
     assert check_tta_scales([1, 1.25]) == (1.0, 1.25)
+    assert check_tta_scales((np.float32(0.5), np.int64(2))) == (0.5, 2.0)
+
+
+def test_scales_are_merged_even_with_the_decoders_nms_off():
+    det, _ = detector()
+    det.codec = dataclasses.replace(det.codec, nms_iou=None)
+    assert_squares_found(det.predict(squares_image(), long_side=384, tta_scales=[0.5, 1.0, 1.5]))
