@@ -48,6 +48,7 @@ distill:                     # heatmap distillation: a trained model's heatmaps 
 optim:
   lr: 1.0e-3
   weight_decay: 0.0
+  backbone_lr_scale: 1.0     # the backbone's rate = lr x this (a fine-tune may keep the source backbone with < 1)
   milestones: [90, 110]
   gamma: 0.1
 epochs: 120

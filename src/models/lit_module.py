@@ -45,7 +45,11 @@ class WindowDetectorModule(L.LightningModule):
         loss = dict(loss or {})
         loss.setdefault("pos_threshold", self.codec.positive_threshold)
         self.criterion = WindowLoss(**loss)
-        self.optim_cfg = {"lr": 1e-3, "weight_decay": 0.0, "milestones": [90, 110], "gamma": 0.1, **(optim or {})}
+        self.optim_cfg = {"lr": 1e-3, "weight_decay": 0.0, "milestones": [90, 110], "gamma": 0.1,
+                          "backbone_lr_scale": 1.0, **(optim or {})}
+        scale = self.optim_cfg["backbone_lr_scale"]
+        if not (isinstance(scale, (int, float)) and not isinstance(scale, bool) and 0.0 <= float(scale) <= 1.0):
+            raise ValueError(f"model.optim.backbone_lr_scale {scale!r}: expected a number in [0, 1]")
         self.channels_last = channels_last
         if channels_last:
             self.net = self.net.to(memory_format=torch.channels_last)
@@ -91,7 +95,18 @@ class WindowDetectorModule(L.LightningModule):
 
     def configure_optimizers(self) -> dict[str, Any]:
         c = self.optim_cfg
-        opt = torch.optim.Adam(self.parameters(), lr=c["lr"], weight_decay=c["weight_decay"])
+        # a fine-tune may move the backbone more slowly than the neck and heads (keeps what the
+        # source run learnt); the scheduler multiplies both groups' rates alike. At 1 it stays one
+        # group, so runs saved before this option still resume.
+        scale = float(c["backbone_lr_scale"])
+        if scale == 1.0:
+            groups: Any = self.parameters()
+        else:
+            backbone = list(self.net.backbone.parameters())
+            ids = {id(p) for p in backbone}
+            rest = [p for p in self.parameters() if id(p) not in ids]
+            groups = [{"params": rest, "lr": c["lr"]}, {"params": backbone, "lr": c["lr"] * scale}]
+        opt = torch.optim.Adam(groups, lr=c["lr"], weight_decay=c["weight_decay"])
         sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(c["milestones"]), gamma=c["gamma"])
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
 
