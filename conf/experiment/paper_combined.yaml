@@ -7,22 +7,42 @@
 # Network and decoder stay the paper's (model=paper: ShuffleNetV2 1.0, corners + tags). The
 # shipped detector (trained on data=drone's train splits only) stays the distillation teacher:
 # its heatmaps cover the windows spb / LabelMeFacade leave unlabelled and those cut by the frame.
-# Measured (fp32, 2 CPU cores; from paper_source's stage-2 checkpoint, 33 min incl. generating
-# the flights): it lost ground on every val split (rectified val 0.587 at 32 px vs the stage-2
-# file's 0.676; drone val at 384 px 0.509 vs 0.565) and on test (cmp 0.475 vs 0.590, one pass):
-# the fresh Adam at 5e-4 dipped and 6 epochs did not recover it. paper_source's stage 3 (a restart
-# at 5e-4 from a later checkpoint) did not dip, so the next try is more epochs at <= 5e-4 from
-# the shipped (stage-3) file; not run yet.
+# Recipe (issue 16, third try): a low rate with the backbone at a quarter of it, and a mix that
+# keeps half the draws on the rectified photos, as the source run saw them (cmp + spb 0.55, half
+# the crops drone-warped, windows 12-100 px), so the fine-tune does not forget them.
+# Measured (fp32, 2 CPU cores; from the shipped stage-3 file, checkpoints/paper_shufflenet; 8
+# epochs; 62 min wall here, 4 of the epochs sharing the 2 cores with a second run: alone an epoch
+# takes 3.7 min and a val pass 4, so about 40 min, + 8 min generating the flights once):
+#   train.py's drone val 0.593 / 0.582 after epochs 4 / 8. benchmarks/decoder_sweep.py on its
+#   last.ckpt: drone val (597 images, 384 px) 0.611 vs the source file's 0.609 (cmp 0.595 / spb
+#   0.745 / LabelMeFacade 0.214 / synthetic 0.791 vs 0.584 / 0.751 / 0.188 / 0.814); rectified val
+#   one pass (24 px) 0.677 vs 0.701, with flip + 3 sizes 0.850 vs 0.853. So it holds its ground on
+#   drone views but does not gain; the shipped file stays the source one.
+# Earlier tries lost ground: from stage 2 at lr 5e-4, 6 epochs (the Adam restart dipped; drone val
+# 0.509 vs 0.565); from stage 3 at 2e-4, 8 epochs, the data=drone mix (drone val 0.580, rectified
+# val 0.651); from stage 3 at 1e-4 with backbone_lr_scale 0.25 but the data=drone mix (train.py's
+# drone val 0.572 after epoch 4, stopped there).
 defaults:
   - override /data: drone
   - override /model: paper
 task_name: paper_combined
+seed: 22                  # the measured run's
 require_init_from: true   # init_from=PATH (a paper_source .ckpt or exported .safetensors) is required
+data:
+  weights:              # half the draws on the rectified photos (data=drone: cmp 0.2, spb 0.15, ...)
+    cmp: 0.3
+    spb: 0.25
+    labelmefacade: 0.15
+    uav_procedural: 0.05
+    uav_cmp: 0.1
+    uav_spb: 0.1
+    uav_labelmefacade: 0.05
 model:
-  epochs: 6
+  epochs: 8
   optim:
-    lr: 5.0e-4
-    milestones: [5]
+    lr: 1.0e-4
+    backbone_lr_scale: 0.25
+    milestones: [7]
   loss:
     heatmap: focal
     push: exp
@@ -39,10 +59,10 @@ datamodule:
   samples_per_epoch: 320
   num_workers: 1
   augment:
-    window_width: [20, 100]
+    window_width: [12, 100]       # as the source run (the default of train.yaml)
     cut_labels: visible           # a window cut by the crop is labelled by its visible part
     min_visible_fraction: 0.25
-    drone_p: 0.8
+    drone_p: 0.5
     drone_pitch_deg: [-25, 15]
     drone_roll_deg: [-4, 4]
     drone_min_cover: 0.7
@@ -64,4 +84,4 @@ datamodule:
     compress_p: 0.5
     exposure_p: 0.3
 trainer:
-  check_val_every_n_epoch: 6   # one val pass (597 drone val images, ~5 min for this network here) at the end
+  check_val_every_n_epoch: 4   # a val pass (597 drone val images, ~4 min for this network here) at epochs 4 and 8
