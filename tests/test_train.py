@@ -226,7 +226,7 @@ def test_paper_experiments_keep_the_paper_network_and_decoder(tmp_path: Path) ->
     assert combined.datamodule.augment.drone_p > 0 and source.datamodule.augment.drone_p == 0
     # what stopped the fine-tune forgetting the source (issue 16): a slower backbone, half the draws on
     # the rectified photos, every weight naming one of data=drone's parts
-    assert combined.model.optim.backbone_lr_scale < 1 == source.model.optim.backbone_lr_scale
+    assert combined.model.optim.backbone_lr_scale < 1 and source.model.optim.backbone_lr_scale == 1
     weights = combined.data.weights
     assert set(weights) == set(combined.data.parts) and sum(weights.values()) == pytest.approx(1.0)
     assert weights.cmp + weights.spb >= 0.5
