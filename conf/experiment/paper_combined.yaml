@@ -18,6 +18,8 @@
 #   0.745 / LabelMeFacade 0.214 / synthetic 0.791 vs 0.584 / 0.751 / 0.188 / 0.814); rectified val
 #   one pass (24 px) 0.677 vs 0.701, with flip + 3 sizes 0.850 vs 0.853. So it holds its ground on
 #   drone views but does not gain; the shipped file stays the source one.
+#   The same with model.distill.weight=3 (the teacher is the stronger drone-view model): drone val
+#   0.608, rectified val one pass 0.679 (train.py's drone val 0.597 / 0.581): no gain either.
 # Earlier tries lost ground: from stage 2 at lr 5e-4, 6 epochs (the Adam restart dipped; drone val
 # 0.509 vs 0.565); from stage 3 at 2e-4, 8 epochs, the data=drone mix (drone val 0.580, rectified
 # val 0.651); from stage 3 at 1e-4 with backbone_lr_scale 0.25 but the data=drone mix (train.py's
