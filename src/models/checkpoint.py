@@ -79,7 +79,8 @@ def _read_safetensors(path: Path) -> tuple[dict, dict[str, "torch.Tensor"]]:
     except Exception as e:  # SafetensorError (not a ValueError): cut-off header or data
         raise ValueError(f"{path}: not a readable safetensors file ({_first_line(e)}; {path.stat().st_size} bytes); "
                          f"re-export it with export.py or copy it again") from None
-    return cfg, {k: v.float() for k, v in tensors.items()}
+    # integer buffers (batch norm's num_batches_tracked) stay integers: a re-export must not round them
+    return cfg, {k: v.float() if v.is_floating_point() else v for k, v in tensors.items()}
 
 
 def read_model_config(path: str | Path) -> dict:
@@ -92,7 +93,8 @@ def read_model_config(path: str | Path) -> dict:
 
 
 def read_model_file(path: str | Path) -> tuple[dict, dict[str, "torch.Tensor"]]:
-    """The model config and the network's float32 state dict of a model file: ``NAME.safetensors``
+    """The model config and the network's state dict (floating tensors float32, integer buffers
+    as stored) of a model file: ``NAME.safetensors``
     (with ``NAME.yaml`` beside it) or a Lightning ``.ckpt`` of train.py. FileNotFoundError /
     ValueError name the file."""
     path = Path(path)

@@ -65,3 +65,21 @@ def test_bad_model_config_names_the_file(tmp_path, text, msg):
     cfg.write_bytes(text if isinstance(text, bytes) else text.encode())
     with pytest.raises(ValueError, match=msg):
         read_model_file(p)
+
+
+def test_reexport_keeps_weights_and_integer_buffers(tmp_path):
+    """Re-exporting a shipped .safetensors with decoding overrides (windowcount export ckpt=X.safetensors
+    +codec.KEY=...) writes the same tensors: float16 weights bit for bit, integer buffers as integers."""
+    from safetensors.torch import load_file, save_file
+
+    from windowcount.models.checkpoint import export
+
+    src = tmp_path / "m.safetensors"
+    tensors = {"w": torch.randn(64).half(), "bn.num_batches_tracked": torch.tensor(123457, dtype=torch.int64)}
+    save_file(tensors, str(src))
+    src.with_suffix(".yaml").write_text(CFG)
+    out = export(src, tmp_path / "out" / "m", codec={"peak_threshold": 0.2})
+    got = load_file(str(out))
+    assert got["bn.num_batches_tracked"].dtype == torch.int64 and int(got["bn.num_batches_tracked"]) == 123457
+    assert got["w"].dtype == torch.float16 and torch.equal(got["w"], tensors["w"])
+    assert "peak_threshold: 0.2" in out.with_suffix(".yaml").read_text()
