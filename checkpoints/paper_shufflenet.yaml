@@ -15,13 +15,13 @@ codec:
   stride: 4
   sigma: 2.0
   max_objects: 512
-  peak_threshold: 0.1
+  peak_threshold: 0.2
   top_k: 300
   nms_kernel: 3
   subpixel: true
   tag_threshold: 1.0
   geometric_check: true
-  distance_weight: 0.01
+  distance_weight: 0.1
   missing_corner: complete
   center_threshold: 0.1
   score_threshold: 0.3

@@ -230,3 +230,15 @@ def test_paper_experiments_keep_the_paper_network_and_decoder(tmp_path: Path) ->
     weights = combined.data.weights
     assert set(weights) == set(combined.data.parts) and sum(weights.values()) == pytest.approx(1.0)
     assert weights.cmp + weights.spb >= 0.5
+
+
+def test_paper_experiments_decode_as_the_shipped_paper_file(tmp_path: Path) -> None:
+    # a reproduced run validates and exports with the decoding chosen on val for the shipped file
+    from windowcount.models.checkpoint import read_model_config
+
+    shipped = read_model_config(PROJECT_ROOT / "checkpoints" / "paper_shufflenet.safetensors")["codec"]
+    keys = ("tag_threshold", "center_threshold", "peak_threshold", "distance_weight", "missing_corner", "decoder")
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        for overrides in (["experiment=paper_source"], ["experiment=paper_combined", "init_from=x.ckpt"]):
+            codec = compose("train", overrides=[*overrides, f"output_dir={tmp_path}"]).model.codec
+            assert {k: codec[k] for k in keys} == {k: shipped[k] for k in keys}, overrides
