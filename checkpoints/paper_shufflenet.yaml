@@ -28,4 +28,5 @@ codec:
   nms_iou: 0.5
   decoder: corners
   snap_radius: 0.25
+  weak_peak_threshold: 0.15
 channels_last: true

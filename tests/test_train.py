@@ -237,7 +237,7 @@ def test_paper_experiments_decode_as_the_shipped_paper_file(tmp_path: Path) -> N
     from windowcount.models.checkpoint import read_model_config
 
     shipped = read_model_config(PROJECT_ROOT / "checkpoints" / "paper_shufflenet.safetensors")["codec"]
-    keys = ("tag_threshold", "center_threshold", "peak_threshold", "distance_weight", "missing_corner", "decoder")
+    keys = ("tag_threshold", "center_threshold", "peak_threshold", "weak_peak_threshold", "distance_weight", "missing_corner", "decoder")
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         for overrides in (["experiment=paper_source"], ["experiment=paper_combined", "init_from=x.ckpt"]):
             codec = compose("train", overrides=[*overrides, f"output_dir={tmp_path}"]).model.codec

@@ -18,7 +18,7 @@
 #   0.745 / LabelMeFacade 0.214 / synthetic 0.791 vs 0.584 / 0.751 / 0.188 / 0.814); rectified val
 #   one pass (24 px) 0.677 vs 0.701, with flip + 3 sizes 0.850 vs 0.853. So it holds its ground on
 #   drone views but does not gain; the shipped file stays the source one. With the decoding chosen
-#   later (corner peaks from 0.2, distance cost 0.1, below; the run validated at 0.1 / 0.01): drone
+#   later (corner peaks from 0.2, distance cost 0.1, before the weak-peak fill; the run validated at 0.1 / 0.01): drone
 #   val 0.671 vs 0.673, rectified val one pass (30 px) 0.754 vs 0.783: still no gain.
 #   The same with model.distill.weight=3 (the teacher is the stronger drone-view model): drone val
 #   0.608, rectified val one pass 0.679 (train.py's drone val 0.597 / 0.581): no gain either.
@@ -57,6 +57,7 @@ model:
     center_threshold: 0.1   # the centre check, chosen on val (benchmarks/decoder_sweep.py; the run below validated at 0.3)
     peak_threshold: 0.2     # as the source file decodes (chosen on val: experiment=paper_source)
     distance_weight: 0.1
+    weak_peak_threshold: 0.15
     label_region_margin: 0.5
   distill:
     teacher: ${paths.checkpoint_dir}/${paths.default_model}

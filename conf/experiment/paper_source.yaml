@@ -18,9 +18,10 @@
 #      0.590 / 0.656 / 0.650 / 0.634 after epochs 2-22 (centre check 0.5, 384 px, as train.py logs it).
 # The shipped checkpoints/paper_shufflenet is stage 3's last.ckpt. Decoding chosen on this val split
 # afterwards (benchmarks/decoder_sweep.py): centre check 0.1; corner peaks from 0.2 and a grouping
-# distance cost of 0.1 per cell (was 0.1 / 0.01: weak peaks joined the wrong windows); one pass with
-# windows ~30 px (evaluate.py predict.window_px=30) val AP50 0.783 (0.701 before the peak change);
-# with test-time flip and scales (predict.flip_tta=true 'predict.tta_scales=[0.8,1,1.2]') 0.849.
+# distance cost of 0.1 per cell, the peaks in (0.15, 0.2] only filling missing corners (was 0.1 / 0.01:
+# weak peaks joined the wrong windows); one pass with windows ~30 px (evaluate.py
+# predict.window_px=30) val AP50 0.790 (0.701 before); with test-time flip and scales
+# (predict.flip_tta=true 'predict.tta_scales=[0.8,1,1.2]') 0.840 (0.853 with the old decoding).
 # The single 40-epoch schedule below (x0.1 at 32 and 38, ~2.7 h here) was not run as one.
 defaults:
   - override /data: rectified
@@ -39,6 +40,7 @@ model:
     center_threshold: 0.1   # the centre check, chosen on val after the run (0 / 0.1 / 0.2 / 0.3 / 0.5)
     peak_threshold: 0.2     # corner peaks grouped from here (0.1 / 0.15 / 0.2 / 0.25 / 0.3 / 0.4), chosen on val after the run
     distance_weight: 0.1    # grouping cost per map cell from a group's corners (0 / 0.01 / 0.03 / 0.1 / 0.3), the same
+    weak_peak_threshold: 0.15   # peaks in (0.15, 0.2] fill missing corners only (null / 0.05 / 0.1 / 0.15), the same
   distill:
     teacher: ${paths.checkpoint_dir}/${paths.default_model}
     weight: 1.0

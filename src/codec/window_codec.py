@@ -55,6 +55,9 @@ class CodecConfig:
     label_region_margin: float = 0.5
     # decoding
     peak_threshold: float = 0.1
+    # corner peaks in (weak_peak_threshold, peak_threshold] never start or contest a group; after the
+    # grouping they fill the missing corners of groups with 2-3 (None: off)
+    weak_peak_threshold: float | None = None
     top_k: int = 300
     nms_kernel: int = 3
     subpixel: bool = True
@@ -83,6 +86,9 @@ class CodecConfig:
         m = cfg.label_region_margin
         if isinstance(m, bool) or not isinstance(m, (int, float)) or not (np.isfinite(m) and m >= 0):
             raise ValueError(f"codec config: label_region_margin must be a number >= 0, got {cfg.label_region_margin!r}")
+        w = cfg.weak_peak_threshold
+        if w is not None and (isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 <= w < cfg.peak_threshold):
+            raise ValueError(f"codec config: weak_peak_threshold must be null or a number in [0, peak_threshold={cfg.peak_threshold}), got {w!r}")
         if cfg.pad_multiple % cfg.stride:
             raise ValueError(f"codec config: pad_multiple {cfg.pad_multiple} must be a multiple of stride {cfg.stride}")
         return cfg
@@ -366,6 +372,21 @@ def _geometry_violation(group_xy: np.ndarray, cand_xy: np.ndarray, corner: int) 
     return wrong.any(axis=(2, 3))
 
 
+def _assignment_cost(gxy: np.ndarray, mean_tag: np.ndarray, cxy: np.ndarray, ctag: np.ndarray, corner: int, cfg: CodecConfig) -> np.ndarray:
+    """(G, K) cost of giving groups (corners (G, 4, 2), NaN = missing; mean tags (G, D)) the
+    candidates of type ``corner`` (K, 2) with tags (K, D): RMS tag distance + ``distance_weight`` x
+    the distance in cells to the group's corners; ``_BIG`` where forbidden (tag distance above
+    ``tag_threshold``, a geometrically impossible pair)."""
+    dist = np.sqrt(((mean_tag[:, None, :] - ctag[None, :, :]) ** 2).mean(-1))  # (G, K)
+    bad = dist > cfg.tag_threshold
+    if cfg.geometric_check:
+        bad |= _geometry_violation(gxy, cxy, corner)
+    if cfg.distance_weight > 0:
+        anchor = np.nanmean(gxy, axis=1)  # (G, 2) mean of the corners found so far
+        dist = dist + cfg.distance_weight * np.sqrt(((anchor[:, None] - cxy[None]) ** 2).sum(-1))
+    return np.where(bad, _BIG, dist)
+
+
 def group_corners(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, cfg: CodecConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Group one image's corner peaks into windows.
 
@@ -374,8 +395,10 @@ def group_corners(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, cfg: Codec
     Hungarian algorithm on the tag distance (RMS over D) to the group's mean tag (plus
     ``distance_weight`` x the distance in cells to the group's corners, a tie-breaker), forbidding
     tag distances above ``tag_threshold`` and geometrically impossible pairs; unassigned candidates
-    start new groups. Returns quads (G, 4, 2) in map coordinates, corner scores (G, 4) and a
-    (G, 4) bool mask of the corners found (NaN where missing).
+    start new groups. With ``weak_peak_threshold``, the weaker peaks then fill the missing corners
+    of groups with 2 or 3 (the same cost; one peak to one group), so they can complete a window
+    without displacing a strong peak from its own. Returns quads (G, 4, 2) in map coordinates,
+    corner scores (G, 4) and a (G, 4) bool mask of the corners found (NaN where missing).
     """
     from scipy.optimize import linear_sum_assignment  # here: scipy.optimize costs ~0.5 s to import, the center decoder needs none
 
@@ -392,15 +415,7 @@ def group_corners(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, cfg: Codec
             continue
         new = np.ones(k, bool)
         if len(gxy):
-            mean_tag = gtag_sum / gcount[:, None]
-            dist = np.sqrt(((mean_tag[:, None, :] - ctag[None, :, :]) ** 2).mean(-1))  # (G, K)
-            bad = dist > cfg.tag_threshold
-            if cfg.geometric_check:
-                bad |= _geometry_violation(gxy, cxy, c)
-            if cfg.distance_weight > 0:
-                anchor = np.nanmean(gxy, axis=1)  # (G, 2) mean of the corners found so far
-                dist = dist + cfg.distance_weight * np.sqrt(((anchor[:, None] - cxy[None]) ** 2).sum(-1))
-            cost = np.where(bad, _BIG, dist)
+            cost = _assignment_cost(gxy, gtag_sum / gcount[:, None], cxy, ctag, c, cfg)
             rows, cols = linear_sum_assignment(cost)
             good = cost[rows, cols] < _BIG
             rows, cols = rows[good], cols[good]
@@ -418,6 +433,22 @@ def group_corners(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, cfg: Codec
         gscore = np.concatenate([gscore, add_score])
         gtag_sum = np.concatenate([gtag_sum, ctag[new]])
         gcount = np.concatenate([gcount, np.ones(m, np.float32)])
+    if cfg.weak_peak_threshold is not None and len(gxy):
+        fill = (gcount >= 2) & (gcount < NUM_CORNERS)  # fixed before filling: a pair may gain two corners
+        for c in range(NUM_CORNERS):
+            rows_c = np.flatnonzero(fill & np.isnan(gscore[:, c]))
+            ok = (score[c] > cfg.weak_peak_threshold) & (score[c] <= cfg.peak_threshold)
+            if not len(rows_c) or not ok.any():
+                continue
+            cxy, cscore, ctag = xy[c][ok], score[c][ok], tag[c][ok]
+            cost = _assignment_cost(gxy[rows_c], gtag_sum[rows_c] / gcount[rows_c, None], cxy, ctag, c, cfg)
+            rows, cols = linear_sum_assignment(cost)
+            good = cost[rows, cols] < _BIG
+            rows, cols = rows_c[rows[good]], cols[good]
+            gxy[rows, c] = cxy[cols]
+            gscore[rows, c] = cscore[cols]
+            gtag_sum[rows] += ctag[cols]
+            gcount[rows] += 1
     found = ~np.isnan(gscore)
     return gxy, gscore, found
 

@@ -195,11 +195,46 @@ def test_flip_merge_swaps_corner_channels() -> None:
     np.testing.assert_array_equal(m_tg[:, :, 1], tg)
 
 
+def _weaken(hm: np.ndarray, point_map: np.ndarray, corner: int, factor: float, r: int = 8) -> None:
+    """Scale corner channel ``corner`` of (1, 5, H, W) heatmaps by ``factor`` near map point (x, y)
+    (the whole Gaussian: a cut tail would leave a ring of peaks)."""
+    x, y = int(round(point_map[0])), int(round(point_map[1]))
+    hm[0, corner, max(y - r, 0): y + r + 1, max(x - r, 0): x + r + 1] *= factor
+
+
+def test_weak_peaks_fill_missing_corners_but_never_start_a_window() -> None:
+    """With weak_peak_threshold, peaks under peak_threshold complete a group of strong corners
+    (at their own place, not the parallelogram's) and a window of 2 strong corners; a window
+    of weak corners only is still not found."""
+    h, w = 400, 600
+    quads = grid_windows(4, h, w, seed=5, jitter=3.0)
+    base = CodecConfig(input_long_side=512, peak_threshold=0.2, center_threshold=0.0)
+    lb = make_letterbox(h, w, base.input_long_side)
+    hm, tg = ideal_maps(quads, lb, base)
+    pts = lb.to_input(quads) / base.stride - 0.5  # map coordinates
+    _weaken(hm, pts[0, 1], 1, 0.15)  # window 0: top-right weak
+    _weaken(hm, pts[1, 1], 1, 0.15)  # window 1: top-right and bottom-left weak
+    _weaken(hm, pts[1, 3], 3, 0.15)
+    for c in range(4):  # window 2: every corner weak
+        _weaken(hm, pts[2, c], c, 0.15)
+    off = decode(hm, tg, [lb], base)[0]
+    on = decode(hm, tg, [lb], dataclasses.replace(base, weak_peak_threshold=0.1))[0]
+    assert len(off) == 2 and len(on) == 3
+    assert match_error(on.quads, quads[[0, 1, 3]]).max() < 1.0
+    # without the weak peaks window 0's top-right is the parallelogram's guess, off by the jitter
+    assert match_error(off.quads, quads[[0]]).max() > 1.5 and match_error(off.quads, quads[[3]]).max() < 1.0
+    assert match_error(on.quads, quads[[2]]).min() > 10  # never started from weak peaks
+
+
 def test_bad_config_is_rejected() -> None:
     with pytest.raises(ValueError, match="missing_corner"):
         CodecConfig.from_dict({"missing_corner": "guess"})
     with pytest.raises(ValueError, match="unknown keys"):
         CodecConfig.from_dict({"sigmaa": 2})
+    for weak in (0.2, 0.3, -0.1, True, "0.1"):
+        with pytest.raises(ValueError, match="weak_peak_threshold"):
+            CodecConfig.from_dict({"peak_threshold": 0.2, "weak_peak_threshold": weak})
+    assert CodecConfig.from_dict({"peak_threshold": 0.2, "weak_peak_threshold": 0.1}).weak_peak_threshold == 0.1
 
 
 # ----------------------------------------------------------------------------- center decoder

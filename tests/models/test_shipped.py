@@ -108,8 +108,8 @@ PAPER = PROJECT_ROOT / "checkpoints" / "paper_shufflenet.safetensors"
 def test_the_paper_network_file_is_the_papers_model_and_finds_windows(shared_data):
     """checkpoints/paper_shufflenet (issue 16): float16, <= 30 MB, model=paper with its tag-grouping
     decoder, not the default model. Measured on the 5 cmp test images (132 windows) at its val best-F1
-    points, windows ~30 px (chosen on val): one pass at score 0.38 AP 0.758, recall 0.788, precision
-    0.912; with test-time flip and scales [0.8, 1, 1.2] at 0.44 AP 0.821, recall 0.795, precision 0.913."""
+    points, windows ~30 px (chosen on val): one pass at score 0.38 AP 0.772, recall 0.803, precision
+    0.914; with test-time flip and scales [0.8, 1, 1.2] at 0.41 AP 0.836, recall 0.818, precision 0.923."""
     from safetensors.torch import load_file
 
     from windowcount.datasets.cmp import CmpFacade
@@ -128,5 +128,5 @@ def test_the_paper_network_file_is_the_papers_model_and_finds_windows(shared_dat
                               score_threshold=0.38, iou_type="box")
     assert one["recall"] >= 0.7 and one["precision"] >= 0.85 and one["ap"] >= 0.7, one
     tta = evaluate_detections([det.predict(s.image, window_px=30, flip_tta=True, tta_scales=[0.8, 1.0, 1.2]) for s in samples],
-                              samples, iou_threshold=0.5, score_threshold=0.44, iou_type="box")
+                              samples, iou_threshold=0.5, score_threshold=0.41, iou_type="box")
     assert tta["recall"] >= 0.75 and tta["precision"] >= 0.85 and tta["ap"] > one["ap"] + 0.03, tta
