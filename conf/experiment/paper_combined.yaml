@@ -19,7 +19,8 @@
 #   one pass (24 px) 0.677 vs 0.701, with flip + 3 sizes 0.850 vs 0.853. So it holds its ground on
 #   drone views but does not gain; the shipped file stays the source one. With the decoding chosen
 #   later (corner peaks from 0.2, distance cost 0.1, before the weak-peak fill; the run validated at 0.1 / 0.01): drone
-#   val 0.671 vs 0.673, rectified val one pass (30 px) 0.754 vs 0.783: still no gain.
+#   val 0.671 vs 0.673, rectified val one pass (30 px) 0.754 vs 0.783; with the weak-peak fill too
+#   (the shipped decoding) 0.677 vs 0.678 and 0.761 vs 0.790: still no gain.
 #   The same with model.distill.weight=3 (the teacher is the stronger drone-view model): drone val
 #   0.608, rectified val one pass 0.679 (train.py's drone val 0.597 / 0.581): no gain either.
 # Earlier tries lost ground: from stage 2 at lr 5e-4, 6 epochs (the Adam restart dipped; drone val
