@@ -387,6 +387,25 @@ def _assignment_cost(gxy: np.ndarray, mean_tag: np.ndarray, cxy: np.ndarray, cta
     return np.where(bad, _BIG, dist)
 
 
+def _assign(groups: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], rows: np.ndarray, cxy: np.ndarray,
+            cscore: np.ndarray, ctag: np.ndarray, corner: int, cfg: CodecConfig) -> np.ndarray:
+    """Give the groups ``rows`` of ``groups`` (corners, corner scores, tag sums, corner counts;
+    updated in place) the candidates of type ``corner`` by the Hungarian algorithm on
+    :func:`_assignment_cost`. Returns the indices of the candidates assigned."""
+    from scipy.optimize import linear_sum_assignment  # here: scipy.optimize costs ~0.5 s to import, the center decoder needs none
+
+    gxy, gscore, gtag_sum, gcount = groups
+    cost = _assignment_cost(gxy[rows], gtag_sum[rows] / gcount[rows, None], cxy, ctag, corner, cfg)
+    r, cols = linear_sum_assignment(cost)
+    good = cost[r, cols] < _BIG
+    r, cols = rows[r[good]], cols[good]
+    gxy[r, corner] = cxy[cols]
+    gscore[r, corner] = cscore[cols]
+    gtag_sum[r] += ctag[cols]
+    gcount[r] += 1
+    return cols
+
+
 def group_corners(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, cfg: CodecConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Group one image's corner peaks into windows.
 
@@ -400,8 +419,6 @@ def group_corners(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, cfg: Codec
     without displacing a strong peak from its own. Returns quads (G, 4, 2) in map coordinates,
     corner scores (G, 4) and a (G, 4) bool mask of the corners found (NaN where missing).
     """
-    from scipy.optimize import linear_sum_assignment  # here: scipy.optimize costs ~0.5 s to import, the center decoder needs none
-
     d = tag.shape[-1]
     gxy = np.zeros((0, 4, 2), np.float32)
     gscore = np.zeros((0, 4), np.float32)
@@ -415,15 +432,7 @@ def group_corners(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, cfg: Codec
             continue
         new = np.ones(k, bool)
         if len(gxy):
-            cost = _assignment_cost(gxy, gtag_sum / gcount[:, None], cxy, ctag, c, cfg)
-            rows, cols = linear_sum_assignment(cost)
-            good = cost[rows, cols] < _BIG
-            rows, cols = rows[good], cols[good]
-            gxy[rows, c] = cxy[cols]
-            gscore[rows, c] = cscore[cols]
-            gtag_sum[rows] += ctag[cols]
-            gcount[rows] += 1
-            new[cols] = False
+            new[_assign((gxy, gscore, gtag_sum, gcount), np.arange(len(gxy)), cxy, cscore, ctag, c, cfg)] = False
         m = int(new.sum())
         add_xy = np.full((m, 4, 2), np.nan, np.float32)
         add_xy[:, c] = cxy[new]
@@ -440,15 +449,7 @@ def group_corners(score: np.ndarray, xy: np.ndarray, tag: np.ndarray, cfg: Codec
             ok = (score[c] > cfg.weak_peak_threshold) & (score[c] <= cfg.peak_threshold)
             if not len(rows_c) or not ok.any():
                 continue
-            cxy, cscore, ctag = xy[c][ok], score[c][ok], tag[c][ok]
-            cost = _assignment_cost(gxy[rows_c], gtag_sum[rows_c] / gcount[rows_c, None], cxy, ctag, c, cfg)
-            rows, cols = linear_sum_assignment(cost)
-            good = cost[rows, cols] < _BIG
-            rows, cols = rows_c[rows[good]], cols[good]
-            gxy[rows, c] = cxy[cols]
-            gscore[rows, c] = cscore[cols]
-            gtag_sum[rows] += ctag[cols]
-            gcount[rows] += 1
+            _assign((gxy, gscore, gtag_sum, gcount), rows_c, xy[c][ok], score[c][ok], tag[c][ok], c, cfg)
     found = ~np.isnan(gscore)
     return gxy, gscore, found
 
