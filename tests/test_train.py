@@ -223,6 +223,11 @@ def test_paper_experiments_keep_the_paper_network_and_decoder(tmp_path: Path) ->
         assert cfg.model.name == "paper" and cfg.model.backbone.name == "shufflenet_v2" and cfg.model.backbone.width == 1.0
         assert cfg.model.head.neck == "none" and not cfg.model.head.offsets and cfg.model.codec.decoder == "corners"
     assert source.data.source == "rectified" and combined.data.source == "drone"
+    # the ~2 h schedule trains on smaller crops (a multiple of the network's stride 32) and
+    # validates at the codec's input size, which the exported model file keeps
+    crop = source.datamodule.augment.output_size
+    assert crop % 32 == 0 and crop < source.model.codec.input_long_side == 384
+    assert source.datamodule.val_long_side is None
     assert combined.datamodule.augment.drone_p > 0 and source.datamodule.augment.drone_p == 0
     # what stopped the fine-tune forgetting the source (issue 16): a slower backbone, half the draws on
     # the rectified photos, every weight naming one of data=drone's parts

@@ -8,30 +8,38 @@
 # (model.distill.teacher; it was trained on the train splits only) as dense soft targets beside
 # the labels. Losses as model=shufflenet_small (focal heatmaps, Newell's exp push: tags of one
 # window within ~1, hence codec.tag_threshold 1). Network and decoder are the paper's.
-# Measured (fp32, 2 CPU cores, 1.4-1.7 img/s, bf16 is emulated on this CPU), three resumed stages
-# (sessions), 236 min in all; each stage init_from the last.ckpt of the one before (a fresh Adam):
-#   1. 18 epochs at lr 1e-3 (x0.1 at 17; 68 min): val AP50 0.000 through epoch 14, 0.123 at the stop.
-#   2. seed=7 model.epochs=18 'model.optim.milestones=[13,16]' (80 min): 0.045 / 0.218 / 0.304 /
-#      0.270 / 0.394 / 0.354 / 0.456 / 0.446 / 0.464 after epochs 2-18.
-#   3. seed=11 model.epochs=22 model.optim.lr=5e-4 'model.optim.milestones=[18]' (88 min; no dip
-#      after the restart at the lower rate): 0.523 / 0.554 / 0.586 / 0.575 / 0.547 / 0.599 / 0.609 /
-#      0.590 / 0.656 / 0.650 / 0.634 after epochs 2-22 (centre check 0.5, 384 px, as train.py logs it).
-# The shipped checkpoints/paper_shufflenet is stage 3's last.ckpt. Decoding chosen on this val split
-# afterwards (benchmarks/decoder_sweep.py): centre check 0.1; corner peaks from 0.2 and a grouping
-# distance cost of 0.1 per cell, the peaks in (0.15, 0.2] only filling missing corners (was 0.1 / 0.01:
-# weak peaks joined the wrong windows); one pass with windows ~30 px (evaluate.py
-# predict.window_px=30) val AP50 0.790 (0.701 before); with test-time flip and scales
-# (predict.flip_tta=true 'predict.tta_scales=[0.8,1,1.2]') 0.840 (0.853 with the old decoding).
-# The single 40-epoch schedule below (x0.1 at 32 and 38, ~2.7 h here) was not run as one.
+# One schedule, ~2 h on this CPU (issue 16; the measured run, seed 42):
+#   python train.py experiment=paper_source
+# trains on 256 x 256 crops (windows at the same 12-100 px as at 384: each crop holds less
+# facade, not smaller windows; 3.5 img/s fp32 with the teacher against 1.3 at 384) and validates
+# at 384. 68 epochs of 320 crops, Adam 1e-3 halved at 18, 36, 50 and 60: 111 min wall on 2 cores
+# (AMD EPYC, fp32, a val pass every 8 epochs ~1 min). Val AP50 as train.py logs it (the decoding
+# below, 384 px): 0.000 / 0.226 / 0.478 / 0.492 / 0.619 / 0.629 / 0.646 / 0.660 after epochs
+# 8-64. benchmarks/decoder_sweep.py on its last.ckpt (rectified val, 94 images): one pass with
+# windows ~24 px 0.710 (20 / 30 / 40 px: 0.707 / 0.672 / 0.561), flip + 3 sizes at 30 px 0.828.
+# The shipped checkpoints/paper_shufflenet came from the same recipe at 384 px crops, run in three
+# resumed stages (236 min; each stage init_from the last.ckpt of the one before, a fresh Adam),
+# and stays a little ahead on val (one pass 0.790 at 30 px, flip + 3 sizes 0.840):
+#   1. datamodule.augment.output_size=384 model.epochs=18 model.optim.gamma=0.1 'model.optim.milestones=[17]'
+#      trainer.check_val_every_n_epoch=4 (68 min): val 0.000 through epoch 14, 0.123 at the stop.
+#   2. the same with seed=7 'model.optim.milestones=[13,16]' (80 min): 0.464 after epoch 18.
+#   3. the same with seed=11 model.epochs=22 model.optim.lr=5e-4 'model.optim.milestones=[18]'
+#      (88 min): 0.523 after epoch 2 up to 0.656 / 0.650 / 0.634 after epochs 18 / 20 / 22
+#      (centre check 0.5, corner peaks from 0.1, as train.py then decoded).
+# Decoding chosen on val after stage 3 (benchmarks/decoder_sweep.py): centre check 0.1; corner
+# peaks from 0.2 and a grouping distance cost of 0.1 per cell, the peaks in (0.15, 0.2] only
+# filling missing corners (was 0.1 / 0.01: weak peaks joined the wrong windows); the one-schedule
+# run validates and exports with the same keys.
 defaults:
   - override /data: rectified
   - override /model: paper
 task_name: paper_source
 model:
-  epochs: 40
+  epochs: 68
   optim:
     lr: 1.0e-3
-    milestones: [32, 38]
+    milestones: [18, 36, 50, 60]
+    gamma: 0.5
   loss:
     heatmap: focal
     push: exp
@@ -47,5 +55,7 @@ model:
 datamodule:
   samples_per_epoch: 320
   num_workers: 1
+  augment:
+    output_size: 256      # training crops; val and export stay at codec.input_long_side (384)
 trainer:
-  check_val_every_n_epoch: 4
+  check_val_every_n_epoch: 8
