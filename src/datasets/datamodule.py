@@ -100,6 +100,11 @@ class FacadeDataModule(L.LightningDataModule):
         self.data_cfg = data if isinstance(data, DictConfig) else OmegaConf.create(data)
         self.codec = CodecConfig.from_dict(codec)
         self.augment_cfg = AugmentConfig.from_dict(augment)
+        size = self.augment_cfg.output_size
+        # the network's maps must match the encoded targets: a crop the padding would change breaks the loss
+        if isinstance(size, bool) or not isinstance(size, int) or size <= 0 or size % self.codec.pad_multiple:
+            raise ValueError(f"datamodule.augment.output_size = {size!r}: expected a positive multiple of "
+                             f"codec.pad_multiple ({self.codec.pad_multiple}), e.g. 256 or 384")
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
         self.splits = {"train": train_split, "val": val_split, "test": test_split}
         self.weighted_sampling, self.samples_per_epoch = weighted_sampling, samples_per_epoch

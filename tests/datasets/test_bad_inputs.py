@@ -220,3 +220,13 @@ def test_labelme_zero_area_rectangle_is_skipped_and_bom_reads(tmp_path):
     with pytest.warns(DatasetWarning, match=r"zero-area windows skipped: 1 .*Bakul_1\.json"):
         ds = IiithWindows(tmp_path, split="all", zero_area_windows="skip")
     assert len(ds.annotations(0)) == 1
+
+
+@pytest.mark.parametrize("size", [250, 0, -32, 256.0, True])
+def test_a_training_crop_the_network_cannot_map_is_refused(size):
+    # a crop off the padding multiple would give maps of another size than the encoded targets
+    from windowcount.datasets.datamodule import FacadeDataModule
+
+    with pytest.raises(ValueError, match=r"augment\.output_size.*multiple of codec\.pad_multiple \(32\)"):
+        FacadeDataModule({"_target_": "x"}, augment={"output_size": size})
+    assert FacadeDataModule({"_target_": "x"}, augment={"output_size": 256}).augment_cfg.output_size == 256
