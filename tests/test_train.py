@@ -247,3 +247,17 @@ def test_paper_experiments_decode_as_the_shipped_paper_file(tmp_path: Path) -> N
         for overrides in (["experiment=paper_source"], ["experiment=paper_combined", "init_from=x.ckpt"]):
             codec = compose("train", overrides=[*overrides, f"output_dir={tmp_path}"]).model.codec
             assert {k: codec[k] for k in keys} == {k: shipped[k] for k in keys}, overrides
+
+
+@pytest.mark.parametrize("flags, expected", [(["avx2", "fma"], "32-true"), (["avx2", "avx512_bf16"], "bf16-mixed")])
+def test_trainer_precision_auto_becomes_what_the_cpu_runs_fast(tmp_path: Path, monkeypatch, flags, expected) -> None:
+    # the paper experiments ask for auto: bf16 autocast is 2.6x faster on CPUs with it, far slower where emulated
+    import windowcount.hardware as hw
+
+    monkeypatch.setattr(hw, "cpu_flags", lambda cpuinfo=None: list(flags))
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    _, _, trainer = build(compose_train(tmp_path, ["trainer.precision=auto", "logger=none", "callbacks=none"]))
+    assert trainer.precision == expected
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        for exp in ("paper_source", "paper_combined"):
+            assert compose("train", overrides=[f"experiment={exp}", f"output_dir={tmp_path}"]).trainer.precision == "auto"

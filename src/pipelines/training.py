@@ -12,6 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from windowcount.config import register_resolvers
 from windowcount.datasets.datamodule import FacadeDataModule
+from windowcount.hardware import resolve_precision
 from windowcount.pipelines.checkpointing import (
     LIGHTNING_CKPT_KEYWORDS,
     AtomicCheckpointIO,
@@ -78,6 +79,8 @@ def build(cfg: DictConfig) -> tuple[FacadeDataModule, L.LightningModule, L.Train
     extra: dict[str, Any] = {}
     if not cfg.trainer.get("plugins"):  # checkpoints written atomically beside their final name
         extra["plugins"] = [AtomicCheckpointIO()]
+    # trainer.precision=auto: bf16 autocast only where the hardware has it (see windowcount.hardware)
+    extra["precision"] = resolve_precision(cfg.trainer.get("precision", "32-true"), cfg.trainer.get("accelerator", "auto"))
     trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False, **extra)
     return datamodule, model, trainer
 

@@ -1,0 +1,68 @@
+"""What this machine's CPU and GPU can do fast: the vector flags that decide fp32 / bf16 speed,
+and the training precision that ``trainer.precision=auto`` stands for.
+
+bf16 autocast pays only where the hardware has it: on a CPU with avx512_bf16 or AMX the paper's
+network trains 2.6x faster than in fp32 (docs/detector.md); on an AVX2-only CPU torch emulates
+bf16 and the same run is several times slower than fp32.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+VECTOR_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")  # what decides fp32 / bf16 speed
+NATIVE_BF16_FLAGS = ("avx512_bf16", "amx_bf16")
+AUTO = "auto"
+
+
+def cpu_flags(cpuinfo: str | None = None) -> list[str]:
+    """The CPU's flags among ``VECTOR_FLAGS``, from ``/proc/cpuinfo`` (or the text given); [] where
+    it cannot be read (not Linux)."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            return []
+    for line in cpuinfo.splitlines():
+        if line.startswith("flags"):
+            have = set(line.split(":", 1)[1].split())
+            return [f for f in VECTOR_FLAGS if f in have]
+    return []
+
+
+def has_native_bf16_cpu(flags: list[str] | None = None) -> bool:
+    flags = cpu_flags() if flags is None else flags
+    return any(f in flags for f in NATIVE_BF16_FLAGS)
+
+
+def _uses_cuda(accelerator: str) -> bool:
+    import torch
+
+    a = str(accelerator).lower()
+    return a in ("gpu", "cuda") or (a == "auto" and torch.cuda.is_available())
+
+
+def resolve_precision(precision: str | int, accelerator: str = "auto", flags: list[str] | None = None) -> str | int:
+    """``precision`` as Lightning's Trainer takes it: ``"auto"`` becomes ``bf16-mixed`` on a GPU
+    with bf16 (else ``16-mixed``) and on a CPU with native bf16, else ``32-true``; any other value
+    is returned as given, with a warning when it asks for bf16 on a CPU that only emulates it."""
+    import torch
+
+    if str(precision) == AUTO:
+        if _uses_cuda(accelerator):
+            chosen = "bf16-mixed" if torch.cuda.is_bf16_supported() else "16-mixed"
+            log.info("trainer.precision=auto: %s (CUDA)", chosen)
+            return chosen
+        flags = cpu_flags() if flags is None else flags
+        chosen = "bf16-mixed" if has_native_bf16_cpu(flags) else "32-true"
+        log.info("trainer.precision=auto: %s (CPU flags: %s)", chosen, " ".join(flags) or "unknown")
+        return chosen
+    if str(precision).startswith("bf16") and not _uses_cuda(accelerator):
+        flags = cpu_flags() if flags is None else flags
+        if flags and not has_native_bf16_cpu(flags):
+            log.warning("trainer.precision=%s on a CPU without %s: torch emulates bf16, several times "
+                        "slower than 32-true; trainer.precision=auto chooses by the CPU",
+                        precision, " / ".join(NATIVE_BF16_FLAGS))
+    return precision
