@@ -53,6 +53,7 @@ optim:
   gamma: 0.1
 epochs: 120
 channels_last: true
+compile_training: false    # true: torch.compile the training forward (experiment=paper_source here: 1.1-1.2x after 1-2 min of compiling; needs a C++ compiler, else trains eagerly with a warning)
 val_flip_tta: false
 val_score_threshold: 0.5
 log_images: 4

@@ -6,6 +6,7 @@ so ``save_hyperparameters`` writes only primitives and a checkpoint loads with
 """
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import cv2
@@ -19,6 +20,8 @@ from windowcount.models.network import NetOutput, WindowNet, predict_maps
 from windowcount.structures import Detections, FacadeSample
 
 from windowcount.eval.detection import evaluate_detections
+
+log = logging.getLogger(__name__)
 
 
 class WindowDetectorModule(L.LightningModule):
@@ -36,6 +39,7 @@ class WindowDetectorModule(L.LightningModule):
         log_images: int = 4,
         name: str = "custom",
         distill: dict | None = None,
+        compile_training: bool = False,
     ) -> None:
         super().__init__()
         self.save_hyperparameters()
@@ -57,6 +61,13 @@ class WindowDetectorModule(L.LightningModule):
         # the teacher stays out of the module's registry: not trained, not in the checkpoint's
         # state dict, not counted as the student's parameters
         object.__setattr__(self, "_teacher", load_teacher(self.distill_cfg["teacher"]) if self.distill_cfg else None)
+        # model.compile_training: training steps run the network through torch.compile
+        # (experiment=paper_source on 2 AVX2 cores: 1.1-1.2x, after 1-2 min of compiling; the
+        # teacher and the data loader take the rest of the step). The compiled wrapper
+        # shares self.net's parameters and stays out of the registry, so the state dict,
+        # checkpoints and validation (other input sizes, eager) are those of self.net.
+        self.compile_training = bool(compile_training)
+        object.__setattr__(self, "_compiled_net", None)
         self._val_preds: list[Detections] = []
         self._val_gts: list[FacadeSample] = []
         self._val_images: list[tuple[np.ndarray, Detections, FacadeSample, np.ndarray]] = []
@@ -77,7 +88,7 @@ class WindowDetectorModule(L.LightningModule):
     # ------------------------------------------------------------------ training
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
         x = self._prepare(batch["image"])
-        out = self.net(x)
+        out = self._training_forward(x)
         losses = self.criterion(out.heatmaps, out.tags, batch, out.offsets)
         if self._teacher is not None:
             teacher = self._teacher.to(x.device)
@@ -92,6 +103,20 @@ class WindowDetectorModule(L.LightningModule):
             if k in losses:
                 self.log(f"train/{k}", losses[k], batch_size=bs)
         return losses["loss"]
+
+    def _training_forward(self, x: torch.Tensor) -> NetOutput:
+        if not self.compile_training:
+            return self.net(x)
+        if self._compiled_net is None:
+            object.__setattr__(self, "_compiled_net", torch.compile(self.net))
+            try:  # the first call compiles: no C++ compiler or an unsupported op fails here, not later
+                return self._compiled_net(x)
+            except Exception as e:  # noqa: BLE001 - any compiler failure: train eagerly, say why
+                log.warning("model.compile_training: torch.compile failed (%s: %s); training without it",
+                            type(e).__name__, str(e).splitlines()[0] if str(e) else "")
+                self.compile_training = False
+                return self.net(x)
+        return self._compiled_net(x)
 
     def configure_optimizers(self) -> dict[str, Any]:
         c = self.optim_cfg
