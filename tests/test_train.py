@@ -206,7 +206,7 @@ def test_basic_and_optuna_sweeps_run(tmp_path: Path) -> None:
     assert "best_params" in best and "best_value" in best
 
 
-@pytest.mark.parametrize("experiment", ["combined", "paper_combined"])
+@pytest.mark.parametrize("experiment", ["combined", "paper_combined", "paper_source_finish"])
 def test_combined_experiment_requires_the_source_weights(tmp_path: Path, experiment: str) -> None:
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("train", overrides=[f"experiment={experiment}", f"output_dir={tmp_path}", "logger=none", "callbacks=none"])
@@ -229,6 +229,12 @@ def test_paper_experiments_keep_the_paper_network_and_decoder(tmp_path: Path) ->
     assert crop % 32 == 0 and crop < source.model.codec.input_long_side == 384
     assert source.datamodule.val_long_side is None
     assert combined.datamodule.augment.drone_p > 0 and source.datamodule.augment.drone_p == 0
+    # its finishing stage: paper_source's recipe, the same network, on full crops at a lower rate
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        finish = compose("train", overrides=["experiment=paper_source_finish", f"output_dir={tmp_path}", "init_from=x.ckpt"])
+    assert finish.model == {**source.model, "epochs": finish.model.epochs, "optim": finish.model.optim}
+    assert finish.datamodule.augment.output_size == finish.model.codec.input_long_side == 384
+    assert finish.model.optim.lr < source.model.optim.lr and finish.data == source.data
     # what stopped the fine-tune forgetting the source (issue 16): a slower backbone, half the draws on
     # the rectified photos, every weight naming one of data=drone's parts
     assert combined.model.optim.backbone_lr_scale < 1 and source.model.optim.backbone_lr_scale == 1
@@ -244,7 +250,8 @@ def test_paper_experiments_decode_as_the_shipped_paper_file(tmp_path: Path) -> N
     shipped = read_model_config(PROJECT_ROOT / "checkpoints" / "paper_shufflenet.safetensors")["codec"]
     keys = ("tag_threshold", "center_threshold", "peak_threshold", "weak_peak_threshold", "distance_weight", "missing_corner", "decoder")
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        for overrides in (["experiment=paper_source"], ["experiment=paper_combined", "init_from=x.ckpt"]):
+        for overrides in (["experiment=paper_source"], ["experiment=paper_combined", "init_from=x.ckpt"],
+                          ["experiment=paper_source_finish", "init_from=x.ckpt"]):
             codec = compose("train", overrides=[*overrides, f"output_dir={tmp_path}"]).model.codec
             assert {k: codec[k] for k in keys} == {k: shipped[k] for k in keys}, overrides
 
@@ -259,5 +266,5 @@ def test_trainer_precision_auto_becomes_what_the_cpu_runs_fast(tmp_path: Path, m
     _, _, trainer = build(compose_train(tmp_path, ["trainer.precision=auto", "logger=none", "callbacks=none"]))
     assert trainer.precision == expected
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        for exp in ("paper_source", "paper_combined"):
+        for exp in ("paper_source", "paper_combined", "paper_source_finish"):
             assert compose("train", overrides=[f"experiment={exp}", f"output_dir={tmp_path}"]).trainer.precision == "auto"
