@@ -10,6 +10,8 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import torch
+
 log = logging.getLogger(__name__)
 
 VECTOR_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")  # what decides fp32 / bf16 speed
@@ -38,31 +40,33 @@ def has_native_bf16_cpu(flags: list[str] | None = None) -> bool:
 
 
 def _uses_cuda(accelerator: str) -> bool:
-    import torch
-
     a = str(accelerator).lower()
     return a in ("gpu", "cuda") or (a == "auto" and torch.cuda.is_available())
 
 
 def resolve_precision(precision: str | int, accelerator: str = "auto", flags: list[str] | None = None) -> str | int:
-    """``precision`` as Lightning's Trainer takes it: ``"auto"`` becomes ``bf16-mixed`` on a GPU
-    with bf16 (else ``16-mixed``) and on a CPU with native bf16, else ``32-true``; any other value
-    is returned as given, with a warning when it asks for bf16 on a CPU that only emulates it."""
-    import torch
+    """``precision`` as Lightning's Trainer takes it. ``"auto"``: on CUDA ``bf16-mixed`` where the
+    GPU has bf16 natively (Ampere and newer), else ``16-mixed``; on the CPU ``bf16-mixed`` with
+    avx512_bf16 / AMX, else ``32-true``. Any other value is returned as given, with a warning when
+    it asks for bf16 on a CPU that only emulates it.
 
+    On CUDA this initialises the driver in this process (``current_device``): fine for the
+    ``ddp`` strategy (fresh processes), not for ``ddp_fork``."""
+    uses_cuda = _uses_cuda(accelerator)
+    if str(precision) == AUTO and uses_cuda:
+        # including_emulation=False: below compute capability 8 bf16 runs, emulated and slow
+        chosen = "bf16-mixed" if torch.cuda.is_bf16_supported(including_emulation=False) else "16-mixed"
+        log.info("trainer.precision=auto: %s (CUDA)", chosen)
+        return chosen
+    if uses_cuda:
+        return precision
+    flags = cpu_flags() if flags is None else flags
     if str(precision) == AUTO:
-        if _uses_cuda(accelerator):
-            chosen = "bf16-mixed" if torch.cuda.is_bf16_supported() else "16-mixed"
-            log.info("trainer.precision=auto: %s (CUDA)", chosen)
-            return chosen
-        flags = cpu_flags() if flags is None else flags
         chosen = "bf16-mixed" if has_native_bf16_cpu(flags) else "32-true"
         log.info("trainer.precision=auto: %s (CPU flags: %s)", chosen, " ".join(flags) or "unknown")
         return chosen
-    if str(precision).startswith("bf16") and not _uses_cuda(accelerator):
-        flags = cpu_flags() if flags is None else flags
-        if flags and not has_native_bf16_cpu(flags):
-            log.warning("trainer.precision=%s on a CPU without %s: torch emulates bf16, several times "
-                        "slower than 32-true; trainer.precision=auto chooses by the CPU",
-                        precision, " / ".join(NATIVE_BF16_FLAGS))
+    if str(precision).startswith("bf16") and flags and not has_native_bf16_cpu(flags):
+        log.warning("trainer.precision=%s on a CPU without %s: torch emulates bf16, several times "
+                    "slower than 32-true; trainer.precision=auto chooses by the CPU",
+                    precision, " / ".join(NATIVE_BF16_FLAGS))
     return precision

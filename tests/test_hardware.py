@@ -30,12 +30,19 @@ def test_auto_picks_bf16_only_on_a_cpu_that_has_it(accelerator: str, monkeypatch
 
 
 def test_auto_on_a_gpu_follows_its_bf16_support(monkeypatch) -> None:
+    def native_only(native: bool):
+        # emulated bf16 (compute capability < 8) must not count: it runs, slowly
+        def is_bf16_supported(including_emulation: bool = True) -> bool:
+            return native or including_emulation
+        return is_bf16_supported
+
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
-    monkeypatch.setattr(torch.cuda, "is_bf16_supported", lambda *a, **k: True)
+    monkeypatch.setattr(torch.cuda, "is_bf16_supported", native_only(True))
     assert resolve_precision("auto", "auto", flags=cpu_flags(EPYC)) == "bf16-mixed"
     assert resolve_precision("auto", "gpu", flags=cpu_flags(EPYC)) == "bf16-mixed"
-    monkeypatch.setattr(torch.cuda, "is_bf16_supported", lambda *a, **k: False)
+    monkeypatch.setattr(torch.cuda, "is_bf16_supported", native_only(False))
     assert resolve_precision("auto", "cuda", flags=cpu_flags(EPYC)) == "16-mixed"
+    assert resolve_precision("16-mixed", "gpu", flags=cpu_flags(EPYC)) == "16-mixed"
     # an explicit CPU run on a GPU machine still decides by the CPU
     assert resolve_precision("auto", "cpu", flags=cpu_flags(EPYC)) == "32-true"
 

@@ -235,6 +235,8 @@ def test_paper_experiments_keep_the_paper_network_and_decoder(tmp_path: Path) ->
     assert finish.model == {**source.model, "epochs": finish.model.epochs, "optim": finish.model.optim}
     assert finish.datamodule.augment.output_size == finish.model.codec.input_long_side == 384
     assert finish.model.optim.lr < source.model.optim.lr and finish.data == source.data
+    assert max(finish.model.optim.milestones) < finish.model.epochs  # the schedule fits the run
+    assert finish.model.epochs % finish.trainer.check_val_every_n_epoch == 0  # the last epoch is validated
     # what stopped the fine-tune forgetting the source (issue 16): a slower backbone, half the draws on
     # the rectified photos, every weight naming one of data=drone's parts
     assert combined.model.optim.backbone_lr_scale < 1 and source.model.optim.backbone_lr_scale == 1

@@ -92,5 +92,5 @@ datamodule:
     compress_p: 0.5
     exposure_p: 0.3
 trainer:
-  precision: auto              # bf16-mixed on a CPU with avx512_bf16 / AMX, else 32-true (the measured run)
+  precision: auto              # bf16-mixed on a CPU with avx512_bf16 / AMX, else 32-true (the measured run); force with trainer.precision=...
   check_val_every_n_epoch: 4   # a val pass (597 drone val images, ~4 min for this network here) at epochs 4 and 8

@@ -59,4 +59,4 @@ datamodule:
     output_size: 256      # training crops; val and export stay at codec.input_long_side (384)
 trainer:
   check_val_every_n_epoch: 8
-  precision: auto         # bf16-mixed on a CPU with avx512_bf16 / AMX (2.6x for this network), else 32-true (the measured run)
+  precision: auto         # bf16-mixed on a CPU with avx512_bf16 / AMX (2.6x for this network), else 32-true (the measured run); overrides trainer=cpu: force with trainer.precision=bf16-mixed

@@ -3,7 +3,7 @@ default_root_dir: ${output_dir}
 max_epochs: ${model.epochs}
 accelerator: auto
 devices: 1
-precision: 32-true          # auto: bf16-mixed where the CPU (avx512_bf16 / AMX) or GPU has bf16, else 32-true; see docs/detector.md
+precision: 32-true          # auto: CPU bf16-mixed with avx512_bf16 / AMX, else 32-true; CUDA bf16-mixed where native, else 16-mixed (docs/detector.md)
 check_val_every_n_epoch: 1
 log_every_n_steps: 10
 gradient_clip_val: null

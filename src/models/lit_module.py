@@ -107,16 +107,19 @@ class WindowDetectorModule(L.LightningModule):
     def _training_forward(self, x: torch.Tensor) -> NetOutput:
         if not self.compile_training:
             return self.net(x)
-        if self._compiled_net is None:
-            object.__setattr__(self, "_compiled_net", torch.compile(self.net))
-            try:  # the first call compiles: no C++ compiler or an unsupported op fails here, not later
-                return self._compiled_net(x)
-            except Exception as e:  # noqa: BLE001 - any compiler failure: train eagerly, say why
-                log.warning("model.compile_training: torch.compile failed (%s: %s); training without it",
-                            type(e).__name__, str(e).splitlines()[0] if str(e) else "")
-                self.compile_training = False
-                return self.net(x)
-        return self._compiled_net(x)
+        if self._compiled_net is not None:
+            return self._compiled_net(x)
+        object.__setattr__(self, "_compiled_net", torch.compile(self.net))
+        # the forward compiles on this first call, where a missing C++ compiler fails (the
+        # backward compiles at the first backward, outside this guard); other errors propagate
+        try:
+            return self._compiled_net(x)
+        except torch._dynamo.exc.TorchDynamoException as e:
+            log.warning("model.compile_training: torch.compile failed (%s: %s); training without it",
+                        type(e).__name__, str(e).splitlines()[0] if str(e) else "")
+            object.__setattr__(self, "_compiled_net", None)
+            self.compile_training = False
+            return self.net(x)
 
     def configure_optimizers(self) -> dict[str, Any]:
         c = self.optim_cfg

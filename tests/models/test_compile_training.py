@@ -32,20 +32,34 @@ def test_compiled_training_steps_train_the_eager_network(tmp_path: Path, one_thr
     assert model._compiled_net._orig_mod is model.net  # one set of parameters: the optimiser's
 
 
-def test_a_compiler_failure_trains_eagerly_and_says_so(tmp_path: Path, one_thread, monkeypatch, caplog) -> None:
-    def broken(net, *a, **k):
-        def call(*args, **kwargs):
-            raise RuntimeError("InductorError: no working C++ compiler found\nmore detail")
-        return call
+class _FakeCompilerError(torch._dynamo.exc.TorchDynamoException):
+    pass
 
-    monkeypatch.setattr(torch, "compile", broken)
+
+def _compile_raising(error: Exception):
+    def fake_compile(net, *a, **k):
+        def call(*args, **kwargs):
+            raise error
+        return call
+    return fake_compile
+
+
+def test_a_compiler_failure_trains_eagerly_and_says_so(tmp_path: Path, one_thread, monkeypatch, caplog) -> None:
+    monkeypatch.setattr(torch, "compile", _compile_raising(_FakeCompilerError("no working C++ compiler found\nmore detail")))
     dm, model, trainer = build(compose_train(tmp_path, SMALL + ["model.compile_training=true"]))
     with caplog.at_level(logging.WARNING, logger="windowcount.models.lit_module"):
         trainer.fit(model, datamodule=dm)
     assert trainer.global_step == 1 and np.isfinite(float(trainer.callback_metrics["train/loss"]))
-    assert not model.compile_training
+    assert not model.compile_training and model._compiled_net is None  # the broken wrapper is dropped
     msgs = [r.getMessage() for r in caplog.records if "compile_training" in r.getMessage()]
     assert len(msgs) == 1 and "no working C++ compiler" in msgs[0] and "more detail" not in msgs[0]
+
+
+def test_an_error_that_is_not_the_compiler_s_is_not_hidden(tmp_path: Path, one_thread, monkeypatch) -> None:
+    monkeypatch.setattr(torch, "compile", _compile_raising(ValueError("a bug in the network")))
+    dm, model, trainer = build(compose_train(tmp_path, SMALL + ["model.compile_training=true"]))
+    with pytest.raises(ValueError, match="a bug in the network"):
+        trainer.fit(model, datamodule=dm)
 
 
 def test_off_by_default_never_compiles(tmp_path: Path, one_thread, monkeypatch) -> None:

@@ -10,10 +10,10 @@ template: |
   Usage: windowcount train [key=value ...]
 
   Keys:
-    experiment=NAME            a whole recipe: source_fpn, combined_fpn, source, combined, paper_cmp, smoke
+    experiment=NAME            a whole recipe: drone_fpn, source_fpn, combined_fpn, source, combined, paper_source, paper_source_finish, paper_combined, paper_cmp, smoke
     data=NAME                  dataset: cmp, spb, yolo, coco, zju, iiith, combined, rectified, real, synthetic
     model=NAME                 network + codec + loss + schedule (conf/model/)
-    trainer=default|cpu|gpu|ddp Lightning trainer (cpu: bf16-mixed; trainer.precision=auto: bf16 where the hardware has it); trainer.max_epochs=N ...
+    trainer=default|cpu|gpu|ddp Lightning trainer (cpu: bf16-mixed; trainer.precision=auto: bf16 where the hardware has it natively); trainer.max_epochs=N ...
     logger=tensorboard|csv|none logging
     init_from=PATH             fine-tune: start from a checkpoint's weights
     ckpt_path=PATH             resume a run exactly from a Lightning .ckpt
