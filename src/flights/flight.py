@@ -30,7 +30,6 @@ import csv
 import io
 import math
 import re
-import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -40,6 +39,7 @@ import yaml
 from windowcount.image_io import IMAGE_EXTS, decode_rgb, image_size
 from windowcount.text_io import read_text
 from windowcount.flights import validation
+from windowcount.flights.warnings_log import FlightWarning, record_warning
 from windowcount.flights.tello_log import TOF_OUT_OF_RANGE_CM, TelloLogError, parse_raw_state, read_tello_log
 from windowcount.camera import TELLO_CAMERA, CameraIntrinsics
 from windowcount.structures import Detections
@@ -68,10 +68,6 @@ _SUFFIX = re.compile(r"(?:^|[_\-. ])(\d+)$")
 
 class FlightError(ValueError):
     pass
-
-
-class FlightWarning(UserWarning):
-    """A frame or reading was skipped or repaired while reading a flight (always named)."""
 
 
 @dataclass
@@ -125,11 +121,6 @@ class Flight:
             telemetry_kind=self.telemetry_kind, log_order=self.log_order,
             facade_size_m=self.facade_size_m, warnings=list(self.warnings), distortion=self.distortion,
         )
-
-
-def _warn(flight_warnings: list[str], msg: str) -> None:
-    flight_warnings.append(msg)
-    warnings.warn(msg, FlightWarning, stacklevel=3)
 
 
 def height_suffix(name: str) -> int | None:
@@ -474,8 +465,8 @@ def read_flight(
             pose = {k: np.full(len(files), np.nan) for k in POSE_FIELDS}
             pose["height_m"] = np.array([height_suffix(n) / 100.0 for n in files])
             pose["pitch_deg"] = np.zeros(len(files))
-            _warn(notes, f"{root}: no telemetry (telemetry.csv, images/myfile.txt, DJI XMP); heights taken "
-                         "from the file-name suffixes (cm), attitude assumed level")
+            record_warning(notes, f"{root}: no telemetry (telemetry.csv, images/myfile.txt, DJI XMP); heights taken "
+                                  "from the file-name suffixes (cm), attitude assumed level")
         else:
             why = ("their names end in frame numbers, not heights" if all(s is not None for s in sfx)
                    else "their names carry no height suffix")
@@ -507,10 +498,10 @@ def read_flight(
     index: dict[str, int] = {}
     for i, n in enumerate(log_order):
         if n in index:
-            _warn(notes, f"{tel_path}: frame {n} logged more than once; keeping its first entry")
+            record_warning(notes, f"{tel_path}: frame {n} logged more than once; keeping its first entry")
             continue
         if n not in present:
-            _warn(notes, f"{tel_path}: frame {n} has no image in {image_dir}; skipped")
+            record_warning(notes, f"{tel_path}: frame {n} has no image in {image_dir}; skipped")
             continue
         index[n] = i
     rows = {k: np.asarray(v, dtype=np.float64) for k, v in pose.items()}
@@ -524,8 +515,8 @@ def read_flight(
         v = rows[k]
         bad = np.isfinite(v) & ((v < lo) | (v > hi))
         if bad.any():
-            _warn(notes, f"{tel_path}: {k} out of range [{lo}, {hi}] for frames "
-                         f"{[log_order[i] for i in np.flatnonzero(bad)][:10]}; interpolated")
+            record_warning(notes, f"{tel_path}: {k} out of range [{lo}, {hi}] for frames "
+                                  f"{[log_order[i] for i in np.flatnonzero(bad)][:10]}; interpolated")
             v[bad] = np.nan
 
     names = [n for n in files if n in index]
@@ -533,10 +524,10 @@ def read_flight(
     if missing:
         can_interp = missing_telemetry == "interpolate" and len(names) >= 2 and name_heights
         if can_interp:
-            _warn(notes, f"{root}: no telemetry for frames {missing}; pose interpolated from the height in the file name")
+            record_warning(notes, f"{root}: no telemetry for frames {missing}; pose interpolated from the height in the file name")
             names = list(files)
         else:
-            _warn(notes, f"{root}: no telemetry for frames {missing}; skipped")
+            record_warning(notes, f"{root}: no telemetry for frames {missing}; skipped")
     if not names:
         raise FlightError(f"{root}: no frame has telemetry ({len(files)} images, {len(log_order)} log entries)")
 
@@ -565,7 +556,7 @@ def read_flight(
     h_logged = np.array([logged_height[index[n]] if n in index else h for n, h in zip(names, arrays["height_m"])])
     try:
         for msg in validation.check_heights(h_logged, names, h_where):
-            _warn(notes, msg)
+            record_warning(notes, msg)
     except ValueError as e:
         raise FlightError(str(e)) from None
 
@@ -577,7 +568,7 @@ def read_flight(
         if nan.any() and k != "time_s":
             repaired = [n for n, b, m in zip(names, nan, interpolated) if b and not m]
             if repaired:
-                _warn(notes, f"{tel_path}: {k} missing or invalid for frames {repaired[:10]}; interpolated")
+                record_warning(notes, f"{tel_path}: {k} missing or invalid for frames {repaired[:10]}; interpolated")
             interpolated |= nan
         arrays[k] = _fill_nan(v, pos)  # over flight order (heights need not be monotonic)
         if k in ("pitch_deg", "roll_deg", "yaw_deg") and not np.isfinite(arrays[k]).any():
@@ -608,7 +599,7 @@ def load_frame(flight: Flight, i: int) -> np.ndarray | None:
     """Frame ``i`` as HxWx3 uint8 RGB, or None (with a warning naming it) when unreadable."""
     img, msg = read_frame(flight, i)
     if msg is not None:
-        _warn(flight.warnings, msg)
+        record_warning(flight.warnings, msg)
     return img
 
 
@@ -640,8 +631,8 @@ def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
         raise FlightError(str(e)) from None
     if not parsed.legacy:
         if parsed.non_finite_lines:
-            _warn(flight.warnings, f"{path}: {len(parsed.non_finite_lines)} rows with non-finite boxes ignored "
-                                   f"(lines {parsed.non_finite_lines[:10]})")
+            record_warning(flight.warnings, f"{path}: {len(parsed.non_finite_lines)} rows with non-finite boxes ignored "
+                                            f"(lines {parsed.non_finite_lines[:10]})")
         if set(keys) - set(flight.images):
             from windowcount.detections_csv import check_for_frames
 
@@ -653,5 +644,5 @@ def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
                 msgs = [str(e)]
             for msg in msgs:
                 if msg not in flight.warnings:
-                    _warn(flight.warnings, msg)
+                    record_warning(flight.warnings, msg)
     return to_detections(keys, parsed, flight.images)
