@@ -1,3 +1,4 @@
+import sys
 import warnings
 
 import pytest
@@ -21,8 +22,9 @@ def test_record_warning_names_the_callers_caller():
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        reader([])  # this line
-    assert caught[0].filename == __file__
+        line = sys._getframe().f_lineno + 1
+        reader([])
+    assert (caught[0].filename, caught[0].lineno) == (__file__, line)
 
 
 def test_flight_warning_is_still_importable_from_flight():
