@@ -43,7 +43,9 @@ from windowcount.flights.warnings_log import FlightWarning, record_warning
 from windowcount.flights.tello_log import TOF_OUT_OF_RANGE_CM, TelloLogError, parse_raw_state, read_tello_log
 from windowcount.camera import TELLO_CAMERA, CameraIntrinsics
 from windowcount.structures import Detections
-from windowcount.detections_csv import DetectionsCSVError, is_legacy, parse_legacy, parse_plain, read_lines, to_detections
+from windowcount.detections_csv import (
+    DetectionsCSVError, check_for_frames, is_legacy, parse_legacy, parse_plain, read_lines, to_detections,
+)
 
 __all__ = [
     "Flight",
@@ -610,39 +612,34 @@ def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
     Two formats: the earlier system's (no header, one row per line of the telemetry log, groups
     of ``x1,y1,x2,y2`` padded with ``nan``), or ``image,x1,y1,x2,y2[,score[,source]]`` (one window
     per row, optional header; image paths are matched by file name). Frames the file does not
-    mention have no windows.
+    mention have no windows; every frame of ``flight`` is a key, in flight order.
+
+    Raises FileNotFoundError (no such file), DetectionsCSVError (text not UTF-8 or too large; an
+    empty file, one without a window, or one naming none of the flight's frames: it would count
+    0 windows), FlightError (a malformed row or score, naming its line; an earlier-system file
+    whose row count is not the telemetry log's). Recorded in ``flight.warnings`` (and emitted as
+    FlightWarning), in this order: windows of images the flight lacks (how many, an example),
+    rows with non-finite boxes dropped (their lines).
     """
     path = Path(str(path)).expanduser()
     lines = read_lines(path)
-    if not lines:
-        return {n: Detections() for n in flight.images}
+    legacy = is_legacy(lines)
     try:
-        if is_legacy(lines):
-            # its rows are the telemetry log's lines: check the count before parsing a value
-            if len(lines) != len(flight.log_order):
-                raise FlightError(f"{path}: {len(lines)} rows but the telemetry log {flight.telemetry_path} has "
-                                  f"{len(flight.log_order)} frames; the earlier system's CSV has one row per log line")
-            parsed = parse_legacy(lines, path)
-            keys = [flight.log_order[i - 1] for i in parsed.line]
-        else:
-            parsed = parse_plain(lines, path)
-            keys = [Path(n).name for n in parsed.images]
+        parsed = parse_legacy(lines, path) if legacy else parse_plain(lines, path)
     except DetectionsCSVError as e:
         raise FlightError(str(e)) from None
-    if not parsed.legacy:
-        if parsed.non_finite_lines:
-            record_warning(flight.warnings, f"{path}: {len(parsed.non_finite_lines)} rows with non-finite boxes ignored "
-                                            f"(lines {parsed.non_finite_lines[:10]})")
-        if set(keys) - set(flight.images):
-            from windowcount.detections_csv import check_for_frames
-
-            # one warning, the short one (how many, an example): count.py's read_given_detections
-            # records the same check_for_frames message before calling here
-            try:
-                msgs = check_for_frames(parsed, flight.images)
-            except DetectionsCSVError as e:  # none of its images is a frame: count stops; a library caller is warned
-                msgs = [str(e)]
-            for msg in msgs:
-                if msg not in flight.warnings:
-                    record_warning(flight.warnings, msg)
+    notes = check_for_frames(parsed, flight.images)
+    if legacy:
+        # its rows are the telemetry log's lines: another flight's file would shift every window
+        if len(lines) != len(flight.log_order):
+            raise FlightError(f"{path}: {len(lines)} rows but the telemetry log {flight.telemetry_path} has "
+                              f"{len(flight.log_order)} frames; the earlier system's CSV has one row per log line")
+        keys = [flight.log_order[i - 1] for i in parsed.line]
+    else:
+        keys = [Path(n).name for n in parsed.images]
+    for msg in notes:
+        record_warning(flight.warnings, msg)
+    if parsed.non_finite_lines:
+        record_warning(flight.warnings, f"{path}: {len(parsed.non_finite_lines)} rows with non-finite boxes ignored "
+                                        f"(lines {parsed.non_finite_lines[:10]})")
     return to_detections(keys, parsed, flight.images)

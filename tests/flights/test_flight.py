@@ -190,6 +190,32 @@ def test_windows_of_unknown_images_are_one_warning(tmp_path):
         assert len(d["bakul3_002_00090.png"]) == 1 and set(d) == set(f.images)
 
 
+def test_read_detections_is_counts_one_reader(tmp_path):
+    """One parse: files that would count 0 windows stop, the recorded warnings come in the order
+    count.json had them (unknown images, then non-finite rows), each once per read."""
+    from windowcount.detections_csv import DetectionsCSVError
+
+    root = _bakul(tmp_path, heights=(130, 90, 100))
+    f = read_flight(root)
+    bad = {"empty.csv": ("", "empty file"), "header.csv": ("image,x1,y1,x2,y2\n", r"no windows \(header only\)"),
+           "nan.csv": ("nan,nan,nan,nan\n" * 3, "no window in any of its 3 rows"),
+           "ghosts.csv": ("ghost.png,1,2,3,4\n", "none of its 1 images is a frame")}
+    for name, (text, match) in bad.items():
+        (tmp_path / name).write_text(text)
+        with pytest.raises(DetectionsCSVError, match=match):
+            read_detections(tmp_path / name, f)
+    with pytest.raises(FileNotFoundError, match="missing.csv"):
+        read_detections(tmp_path / "missing.csv", f)
+    assert f.warnings == []
+    plain = tmp_path / "plain.csv"
+    plain.write_text("image,x1,y1,x2,y2\nbakul3_002_00090.png,nan,2,3,4\nghost.png,1,2,3,4\nbakul3_002_00090.png,1,2,3,4\n")
+    with pytest.warns(FlightWarning):
+        d = read_detections(plain, f)
+    assert f.warnings == [f"{plain}: 1 of its 2 images are not frames of the flight (e.g. 'ghost.png'); their 1 windows ignored",
+                          f"{plain}: 1 rows with non-finite boxes ignored (lines [2])"]
+    assert list(d) == f.images and len(d["bakul3_002_00090.png"]) == 1
+
+
 def test_unreadable_frame_is_named(tmp_path):
     root = _bakul(tmp_path)
     (root / "images" / "bakul3_002_000100.png").write_bytes(b"not a png")
