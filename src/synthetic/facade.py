@@ -12,7 +12,8 @@ Distractors a detector must not count (doors, balconies/recesses, AC units, pipe
 flat panels) are painted onto the texture. Occluders (trees, poles) stand on the ground in front
 of the facade: they are painted into a separate RGBA layer on the plane Z = ``occluder_depth_m``,
 rendered with its own homography (so they move against the facade from frame to frame), and its
-alpha gives each window's occluded fraction per frame.
+alpha gives each window's occluded fraction per frame. How the facade looks (palettes, the
+placement and painting of distractors and occluders) is :mod:`windowcount.synthetic.facade_styles`.
 """
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ import cv2
 import numpy as np
 
 from windowcount.rows import group_rows_by_overlap
+from windowcount.synthetic.facade_styles import (OCCLUDER_KINDS, Canvas, Element, draw_style, paint_elements,
+                                                 place_distractors, place_occluders, sample_range)
 
 # -- configuration ---------------------------------------------------------------------------
 
@@ -67,17 +70,7 @@ class FacadeConfig:
     test_colour: tuple[int, int, int] | None = None
 
 
-OCCLUDER_KINDS = ("tree", "pole")
-
 # -- plain data ----------------------------------------------------------------------------
-
-
-@dataclass
-class Element:
-    """A painted thing that is not a window (distractor or occluder), for docs/debugging."""
-
-    kind: str
-    box: tuple[float, float, float, float]  # x_left, y_bottom, x_right, y_top (m)
 
 
 @dataclass
@@ -145,11 +138,6 @@ class Facade:
 # -- layout ----------------------------------------------------------------------------------
 
 
-def _u(rng: np.random.Generator, r) -> float:
-    lo, hi = float(r[0]), float(r[1])
-    return lo if hi <= lo else float(rng.uniform(lo, hi))
-
-
 def _columns(width: float, win_w: float, gap: float) -> np.ndarray:
     """Left edges of the most windows of width win_w with gaps `gap` that fit, centred."""
     n = max(1, int((width - 2 * 0.6 * gap + gap) // (win_w + gap)))
@@ -160,19 +148,19 @@ def _columns(width: float, win_w: float, gap: float) -> np.ndarray:
 def generate_layout(rng: np.random.Generator, cfg: FacadeConfig) -> FacadeLayout:
     """Storeys, windows and distractor/occluder placement in metres (no pixels)."""
     n_st = int(rng.integers(cfg.storeys[0], cfg.storeys[1] + 1))
-    base_h = _u(rng, cfg.storey_height_m)
+    base_h = sample_range(rng, cfg.storey_height_m)
     heights = np.full(n_st, base_h)
-    heights[0] = min(base_h + _u(rng, cfg.ground_storey_extra_m), 4.6)
+    heights[0] = min(base_h + sample_range(rng, cfg.ground_storey_extra_m), 4.6)
     heights += rng.uniform(-0.03, 0.03, n_st)  # builders are not exact
     bottoms = np.concatenate([[0.0], np.cumsum(heights)[:-1]])
-    width = _u(rng, cfg.width_m)
-    roof = float(bottoms[-1] + heights[-1] + _u(rng, cfg.parapet_m))
+    width = sample_range(rng, cfg.width_m)
+    roof = float(bottoms[-1] + heights[-1] + sample_range(rng, cfg.parapet_m))
 
-    win_w = _u(rng, cfg.window_width_m)
-    gap = _u(rng, cfg.window_gap_m)
+    win_w = sample_range(rng, cfg.window_width_m)
+    gap = sample_range(rng, cfg.window_gap_m)
     cols = _columns(width, win_w, gap)
-    h_frac = _u(rng, cfg.window_height_frac)
-    sill = _u(rng, cfg.sill_height_m)
+    h_frac = sample_range(rng, cfg.window_height_frac)
+    sill = sample_range(rng, cfg.sill_height_m)
     test = cfg.test_colour is not None
 
     windows, storey_of, irregular, elements = [], [], [], []
@@ -196,7 +184,7 @@ def generate_layout(rng: np.random.Generator, cfg: FacadeConfig) -> FacadeLayout
         if s > 0 and rng.random() < cfg.irregular_storey_prob:
             irregular.append(s)
             if rng.random() < 0.5:  # its own window size and spacing
-                w2, g2 = _u(rng, cfg.window_width_m), _u(rng, cfg.window_gap_m)
+                w2, g2 = sample_range(rng, cfg.window_width_m), sample_range(rng, cfg.window_gap_m)
                 xs = _columns(width, w2, g2)
                 ws = np.full(len(xs), w2)
             else:  # the building's columns, uneven widths and some gaps
@@ -233,126 +221,20 @@ def generate_layout(rng: np.random.Generator, cfg: FacadeConfig) -> FacadeLayout
     storey_of = np.array(storey_of, dtype=np.int64)
 
     if not test:
-        elements += _place_distractors(rng, cfg, width, roof, bottoms, heights, cols, win_w, gap, door_cols, wins)
+        elements += place_distractors(rng, cfg, width, roof, bottoms, heights, cols, win_w, gap, wins)
         for e in elements:  # a down pipe may cross an irregular storey: no window behind it
             if e.kind == "pipe" and len(wins):
                 keep = (wins[:, 2] <= e.box[0] - 0.05) | (wins[:, 0] >= e.box[2] + 0.05)
                 wins, storey_of = wins[keep], storey_of[keep]
-    elements += _place_occluders(rng, cfg, width, roof)
-    occ_depth = _u(rng, cfg.occluder_depth_m)
+    elements += place_occluders(rng, cfg, width, roof)
+    occ_depth = sample_range(rng, cfg.occluder_depth_m)
 
-    style = _draw_style(rng, cfg)
+    style = draw_style(rng, cfg)
     return FacadeLayout(width, roof, bottoms, heights, wins, storey_of, irregular, elements, style,
                         occluder_depth_m=occ_depth)
 
 
-def _free(box, wins: np.ndarray, pad: float = 0.05) -> bool:
-    """True when box (x1, y1, x2, y2) does not touch any window box (with padding)."""
-    if len(wins) == 0:
-        return True
-    return not np.any((box[0] < wins[:, 2] + pad) & (box[2] > wins[:, 0] - pad)
-                      & (box[1] < wins[:, 3] + pad) & (box[3] > wins[:, 1] - pad))
-
-
-def _place_distractors(rng, cfg, width, roof, bottoms, heights, cols, win_w, gap, door_cols, wins) -> list[Element]:
-    out: list[Element] = []
-    n_st = len(heights)
-    if rng.random() < cfg.signboard_prob:  # over the ground-floor doors/shops
-        sw = min(width * 0.8, _u(rng, (2.0, 6.0)))
-        sx = _u(rng, (0.1, max(0.1, width - sw - 0.1)))
-        sy = heights[0] - _u(rng, (0.35, 0.6))
-        box = (sx, sy - 0.55, sx + sw, sy)
-        if _free(box, wins):
-            out.append(Element("signboard", box))
-    if rng.random() < cfg.pipe_prob and len(cols) > 1:  # down pipes in a wall gap
-        k = int(rng.integers(len(cols) - 1))
-        px = cols[k] + win_w + gap * _u(rng, (0.3, 0.7))
-        out.append(Element("pipe", (px - 0.05, 0.0, px + 0.05, roof - 0.1)))
-    if rng.random() < cfg.ac_unit_prob:
-        for _ in range(int(rng.integers(1, 4))):
-            s = int(rng.integers(1, n_st)) if n_st > 1 else 0
-            k = int(rng.integers(len(cols)))
-            aw, ah = _u(rng, (0.7, 0.9)), _u(rng, (0.45, 0.6))
-            ax = cols[k] + win_w + rng.uniform(0.05, max(0.06, gap - aw - 0.05)) if gap > aw + 0.15 else cols[k]
-            ay = bottoms[s] + _u(rng, (0.1, 0.4))
-            box = (ax, ay, ax + aw, ay + ah)
-            if _free(box, wins) and box[2] < width:
-                out.append(Element("ac_unit", box))
-    if rng.random() < cfg.panel_prob:
-        for _ in range(int(rng.integers(1, 4))):
-            s = int(rng.integers(n_st))
-            pw, ph = _u(rng, (0.5, 1.4)), _u(rng, (0.5, 1.4))
-            px = _u(rng, (0.2, max(0.2, width - pw - 0.2)))
-            py = bottoms[s] + _u(rng, (0.3, max(0.3, heights[s] - ph - 0.2)))
-            box = (px, py, px + pw, py + ph)
-            if _free(box, wins, 0.15):
-                out.append(Element("panel", box))
-    return out
-
-
-def _place_occluders(rng, cfg, width, roof) -> list[Element]:
-    out: list[Element] = []
-    if rng.random() < cfg.tree_prob:
-        for _ in range(int(rng.integers(1, 3))):
-            r = _u(rng, (1.2, 2.8))
-            cx = _u(rng, (0.0, width))
-            cy = _u(rng, (r + 1.0, min(roof * 0.8, 8.0) + r * 0.3))
-            out.append(Element("tree", (cx - r, 0.0, cx + r, cy + r)))
-    if rng.random() < cfg.pole_prob:
-        px = _u(rng, (0.5, width - 0.5))
-        out.append(Element("pole", (px - 0.08, 0.0, px + 0.08, min(roof - 0.5, _u(rng, (5.0, 9.0))))))
-    return out
-
-
-def _draw_style(rng: np.random.Generator, cfg: FacadeConfig) -> dict:
-    walls = np.array([[200, 190, 170], [225, 220, 205], [170, 120, 95], [150, 150, 150], [235, 225, 190],
-                      [190, 160, 130], [120, 115, 110], [210, 205, 200], [180, 190, 185], [160, 90, 70]])
-    wall = walls[rng.integers(len(walls))] + rng.integers(-15, 16, 3)
-    frames = np.array([[240, 240, 235], [90, 60, 40], [60, 60, 65], [200, 200, 200], [130, 90, 60]])
-    glass = np.array([[40, 55, 70], [60, 75, 90], [30, 40, 45], [70, 90, 100], [45, 60, 55]])
-    return {
-        "wall": np.clip(wall, 0, 255).tolist(),
-        "frame": frames[rng.integers(len(frames))].tolist(),
-        "glass": (glass[rng.integers(len(glass))] + rng.integers(-10, 11, 3)).tolist(),
-        "frame_m": _u(rng, cfg.frame_m),
-        "mullion": bool(rng.random() < cfg.mullion_prob),
-        "transom": bool(rng.random() < 0.4),
-        "blinds": bool(rng.random() < cfg.blinds_prob),
-        "reflection": bool(rng.random() < cfg.reflection_prob),
-        "grille": bool(rng.random() < 0.25),  # vertical security bars over the glass
-        "hood": bool(rng.random() < 0.35),  # sunshade slab above each window (not part of it)
-        "bricks": bool(rng.random() < 0.25),
-        "bands": bool(rng.random() < 0.5),
-        "neighbour": bool(rng.random() < 0.9),  # else sky down to the ground beside the facade
-        "sky_top": [int(rng.integers(90, 150)), int(rng.integers(140, 190)), int(rng.integers(200, 250))],
-        "ground": [[95, 95, 92], [105, 125, 70], [150, 140, 120]][int(rng.integers(3))],
-        "texture_seed": int(rng.integers(2**31)),
-    }
-
-
 # -- painting ----------------------------------------------------------------------------------
-
-
-class _Canvas:
-    """Texture pixels addressed by facade metres (Y up)."""
-
-    def __init__(self, img: np.ndarray, ppm: float, x0: float, y_top: float) -> None:
-        self.img, self.ppm, self.x0, self.y_top = img, ppm, x0, y_top
-
-    def rows_cols(self, box) -> tuple[slice, slice]:
-        """Pixel slice of the pixels whose centres lie inside the box (x1, y1, x2, y2)."""
-        x1, y1, x2, y2 = box
-        s = self.ppm
-        c1 = int(np.ceil((x1 - self.x0) * s - 0.5))
-        c2 = int(np.floor((x2 - self.x0) * s - 0.5)) + 1
-        r1 = int(np.ceil((self.y_top - y2) * s - 0.5))
-        r2 = int(np.floor((self.y_top - y1) * s - 0.5)) + 1
-        h, w = self.img.shape[:2]
-        return slice(max(r1, 0), min(max(r2, 0), h)), slice(max(c1, 0), min(max(c2, 0), w))
-
-    def fill(self, box, colour, target: np.ndarray | None = None) -> None:
-        rs, cs = self.rows_cols(box)
-        (self.img if target is None else target)[rs, cs] = colour
 
 
 def _noise_source(rng: np.random.Generator, shape: tuple[int, int], amp: float, tile: int = 256):
@@ -391,7 +273,7 @@ def paint_facade(layout: FacadeLayout, rng: np.random.Generator, cfg: FacadeConf
     wt = int(np.ceil((layout.width_m + 2 * cfg.margin_m) * ppm))
     ht = int(np.ceil(y_top * ppm))
     img = np.empty((ht, wt, 3), np.uint8)
-    cv = _Canvas(img, ppm, x0, y_top)
+    cv = Canvas(img, ppm, x0, y_top)
 
     # sky: vertical gradient (texture rows above the roof); neighbours: plain wall or sky
     top = np.array(st["sky_top"], np.float32)
@@ -434,13 +316,13 @@ def paint_facade(layout: FacadeLayout, rng: np.random.Generator, cfg: FacadeConf
     w = layout.windows_m
     layout.windows_m = np.column_stack([snap(w[:, 0], x0), snap(w[:, 1], y_top), snap(w[:, 2], x0), snap(w[:, 3], y_top)])
     _paint_windows(cv, layout, rng, cfg, test)
-    _paint_elements(cv, [e for e in layout.elements if e.kind not in OCCLUDER_KINDS], rng, None, st["wall"])
+    paint_elements(cv, [e for e in layout.elements if e.kind not in OCCLUDER_KINDS], rng, None, st["wall"])
     occ_rgba, origin = _occluder_layer(cv, layout, rng)
     ground, gppm, gdepth = _paint_ground(rng, st, x0, layout.width_m - x0, test)
     return Facade(layout, img, ppm, x0, y_top, ground, gppm, gdepth, facade_id, occ_rgba, origin, cfg.occluded_threshold)
 
 
-def _occluder_layer(cv: _Canvas, layout: FacadeLayout, rng) -> tuple[np.ndarray | None, tuple[int, int]]:
+def _occluder_layer(cv: Canvas, layout: FacadeLayout, rng) -> tuple[np.ndarray | None, tuple[int, int]]:
     """Trees and poles in their own RGBA layer on the texture's pixel grid, cropped to their
     bounding box: (layer, (col, row) of its top-left texel), or (None, (0, 0)) without any."""
     occluders = layout.occluders
@@ -451,12 +333,12 @@ def _occluder_layer(cv: _Canvas, layout: FacadeLayout, rng) -> tuple[np.ndarray 
     if rs.stop <= rs.start or cs.stop <= cs.start:
         return None, (0, 0)
     rgba = np.zeros((rs.stop - rs.start, cs.stop - cs.start, 4), np.uint8)
-    layer = _Canvas(rgba, cv.ppm, cv.x0 + cs.start / cv.ppm, cv.y_top - rs.start / cv.ppm)
-    _paint_elements(layer, occluders, rng, rgba[..., 3], layout.style["wall"])
+    layer = Canvas(rgba, cv.ppm, cv.x0 + cs.start / cv.ppm, cv.y_top - rs.start / cv.ppm)
+    paint_elements(layer, occluders, rng, rgba[..., 3], layout.style["wall"])
     return rgba, (cs.start, rs.start)
 
 
-def _paint_windows(cv: _Canvas, layout: FacadeLayout, rng, cfg: FacadeConfig, test: bool) -> None:
+def _paint_windows(cv: Canvas, layout: FacadeLayout, rng, cfg: FacadeConfig, test: bool) -> None:
     st = layout.style
     if test:
         for box in layout.windows_m:
@@ -504,84 +386,6 @@ def _paint_windows(cv: _Canvas, layout: FacadeLayout, rng, cfg: FacadeConfig, te
         if st["transom"] and y2 - y1 > 1.2:
             yt = y2 - (y2 - y1) * 0.28
             cv.fill((x1, yt - fm / 2, x2, yt + fm / 2), frame)
-
-
-def _paint_elements(cv: _Canvas, elements: list[Element], rng, occ_mask: np.ndarray | None, wall=None) -> None:
-    """Paint distractors onto the facade, or occluders onto their RGBA layer (``cv.img`` is
-    then the layer, its colour channels written through a view, ``occ_mask`` its alpha)."""
-    wall = np.array(wall if wall is not None else [180, 180, 180], np.float32)
-    if occ_mask is not None:
-        cv = _Canvas(cv.img[..., :3], cv.ppm, cv.x0, cv.y_top)
-    for e in elements:
-        x1, y1, x2, y2 = e.box
-        if e.kind == "door":
-            col = np.array([[100, 65, 40], [70, 70, 75], [140, 40, 35], [60, 90, 60]][int(rng.integers(4))], np.uint8)
-            cv.fill((x1 - 0.08, y1, x2 + 0.08, y2 + 0.08), np.clip(wall * 0.6, 0, 255).astype(np.uint8))
-            cv.fill(e.box, col)
-            for k in range(2):  # recessed panels
-                py = y1 + 0.2 + k * (y2 - y1) * 0.48
-                cv.fill((x1 + 0.12, py, x2 - 0.12, py + (y2 - y1) * 0.38), np.clip(col * 0.8, 0, 255).astype(np.uint8))
-            hx = x2 - 0.15
-            cv.fill((hx - 0.03, y1 + 1.0, hx + 0.03, y1 + 1.1), np.array([200, 190, 120], np.uint8))
-        elif e.kind in ("balcony", "recess"):
-            cv.fill(e.box, np.clip(wall * 0.25, 0, 255).astype(np.uint8))  # deep shadow, no glass
-            if e.kind == "balcony":
-                cv.fill((x1 - 0.2, y1 - 0.15, x2 + 0.2, y1 + 0.05), np.array([190, 190, 185], np.uint8))
-                rail = np.array([50, 50, 55], np.uint8)
-                cv.fill((x1 - 0.2, y1 + 1.0, x2 + 0.2, y1 + 1.06), rail)
-                for bx in np.arange(x1 - 0.15, x2 + 0.2, 0.12):
-                    cv.fill((bx - 0.015, y1, bx + 0.015, y1 + 1.0), rail)
-        elif e.kind == "ac_unit":
-            cv.fill(e.box, np.array([215, 215, 210], np.uint8))
-            r = 0.38 * (y2 - y1)
-            cxy = cv.rows_cols(((x1 + x2) / 2 - r, (y1 + y2) / 2 - r, (x1 + x2) / 2 + r, (y1 + y2) / 2 + r))
-            sub = cv.img[cxy]
-            hh, ww = sub.shape[:2]
-            if hh and ww:
-                yy, xx = np.mgrid[:hh, :ww]
-                disk = (yy - hh / 2) ** 2 + (xx - ww / 2) ** 2 < (min(hh, ww) / 2) ** 2
-                sub[disk] = (90, 90, 95)
-        elif e.kind == "pipe":
-            cv.fill(e.box, np.array([150, 150, 150] if rng.random() < 0.5 else [225, 225, 225], np.uint8))
-        elif e.kind == "signboard":
-            bg = rng.integers(30, 230, 3).astype(np.uint8)
-            cv.fill(e.box, bg)
-            fg = (255 - bg).astype(np.uint8)
-            n = int(rng.integers(4, 12))
-            for k in range(n):  # "letters"
-                lx = x1 + 0.2 + k * (x2 - x1 - 0.4) / n
-                cv.fill((lx, y1 + 0.15, lx + (x2 - x1 - 0.4) / n * 0.6, y2 - 0.15), fg)
-        elif e.kind == "panel":
-            tone = np.clip(wall * rng.uniform(0.7, 1.2) + rng.uniform(-20, 20), 0, 255).astype(np.uint8)
-            cv.fill((x1 - 0.04, y1 - 0.04, x2 + 0.04, y2 + 0.04), np.clip(wall * 0.75, 0, 255).astype(np.uint8))
-            cv.fill(e.box, tone)
-        elif e.kind == "tree":
-            cxm, r = (x1 + x2) / 2, (x2 - x1) / 2
-            trunk = (cxm - 0.12, 0.0, cxm + 0.12, y2 - r)
-            cv.fill(trunk, np.array([85, 60, 40], np.uint8))
-            cv.fill(trunk, 255, occ_mask)
-            rs, cs = cv.rows_cols((x1, y2 - 2 * r, x2, y2))
-            hh, ww = rs.stop - rs.start, cs.stop - cs.start
-            if hh <= 0 or ww <= 0:
-                continue
-            # canopy: union of blobs, leafy colour noise
-            m = np.zeros((hh, ww), np.uint8)
-            for _ in range(6):
-                bx, by = rng.uniform(0.3, 0.7) * ww, rng.uniform(0.3, 0.7) * hh
-                br = rng.uniform(0.25, 0.45) * min(hh, ww)
-                cv2.circle(m, (int(bx), int(by)), int(br), 255, -1)
-            leaf = np.array([[60, 110, 45], [80, 120, 50], [45, 85, 40]][int(rng.integers(3))], np.float32)
-            tex = leaf[None, None, :] + rng.normal(0, 18, (hh, ww, 1)).astype(np.float32)
-            sel = m > 0
-            cv.img[rs, cs][sel] = np.clip(tex, 0, 255).astype(np.uint8)[sel]
-            occ_mask[rs, cs][sel] = 255
-        elif e.kind == "pole":
-            col = np.array([70, 70, 72], np.uint8)
-            cv.fill(e.box, col)
-            cv.fill(e.box, 255, occ_mask)
-            arm = (x1 - 0.8, y2 - 0.12, x2, y2)
-            cv.fill(arm, col)
-            cv.fill(arm, 255, occ_mask)
 
 
 def _paint_ground(rng, st: dict, x_lo: float, x_hi: float, test: bool) -> tuple[np.ndarray, float, float]:
@@ -642,9 +446,9 @@ def facade_from_image(image: np.ndarray, boxes_px: np.ndarray, rng: np.random.Ge
     lo = np.array([wins[rows == r, 1].min() for r in range(n_rows)])
     hi = np.array([wins[rows == r, 3].max() for r in range(n_rows)])
     cuts = np.concatenate([[0.0], (hi[:-1] + lo[1:]) / 2, [hm]])
-    occluders = _place_occluders(rng, cfg, wm, hm)  # trees / poles in front (tree_prob, pole_prob)
-    layout = FacadeLayout(wm, hm, cuts[:-1], np.diff(cuts), wins, rows, [], occluders, _draw_style(rng, cfg), source,
-                          occluder_depth_m=_u(rng, cfg.occluder_depth_m))
+    occluders = place_occluders(rng, cfg, wm, hm)  # trees / poles in front (tree_prob, pole_prob)
+    layout = FacadeLayout(wm, hm, cuts[:-1], np.diff(cuts), wins, rows, [], occluders, draw_style(rng, cfg), source,
+                          occluder_depth_m=sample_range(rng, cfg.occluder_depth_m))
 
     margin_px = int(round(cfg.margin_m * ppm))
     sky_px = int(round(cfg.sky_m * ppm))
@@ -654,7 +458,7 @@ def facade_from_image(image: np.ndarray, boxes_px: np.ndarray, rng: np.random.Ge
     edge = image[:3, :, :3].reshape(-1, 3).mean(axis=0).astype(np.float32)  # meet the photo's top smoothly
     tex[:sky_px] = np.clip(top * (1 - grad) + edge * grad, 0, 255).astype(np.uint8)[:, None, :]
     x0, y_top = -margin_px / ppm, hm + sky_px / ppm
-    occ_rgba, origin = _occluder_layer(_Canvas(tex, ppm, x0, y_top), layout, rng)
+    occ_rgba, origin = _occluder_layer(Canvas(tex, ppm, x0, y_top), layout, rng)
     ground, gppm, gdepth = _paint_ground(rng, layout.style, x0, wm - x0, False)
     return Facade(layout, tex, ppm, x0, y_top, ground, gppm, gdepth, facade_id, occ_rgba, origin, cfg.occluded_threshold,
                   bool(complete_labels))
