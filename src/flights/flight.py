@@ -37,6 +37,7 @@ import numpy as np
 import yaml
 
 from windowcount.image_io import IMAGE_EXTS, decode_rgb, image_size
+from windowcount.natural_sort import natural_key
 from windowcount.text_io import read_text
 from windowcount.flights import validation
 from windowcount.flights.warnings_log import FlightWarning, record_warning
@@ -130,10 +131,6 @@ def height_suffix(name: str) -> int | None:
     (``IMG_A1.jpg``: the digit ends a word, it is no height)."""
     m = _SUFFIX.search(Path(name).stem)
     return int(m.group(1)) if m else None
-
-
-def _natural_key(name: str):
-    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
 
 
 # ----------------------------------------------------------------------------- telemetry parsers
@@ -326,7 +323,7 @@ def _find_image_dir(root: Path) -> Path:
 
 
 def _list_images(image_dir: Path) -> list[str]:
-    return sorted((p.name for p in image_dir.iterdir() if p.suffix.lower() in IMAGE_EXTS and p.is_file()), key=_natural_key)
+    return sorted((p.name for p in image_dir.iterdir() if p.suffix.lower() in IMAGE_EXTS and p.is_file()), key=natural_key)
 
 
 def _read_sequence_yaml(root: Path) -> dict:
@@ -544,11 +541,11 @@ def read_flight(
     suffixes = [height_suffix(n) for n in names]
     t = arrays["time_s"]
     if all(s is not None for s in suffixes):
-        order = sorted(range(len(names)), key=lambda i: (suffixes[i], t[i] if np.isfinite(t[i]) else math.inf, _natural_key(names[i])))
+        order = sorted(range(len(names)), key=lambda i: (suffixes[i], t[i] if np.isfinite(t[i]) else math.inf, natural_key(names[i])))
     elif np.isfinite(t).all():
         order = list(np.argsort(t, kind="stable"))
     else:
-        order = sorted(range(len(names)), key=lambda i: _natural_key(names[i]))
+        order = sorted(range(len(names)), key=lambda i: natural_key(names[i]))
     names = [names[i] for i in order]
     arrays = {k: v[order] for k, v in arrays.items()}
     interpolated = interpolated[order]

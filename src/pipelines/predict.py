@@ -29,7 +29,6 @@ import glob
 import json
 import logging
 import os
-import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +41,7 @@ from omegaconf import DictConfig
 from windowcount.atomic_io import atomic_write_text
 from windowcount.drawing import draw_detections
 from windowcount.image_io import IMAGE_EXTS, UnreadableImage, decode_rgb, write_image_atomic
+from windowcount.natural_sort import natural_key
 from windowcount.progress import progress_bar
 from windowcount.structures import Detections, Detector
 
@@ -64,10 +64,6 @@ class InputFile:
     video: bool
 
 
-def _natural_key(name: str) -> list:
-    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
-
-
 def list_inputs(source: str | Path) -> list[InputFile]:
     """The files ``source`` stands for, sorted naturally: an image or video file, a folder's
     images, or a glob pattern's images and videos. Raises FileNotFoundError naming the source."""
@@ -88,7 +84,7 @@ def list_inputs(source: str | Path) -> list[InputFile]:
         raise FileNotFoundError(f"predict: source {text!r} is not an image, a video, a folder or a glob pattern")
     root = Path(os.path.commonpath([str(f.parent.resolve()) for f in files]))
     items = [InputFile(f, f.resolve().relative_to(root).as_posix(), f.suffix.lower() in VIDEO_EXTS) for f in files]
-    return sorted(items, key=lambda it: _natural_key(it.name))
+    return sorted(items, key=lambda it: natural_key(it.name))
 
 
 def frame_name(video_name: str, index: int) -> str:
