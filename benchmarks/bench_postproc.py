@@ -4,7 +4,7 @@ Target (issue 5): template matching <= 30 ms for a 960x720 frame with 4 detected
 
     NO_ALBUMENTATIONS_UPDATE=1 .venv/bin/python benchmarks/bench_postproc.py [--repeats 30] [--cmp 42]
 
-Frames are synthetic facades (src/postproc/toy_facade.py): 4 storeys x 5 windows; the detections
+Frames are synthetic facades (src/synthetic/toy_facade.py): 4 storeys x 5 windows; the detections
 are one window per storey (4 templates, 3 angles each); the other 16 windows are to be found.
 ``--cmp N`` also runs the recovery protocol on N real CMP images (every 9th file of
 ``<data>/cmp_facade/base``): ground-truth windows, every other window of each storey deleted,
@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 from windowcount.geometry import box_iou  # noqa: E402
 from windowcount.postproc.nms import merge  # noqa: E402
 from windowcount.postproc.post_processor import PostProcessor  # noqa: E402
-from windowcount.postproc.toy_facade import synthetic_facade  # noqa: E402
+from windowcount.synthetic.toy_facade import synthetic_facade  # noqa: E402
 from windowcount.structures import Detections, quads_to_boxes  # noqa: E402
 from benchmarks.machine import cpu_model  # noqa: E402
 

@@ -17,7 +17,7 @@ from windowcount.config import CHECKPOINT_DIR
 from windowcount.geometry import box_iou
 from windowcount.models.detector import WindowDetector
 from windowcount.models.network import NetOutput, predict_maps
-from windowcount.postproc.toy_facade import synthetic_facade
+from windowcount.synthetic.toy_facade import synthetic_facade
 from windowcount.structures import HFLIP_CORNER_PERM
 
 PERM = list(HFLIP_CORNER_PERM)

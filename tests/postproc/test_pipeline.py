@@ -11,7 +11,7 @@ from hydra.utils import instantiate
 
 from windowcount.geometry import box_iou
 from windowcount.postproc.post_processor import PostProcessor
-from windowcount.postproc.toy_facade import synthetic_facade
+from windowcount.synthetic.toy_facade import synthetic_facade
 from windowcount.structures import Detections, quads_to_boxes
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from windowcount.geometry import box_iou
-from windowcount.postproc.toy_facade import synthetic_facade
+from windowcount.synthetic.toy_facade import synthetic_facade
 from windowcount.postproc.template_match import MatchStats, find_peaks, make_templates, match_templates, to_gray
 from windowcount.structures import Detections, quads_to_boxes
 

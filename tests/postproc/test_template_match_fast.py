@@ -9,7 +9,7 @@ from windowcount.postproc.post_processor import PostProcessor
 from windowcount.postproc.template_match import (
     MatchStats, _best_angle, _match_all_angles, _subpixel_one, find_peaks, match_templates, subpixel_offsets,
 )
-from windowcount.postproc.toy_facade import synthetic_facade
+from windowcount.synthetic.toy_facade import synthetic_facade
 from windowcount.structures import Detections
 
 

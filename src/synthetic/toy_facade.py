@@ -1,4 +1,5 @@
-"""Synthetic facades with uniform storeys, for the post-processing tests and benchmark.
+"""Toy facade images with uniform storeys, for the post-processing tests and benchmark (one
+flat image in pixels, no camera or metres: the UAV flights are :mod:`windowcount.synthetic.facade`).
 
 Textured wall, a darker cornice band between storeys, and per storey ``per_storey`` windows
 (light frame, dark glass with a vertical gradient, a cross of muntins, a sill below). Each
