@@ -73,13 +73,6 @@ def read_labelme(path: str | Path, labels: tuple[str, ...] = ("window",)) -> Lab
     return LabelMeFile(path, image_path, size, shapes)
 
 
-def signed_area(quads: np.ndarray) -> np.ndarray:
-    """Shoelace area of (N, 4, 2) quads; > 0 when the corners run clockwise on the image (y down)."""
-    q = np.asarray(quads, np.float64).reshape(-1, 4, 2)
-    r = np.roll(q, -1, axis=1)
-    return 0.5 * (q[..., 0] * r[..., 1] - r[..., 0] * q[..., 1]).sum(axis=1)
-
-
 def read_labelme_folder(
     ds: Any,
     img_dir: Path,

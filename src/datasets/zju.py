@@ -18,8 +18,9 @@ import numpy as np
 
 from windowcount.datasets.base import FacadeDataset, Record, index_images
 from windowcount.datasets.cmp import read_cmp_folder
-from windowcount.datasets.labelme import LabelMeShape, read_labelme_folder, signed_area
+from windowcount.datasets.labelme import LabelMeShape, read_labelme_folder
 from windowcount.datasets.splits import hash_split
+from windowcount.geometry import signed_polygon_area
 from windowcount.structures import order_corners
 
 # LabelMe order of the published files (left-top, left-bottom, right-bottom, right-top) ->
@@ -58,7 +59,7 @@ class ZjuFacade(FacadeDataset):
                 f"in the order left-top, left-bottom, right-bottom, right-top"
             )
         q = sh.points[list(ZJU_TO_CORNER_ORDER)]
-        if signed_area(q)[0] <= 0:  # not the documented order: recover it from the geometry
+        if signed_polygon_area(q) <= 0:  # not the documented order: recover it from the geometry
             self.problems.note("windows not in the documented corner order (reordered by geometry)", ann)
             q = order_corners(q)[0]
         return q

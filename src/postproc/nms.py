@@ -10,32 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from windowcount.geometry import box_area
+from windowcount.geometry import box_ios, box_iou_ios  # noqa: F401 (box_ios: its old home, still imported)
 from windowcount.structures import Detections
 
-
-def _intersection(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pairwise intersection areas of (N, 4) and (M, 4) boxes -> (N, M), per coordinate (2-D ops)."""
-    w = np.minimum.outer(a[:, 2], b[:, 2]) - np.maximum.outer(a[:, 0], b[:, 0])
-    h = np.minimum.outer(a[:, 3], b[:, 3]) - np.maximum.outer(a[:, 1], b[:, 1])
-    return np.maximum(w, 0.0) * np.maximum(h, 0.0)
-
-
-def _iou_ios(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """IoU and intersection over the ``a`` box's area, from one intersection matrix."""
-    inter = _intersection(a, b)
-    area_a, area_b = box_area(a)[:, None], box_area(b)[None, :]
-    union = area_a + area_b - inter
-    iou = np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
-    ios = np.where(area_a > 0, inter / np.maximum(area_a, 1e-12), 0.0)
-    return iou, ios
-
-
-def box_ios(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pairwise intersection over the area of the ``a`` box: (N, 4), (M, 4) -> (N, M)."""
-    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
-    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
-    return _iou_ios(a, b)[1]
+_iou_ios = box_iou_ios  # its old name here, still imported by tests
 
 
 def suppress_candidates(
@@ -60,14 +38,14 @@ def suppress_candidates(
     fixed = np.asarray(fixed_boxes, dtype=np.float64).reshape(-1, 4)
     alive = np.ones(n, dtype=bool)
     if len(fixed):
-        iou, ios = _iou_ios(cand_boxes, fixed)
+        iou, ios = box_iou_ios(cand_boxes, fixed)
         alive &= ~((iou > iou_threshold) | (ios > max_overlap)).any(axis=1)
     order = np.argsort(-scores, kind="stable")
     order = order[alive[order]]
     if len(order) == 0:
         return np.zeros(0, dtype=np.int64)
     b = cand_boxes[order]
-    iou, ios = _iou_ios(b, b)
+    iou, ios = box_iou_ios(b, b)
     dup = (iou > iou_threshold) | (ios > max_overlap) | (ios.T > max_overlap)
     suppressed = np.zeros(len(order), dtype=bool)
     keep = []

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from windowcount.camera import CameraIntrinsics, CameraPose, image_to_facade, project_points
+from windowcount.geometry import box_intersection, box_iou
 from windowcount.synthetic.generator import RenderedFlight, _build
 
 __all__ = ["ErrorModel", "KINDS", "MIN_BOX_PX", "NMS_IOU", "SecondPlane", "SimulatedDetections", "error_levels",
@@ -155,19 +156,6 @@ def _quad_boxes(quads: np.ndarray) -> np.ndarray:
     return np.concatenate([q.min(1), q.max(1)], 1)
 
 
-def _intersection(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(A, B) intersection areas of boxes a (A, 4) and b (B, 4)."""
-    wh = np.clip(np.minimum(a[:, None, 2:], b[None, :, 2:]) - np.maximum(a[:, None, :2], b[None, :, :2]), 0, None)
-    return wh[..., 0] * wh[..., 1]
-
-
-def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(A, B) IoU of boxes a (A, 4) and b (B, 4)."""
-    inter = _intersection(a, b)
-    area_a, area_b = np.prod(a[:, 2:] - a[:, :2], axis=1), np.prod(b[:, 2:] - b[:, :2], axis=1)
-    return inter / np.maximum(area_a[:, None] + area_b[None, :] - inter, 1e-9)
-
-
 def perfect_boxes(flight: RenderedFlight) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Per frame: what a perfect detector returns, (n_f, 4) boxes, and their facade window ids."""
     boxes, ids = [], []
@@ -260,7 +248,7 @@ def _false_boxes(n: int, size: np.ndarray, windows: np.ndarray, intr: CameraIntr
     if n == 0:
         return np.zeros((0, 4))
     pad = 0.02 * np.array([-bw, -bh, bw, bh])  # plain wall: clear of every window, by a hair
-    clear = ~(_intersection(cand + pad, windows) > 0).any(1) if len(windows) else np.ones(len(cand), bool)
+    clear = ~(box_intersection(cand + pad, windows) > 0).any(1) if len(windows) else np.ones(len(cand), bool)
     corners = cand[:, [0, 1, 2, 1, 2, 3, 0, 3]].reshape(-1, 2)
     fx = image_to_facade(corners, intr, pose).reshape(-1, 4, 2)
     on = np.isfinite(fx).all((1, 2)) & (fx[..., 0] >= 0).all(1) & (fx[..., 0] <= facade_wh[0]).all(1)
@@ -269,7 +257,7 @@ def _false_boxes(n: int, size: np.ndarray, windows: np.ndarray, intr: CameraIntr
     for b in cand[clear & on]:  # the few accepted boxes must not overlap one another
         if len(chosen) == n:
             break
-        if not chosen or not (_intersection(b[None], np.array(chosen)) > 0).any():
+        if not chosen or not (box_intersection(b[None], np.array(chosen)) > 0).any():
             chosen.append(b)
     return np.array(chosen).reshape(-1, 4)
 
@@ -306,7 +294,7 @@ def simulate_detections(flight: RenderedFlight, model: ErrorModel, rng: np.rando
             b = _plane_boxes(plane.windows_m, plane.z_m, intr, pose)
             valid = np.isfinite(b).all(1)
             c = _clip(np.where(valid[:, None], b, 0.0), intr)
-            ok = valid & _big_enough(c) & ~(_iou(c, _clip(every[f], intr)) > NMS_IOU).any(1)
+            ok = valid & _big_enough(c) & ~(box_iou(c, _clip(every[f], intr)) > NMS_IOU).any(1)
             sec.append(c[ok])
             sec_id.append(np.flatnonzero(ok))
     s_counts = [len(b) for b in sec]

@@ -17,6 +17,7 @@ import numpy as np
 
 from windowcount.synthetic.facade import Facade
 from windowcount.camera import CameraIntrinsics, CameraPose, facade_to_image_homography, project_points
+from windowcount.geometry import polygon_area
 
 
 @dataclass
@@ -208,11 +209,6 @@ def window_quads(facade: Facade, intr: CameraIntrinsics, pose: CameraPose) -> tu
     return uv.reshape(-1, 4, 2), z.reshape(-1, 4)
 
 
-def _polygon_area(q: np.ndarray) -> np.ndarray:
-    x, y = q[..., 0], q[..., 1]
-    return 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y, axis=-1))
-
-
 def _quad_pixels(quad: np.ndarray, w: int, h: int) -> tuple[slice, slice, np.ndarray] | None:
     """Pixels of the image whose centre lies inside a convex quad in CORNER_ORDER:
     (rows, cols, mask over that window of the image), None when there are none."""
@@ -251,7 +247,7 @@ def frame_annotations(facade: Facade, intr: CameraIntrinsics, pose: CameraPose,
     overlap = ahead & np.all(q_hi > lo, axis=1) & np.all(q_lo < hi, axis=1)
     inside = np.all((quads >= lo) & (quads <= hi), axis=(1, 2))
     rect = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]], np.float32)
-    area = _polygon_area(quads)
+    area = polygon_area(quads)
     alpha = occluder_alpha(facade, intr, pose)
     if alpha is not None:  # skip the per-pixel test for windows away from every occluder
         rows, cols = np.flatnonzero(alpha.any(axis=1)), np.flatnonzero(alpha.any(axis=0))
