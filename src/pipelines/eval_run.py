@@ -26,15 +26,15 @@ import math
 import sys
 import time
 import warnings
-from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from windowcount.eval.coco_metrics import coco_summary
 from windowcount.eval.detection import match_samples, summarize, summarize_groups
 from windowcount.eval.matching import MatchResult
+from windowcount.prefetch import prefetched
 from windowcount.structures import Detections, FacadeSample
 
 log = logging.getLogger(__name__)
@@ -70,30 +70,6 @@ def _check_detections(d, what: str) -> Detections:
     if not isinstance(d, Detections):
         raise TypeError(f"{what} returned {type(d).__name__}, expected windowcount.structures.Detections")
     return d
-
-
-def _prefetched(dataset, n: int, depth: int) -> Iterator[FacadeSample]:
-    """``dataset[0] .. dataset[n - 1]`` in order; with ``depth > 0`` the next ``depth`` items are
-    decoded in a background thread (bounded: at most ``depth`` waiting) while the current one is
-    used. Image decoding (OpenCV, PIL) releases the GIL, so it overlaps the detector."""
-    if depth <= 0:
-        for i in range(n):
-            yield dataset[i]
-        return
-    from concurrent.futures import ThreadPoolExecutor
-
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="evaluate-decode")
-    pending: deque = deque()
-    try:
-        for j in range(min(depth, n)):
-            pending.append(pool.submit(dataset.__getitem__, j))
-        for i in range(n):
-            item = pending.popleft().result()  # a decoding error is raised here, in order
-            if i + depth < n:
-                pending.append(pool.submit(dataset.__getitem__, i + depth))
-            yield item
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _timed(fn: Callable, *args) -> tuple[Any, float]:
@@ -141,7 +117,7 @@ def run_evaluation(
         waiting.clear()
 
     try:
-        for i, s in enumerate(_prefetched(dataset, n, int(prefetch))):
+        for i, s in enumerate(prefetched(dataset.__getitem__, range(n), int(prefetch), "evaluate-decode")):
             if not isinstance(s, FacadeSample):
                 raise TypeError(f"dataset item {i} is {type(s).__name__}, expected FacadeSample")
             # loaders replace an unreadable image by the next readable one during training; here that
@@ -208,10 +184,6 @@ class RunMetrics:
     match_model: MatchResult
     match_postproc: MatchResult | None
     coco: dict = field(default_factory=dict)  # pycocotools summary of All: ap, ap50, ap75, ar100
-
-
-def _nan_if_none(x) -> float:
-    return float("nan") if x is None else float(x)
 
 
 def _metric_row(model_sum: dict, post_sum: dict | None, ap_coco: float) -> dict:
