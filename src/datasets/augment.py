@@ -209,7 +209,7 @@ class TrainAugment:
             q, _ = dv.clip_to_visible(q, s, c.min_visible_fraction)
         visible = (q[..., 0] >= 0) & (q[..., 0] < s) & (q[..., 1] >= 0) & (q[..., 1] < s)
         keep = visible.any(1)
-        img = degrade(np.ascontiguousarray(img), c, rng)
+        img = apply_photometric_degradations(np.ascontiguousarray(img), c, rng)
         return np.ascontiguousarray(img), q[keep], visible[keep]
 
 
@@ -233,7 +233,7 @@ def drone_crop(image: np.ndarray, quads: np.ndarray, cfg: AugmentConfig, rng: np
     return None
 
 
-def degrade(image: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
+def apply_photometric_degradations(image: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
     """The photometric degradations of ``cfg`` that fire, in camera order (exposure, grading,
     contrast, blur, sensor noise, then the encoder); draws nothing from ``rng`` when all are off."""
     c, img = cfg, image

@@ -159,8 +159,9 @@ class FrameRenderer:
             y = p[1] / p[2]
         return np.where(p[2] > 0, y, -np.inf)
 
-    def degrade(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Exposure, motion blur, sensor noise, JPEG artefacts (pixels only)."""
+    def apply_camera_effects(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The camera's photo effects on a clean frame: exposure, lens and motion blur, sensor noise,
+        JPEG artefacts (pixels only; ``RenderConfig.degrade`` switches them on)."""
         cfg = self.cfg
         gain = self.gain * (1.0 + rng.uniform(-cfg.exposure_jitter, cfg.exposure_jitter))
         curve = 255.0 * (np.arange(256) / 255.0) ** self.gamma * gain
@@ -191,7 +192,7 @@ class FrameRenderer:
     def render(self, pose: CameraPose, seed: int) -> np.ndarray:
         img = self.render_geometry(pose)
         if self.cfg.degrade:
-            img = self.degrade(img, np.random.default_rng(seed))
+            img = self.apply_camera_effects(img, np.random.default_rng(seed))
         return img
 
 
