@@ -52,7 +52,7 @@ def write_long_flight(root: Path, n_frames: int, distinct: int, seed: int = 0) -
     import yaml
 
     from windowcount.detections_csv import write_detections_csv
-    from windowcount.pipelines.flight_counting import ground_truth_detections
+    from windowcount.pipelines.ground_truth_boxes import ground_truth_detections
     from windowcount.synthetic.generator import generate_flights, generator_config
 
     gen = generator_config({"facade": {"storeys": [8, 8]}, "flight": {"max_frames": distinct, "step_m": [0.2, 0.3]}})

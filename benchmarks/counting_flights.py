@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from windowcount.pipelines.flight_counting import ground_truth_detections
+from windowcount.pipelines.ground_truth_boxes import ground_truth_detections
 
 
 def main() -> None:

@@ -55,7 +55,7 @@ sequences: []
 counting:
   truth_name: truth.json
   count_fn:           # a _partial_ callable DIR -> {"windows", "storeys", "window_to_facade_ratio"}
-    _target_: windowcount.pipelines.flight_counting.count_sequence
+    _target_: windowcount.pipelines.evaluation.count_for_metrics
     _partial_: true
     output_root: ${output_dir}/counting   # count.json + panorama.png of every flight
     ckpt: null        # null: count.py's default (the shipped model in checkpoints/)

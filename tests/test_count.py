@@ -27,7 +27,7 @@ def small_flight(tmp_path_factory):
 
 
 def _gt_csv(flight_dir: Path, out: Path) -> Path:
-    from windowcount.pipelines.flight_counting import gt_detections_csv
+    from windowcount.pipelines.ground_truth_boxes import gt_detections_csv
 
     return gt_detections_csv(flight_dir, out)
 

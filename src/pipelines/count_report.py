@@ -10,10 +10,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import tempfile
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from time import perf_counter
@@ -27,15 +23,15 @@ from windowcount.detections_csv import write_detections_csv
 from windowcount.drawing import compose_sheet, sheet_frames, sheet_tile
 from windowcount.flights.flight import Flight, load_frame
 from windowcount.image_io import write_image_atomic
+from windowcount.prefetch import prefetched
 from windowcount.mapping.counting import CountParams, FlightCount
 from windowcount.progress import progress_bar
 from windowcount.provenance import SCHEMA_VERSION
 from windowcount.structures import Detections
 
-__all__ = ["CountReport", "OUTPUT_FILES", "prepare_output_dir", "write_count_report", "unique_windows_csv",
-           "run_detections", "render_panorama", "prefetched"]
+__all__ = ["CountReport", "OUTPUT_FILES", "write_count_report", "unique_windows_csv", "run_detections", "render_panorama"]
 
-# what a run owns in its folder
+# what a run owns in its folder (cleared before a rerun: windowcount.pipelines.output_folder)
 OUTPUT_FILES = ("count.json", "unique_windows.csv", "detections.csv", "detections.png", "panorama.png")
 
 
@@ -138,55 +134,8 @@ def render_panorama(report: CountReport, images: Iterable[np.ndarray | None], px
                         partial=getattr(res, "partial", None), low_support=getattr(res, "low_support", None))
 
 
-def prepare_output_dir(out_dir: str | Path, keep: Iterable[str | Path | None] = ()) -> list[str]:
-    """Make ``out_dir`` (OSError when it cannot be written) and remove the :data:`OUTPUT_FILES`
-    of an earlier run there, so none of them passes for this run's; returns the names removed.
-    Other files in the folder are left alone, and so are the paths in ``keep``: this run's inputs
-    (``count.py detections=OUT/detections.csv output_dir=OUT`` recounts an earlier run in place;
-    its ``detections.csv`` is read first and replaced when the new one is written)."""
-    out_dir = Path(out_dir)
-    inputs = {Path(str(k)).expanduser().resolve() for k in keep if k is not None}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".count-write-test-")  # os.access says yes to root
-    os.close(fd)
-    os.unlink(probe)
-    removed = []
-    for name in OUTPUT_FILES:
-        p = out_dir / name
-        if p.resolve() in inputs:
-            continue
-        if p.is_file() or p.is_symlink():
-            p.unlink()
-            removed.append(name)
-    return removed
-
-
 def _enabled(opts: Mapping[str, Any] | None) -> bool:
     return opts is not None and bool(opts.get("enabled", True))
-
-
-def prefetched(frame: Callable[[int], np.ndarray | None], positions: Iterable[int], ahead: int = 1) -> Iterator[np.ndarray | None]:
-    """``frame(k)`` for each position in order, the next ``ahead`` decoded by a background thread
-    while the caller works on the current one (decoding releases the GIL); at most ``ahead + 1``
-    frames alive."""
-    positions = list(positions)
-    if ahead < 1 or len(positions) < 2:
-        for k in positions:
-            yield frame(k)
-        return
-    pending: deque = deque()
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="count-report") as pool:
-        try:
-            it = iter(positions)
-            for k in it:
-                pending.append(pool.submit(frame, k))
-                if len(pending) > ahead:
-                    yield pending.popleft().result()
-            while pending:
-                yield pending.popleft().result()
-        finally:
-            for f in pending:
-                f.cancel()
 
 
 def write_count_report(report: CountReport, out_dir: str | Path,
@@ -236,7 +185,7 @@ def _write_pictures(report: CountReport, out_dir: Path, images: Any, sheet_opts:
     positions = range(n) if pano_opts is not None else shown.tolist()
 
     def frames() -> Iterator[np.ndarray | None]:
-        src = prefetched(frame, positions)
+        src = prefetched(frame, positions, thread_name="count-report")
         for k in positions:  # no zip: its reused tuple would keep the last frame alive
             img = next(src)
             if k in on_sheet:

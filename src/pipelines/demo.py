@@ -21,8 +21,16 @@ os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 
 from windowcount.config import CHECKPOINT_DIR, default_root_dir  # noqa: E402
 from windowcount.synthetic.generator import generator_config, generate_flights  # noqa: E402
-from windowcount.pipelines.flight_counting import count_sequence  # noqa: E402
+from windowcount.pipelines.counting_pipeline import count_flight_folder, count_line  # noqa: E402
+from windowcount.pipelines.ground_truth_boxes import gt_detections_csv  # noqa: E402
 from windowcount.models.checkpoint import find_shipped_checkpoint  # noqa: E402
+
+
+def _count(flight: Path, out_dir: Path, **kw) -> dict:
+    """count's outputs for ``flight`` in ``out_dir`` and its line printed; the count.json document."""
+    report = count_flight_folder(flight, output_dir=out_dir, **kw)
+    print(count_line(report, out_dir))
+    return report.to_json()
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -46,9 +54,10 @@ def main(argv: list[str] | None = None) -> dict:
         if ckpt is None:
             print("[2/3] no shipped model in checkpoints/: skipping detection (see checkpoints/README.md)")
         else:
-            results["detector"] = count_sequence(flight, out / "count_detector", ckpt=str(ckpt))
+            results["detector"] = _count(flight, out / "count_detector" / flight.name, ckpt=str(ckpt))
             print(f"[2/3] detector {ckpt.name} + post-processing + mapping -> {out / 'count_detector' / flight.name}")
-        results["ground_truth_boxes"] = count_sequence(flight, out / "count_ground_truth", detections="ground_truth")
+        gt_out = out / "count_ground_truth" / flight.name
+        results["ground_truth_boxes"] = _count(flight, gt_out, detections=gt_detections_csv(flight, gt_out / "ground_truth_boxes.csv"))
         print(f"[3/3] ground-truth boxes + mapping -> {out / 'count_ground_truth' / flight.name}")
 
     print(f"\n| input | windows | storeys | windows per storey | window/facade ratio |\n|---|---|---|---|---|")

@@ -16,7 +16,8 @@ from windowcount.structures import Detector
 TASK_KEYS = ("backend", "threads")  # top-level task keys handed to a detector factory that takes them
 
 
-def _takes(fn: Callable[..., Any], name: str) -> bool:
+def takes_keyword(fn: Callable[..., Any], name: str) -> bool:
+    """Whether ``fn`` accepts keyword ``name`` (a detector or factory need not take every key)."""
     try:
         params = inspect.signature(fn).parameters
     except (TypeError, ValueError):  # a builtin without a signature
@@ -39,7 +40,7 @@ def detector_factory(cfg: DictConfig) -> Callable[[str], Detector]:
     as it is)."""
     factory = hydra.utils.instantiate(cfg.detector)
     node = cfg.detector or {}
-    extra = {k: cfg.get(k) for k in TASK_KEYS if cfg.get(k) is not None and k not in node and _takes(factory, k)}
+    extra = {k: cfg.get(k) for k in TASK_KEYS if cfg.get(k) is not None and k not in node and takes_keyword(factory, k)}
     return functools.partial(factory, **extra) if extra else factory
 
 

@@ -18,6 +18,30 @@ from windowcount.structures import Detections, Detector
 log = logging.getLogger(__name__)
 
 
+def count_for_metrics(sequence: str | Path, output_root: str | Path | None = None, ckpt: str | None = None,
+                      detections: str | None = None, overrides: Sequence[str] = ()) -> dict:
+    """``counting.count_fn``: one flight counted by count's pipeline
+    (``windowcount.pipelines.counting_pipeline.count_flight_folder``), written to
+    ``output_root/<name>`` (default ``DIR/count_eval``); its count.json document.
+
+    ``detections``: None runs the detector (``ckpt``, default the shipped model);
+    ``"ground_truth"`` uses the flight's annotated boxes (synthetic flights), which measures the
+    mapping and counting stage alone; any other string is a file name inside the folder."""
+    from windowcount.pipelines.counting_pipeline import count_flight_folder, count_line
+    from windowcount.pipelines.ground_truth_boxes import gt_detections_csv
+
+    seq = Path(sequence)
+    out = Path(output_root) / seq.name if output_root else seq / "count_eval"
+    boxes = None
+    if detections == "ground_truth":
+        boxes = gt_detections_csv(seq, out / "ground_truth_boxes.csv")
+    elif detections:
+        boxes = seq / detections
+    report = count_flight_folder(seq, detections=boxes, ckpt=ckpt or None, output_dir=out, overrides=overrides)
+    print(count_line(report, out))
+    return report.to_json()
+
+
 def resolve_checkpoints(ckpt: str | Path | Sequence[str | Path] | None, ckpts: Mapping[str, str | Path | None] | None,
                         default_ckpt: str | Path | None = None) -> dict[str, str]:
     """Name -> path of the checkpoints to evaluate, in order.

@@ -1,14 +1,11 @@
-"""``count.py``'s pipeline as a callable for ``evaluate.py sequences=[...]`` (counting metrics).
-
-``count_sequence(DIR)`` composes ``conf/count.yaml`` with ``sequence=DIR`` and the given
-overrides, runs the same ``run_count`` a user runs, and returns its ``count.json`` dict.
+"""A synthetic flight's annotated windows as per-frame boxes: the detector-free input that
+measures the counting stage alone (the demo, the counting tests and benchmarks), in memory or as
+the detections CSV ``count detections=FILE`` reads.
 """
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Sequence
-
 import numpy as np
 
 from windowcount.structures import Detections
@@ -36,25 +33,3 @@ def gt_detections_csv(flight_dir: str | Path, out_csv: str | Path) -> Path:
     from windowcount.detections_csv import write_detections_csv
 
     return write_detections_csv(out_csv, ground_truth_detections(flight_dir), decimals=3)
-
-
-def count_sequence(sequence: str | Path, output_root: str | Path | None = None, ckpt: str | None = None,
-                   detections: str | None = None, overrides: Sequence[str] = ()) -> dict:
-    """Count one flight folder with count.py's pipeline; outputs go to ``output_root/<name>``.
-
-    ``detections``: None runs the detector (``ckpt``, default the shipped model);
-    ``"ground_truth"`` uses the flight's annotated boxes (synthetic flights), which measures
-    the mapping and counting stage alone; any other string is a file name inside the folder.
-    """
-    from windowcount.pipelines.counting_pipeline import compose_count, run_count
-
-    seq = Path(sequence)
-    out = Path(output_root) / seq.name if output_root else seq / "count_eval"
-    args = [f"sequence={seq}", f"output_dir={out}", "progress=false", *overrides]
-    if ckpt:
-        args.append(f"ckpt={ckpt}")
-    if detections == "ground_truth":
-        args.append(f"detections={gt_detections_csv(seq, out / 'ground_truth_boxes.csv')}")
-    elif detections:
-        args.append(f"detections={seq / detections}")
-    return run_count(compose_count(args))

@@ -18,7 +18,7 @@ from hydra import compose, initialize_config_dir
 from windowcount.config import CONFIG_DIR
 from windowcount.eval.counting_metrics import TRUTH_FORM, counting_metrics, evaluate_sequences, load_counts
 from windowcount.pipelines.eval_report import write_counting_tables
-from windowcount.pipelines.flight_counting import ground_truth_detections
+from windowcount.pipelines.ground_truth_boxes import ground_truth_detections
 from windowcount.structures import Detections
 
 from tests.helpers.count_flights import write_small_flight

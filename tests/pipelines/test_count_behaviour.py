@@ -20,7 +20,7 @@ import pytest
 from windowcount.flights.flight import load_frame, read_flight
 from windowcount.flights.tello_log import format_log_line
 from windowcount.pipelines.counting_pipeline import build_count_report, run_count
-from windowcount.pipelines.flight_counting import ground_truth_detections
+from windowcount.pipelines.ground_truth_boxes import ground_truth_detections
 from windowcount.structures import Detections
 
 from tests.helpers.count_flights import count_cfg, write_small_flight

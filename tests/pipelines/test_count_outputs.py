@@ -12,9 +12,9 @@ import pytest
 
 from windowcount.detections_csv import read_detections_csv
 from windowcount.drawing import SOURCE_COLOURS, detections_sheet, draw_detections, sheet_text_scale
-from windowcount.pipelines.count_report import (OUTPUT_FILES, CountReport, prepare_output_dir, render_panorama,
-                                                run_detections, write_count_report)
+from windowcount.pipelines.count_report import OUTPUT_FILES, CountReport, render_panorama, run_detections, write_count_report
 from windowcount.pipelines.counting_pipeline import build_count_report
+from windowcount.pipelines.output_folder import prepare_output_folder
 from windowcount.structures import Detections
 
 from tests.helpers.count_flights import count_cfg, write_small_flight
@@ -22,7 +22,7 @@ from tests.helpers.count_flights import count_cfg, write_small_flight
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory) -> CountReport:
-    from windowcount.pipelines.flight_counting import gt_detections_csv
+    from windowcount.pipelines.ground_truth_boxes import gt_detections_csv
 
     root = tmp_path_factory.mktemp("outputs")
     fl = write_small_flight(root)
@@ -80,10 +80,11 @@ def test_counting_detections_csv_again_gives_the_same_count(report, tmp_path):
 def test_a_rerun_keeps_the_detections_it_reads(tmp_path):
     for name in OUTPUT_FILES:
         (tmp_path / name).write_text("earlier run")
-    removed = prepare_output_dir(tmp_path, keep=[tmp_path / "detections.csv", None])
+    removed = prepare_output_folder("count", tmp_path, OUTPUT_FILES, keep=[tmp_path / "detections.csv"])
     assert "detections.csv" not in removed and set(removed) == set(OUTPUT_FILES) - {"detections.csv"}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["detections.csv"]
-    assert prepare_output_dir(tmp_path) == ["detections.csv"]  # not an input this time: an earlier run's output
+    # not an input this time: an earlier run's output
+    assert prepare_output_folder("count", tmp_path, OUTPUT_FILES) == ["detections.csv"]
 
 
 def test_the_panorama_draws_the_counts_flags(report):

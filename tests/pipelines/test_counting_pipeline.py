@@ -19,7 +19,7 @@ _cfg = count_cfg
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     """A small synthetic flight and a CSV of its ground-truth boxes."""
-    from windowcount.pipelines.flight_counting import gt_detections_csv
+    from windowcount.pipelines.ground_truth_boxes import gt_detections_csv
 
     root = tmp_path_factory.mktemp("flight")
     fl = write_small_flight(root)
@@ -131,7 +131,7 @@ def test_the_provenance_records_the_given_boxes_file(flight, tmp_path):
 
 def test_count_flight_folder_takes_boxes_in_memory_or_a_file(flight, tmp_path, monkeypatch):
     from windowcount.pipelines.counting_pipeline import count_flight_folder
-    from windowcount.pipelines.flight_counting import ground_truth_detections
+    from windowcount.pipelines.ground_truth_boxes import ground_truth_detections
 
     seq, det_csv = flight
     monkeypatch.chdir(tmp_path)  # nothing is written, not even Hydra's outputs/
@@ -232,7 +232,7 @@ def long_flight(tmp_path_factory):
     """40 frames of 160x120 (a climb in small steps: depth pairs up to depth.max_gap apart) and its boxes."""
     import dataclasses
 
-    from windowcount.pipelines.flight_counting import gt_detections_csv
+    from windowcount.pipelines.ground_truth_boxes import gt_detections_csv
     from windowcount.synthetic.flight_plan import CameraConfig
     from windowcount.synthetic.generator import build_facade, make_flight, small_config, write_flight
 
@@ -299,15 +299,15 @@ def test_frames_are_streamed_never_all_kept(long_flight, tmp_path, monkeypatch, 
     import dataclasses
 
     import windowcount.pipelines.count_report as cr
-    import windowcount.pipelines.counting_pipeline as cp
+    import windowcount.pipelines.frame_pass as fp
 
     live, reads = _LiveFrames(), _LiveFrames(tuple_out=True)
-    monkeypatch.setattr(cp, "load_frame", live)  # the detector's measuring pass
-    monkeypatch.setattr(cp, "read_frame", reads)  # the frame pass (decoding threads)
+    monkeypatch.setattr(fp, "load_frame", live)  # the detector's measuring pass
+    monkeypatch.setattr(fp, "read_frame", reads)  # the frame pass (decoding threads)
     monkeypatch.setattr(cr, "load_frame", live)
     seq, det_csv = long_flight
     over = {"depth_m": "auto", "pitch_source": "auto", "heights": "visual"}  # every stage that reads frames
-    most = cp.FRAME_WORKERS + 1  # the frame pass: the frames decoded ahead and the one detected
+    most = fp.FRAME_WORKERS + 1  # the frame pass: the frames decoded ahead and the one detected
     measured = 0
     if boxes == "given":
         rep = _report(_cfg(sequence=seq, detections=det_csv, output_dir=tmp_path, **over))

@@ -5,7 +5,8 @@ import warnings
 import numpy as np
 import pytest
 
-import windowcount.pipelines.counting_pipeline as cp
+import windowcount.pipelines.camera_trajectory as ct
+import windowcount.pipelines.frame_pass as fp
 from windowcount.flights.flight import read_flight
 
 from tests.helpers.count_flights import write_small_flight
@@ -14,7 +15,7 @@ from tests.helpers.count_flights import write_small_flight
 @pytest.fixture(scope="module")
 def frames(tmp_path_factory):
     seq = write_small_flight(tmp_path_factory.mktemp("pass"))
-    return cp.FrameSource(read_flight(seq))
+    return fp.FrameSource(read_flight(seq))
 
 
 def match_pairs(frames, depth_opts, need_depth, need_steps):
@@ -22,7 +23,7 @@ def match_pairs(frames, depth_opts, need_depth, need_steps):
     each pair's frames decoded again, features computed per frame, in pair order."""
     from windowcount.mapping.depth import match_feature_sets, orb_features
 
-    rule = cp.PairRule(need_depth, need_steps, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"])
+    rule = ct.PairRule(need_depth, need_steps, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"])
     out, live = {}, {}
     for a, b in sorted(rule.pairs(frames.flight.height_m)):
         for k in [k for k in live if k < a]:
@@ -39,17 +40,17 @@ def match_pairs(frames, depth_opts, need_depth, need_steps):
 def _pass(frames, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return cp.scan_frames(frames, frames.flight.camera, **kw)
+        return fp.scan_frames(frames, frames.flight.camera, **kw)
 
 
 @pytest.mark.parametrize("workers", [0, 2])
 def test_the_pass_gives_what_the_stages_gave_one_by_one(frames, workers):
-    rule = cp.PairRule(depth=True, steps=True, min_dh_m=0.1, max_dh_m=3.0, max_gap=3)
+    rule = ct.PairRule(depth=True, steps=True, min_dh_m=0.1, max_dh_m=3.0, max_gap=3)
     got = _pass(frames, lines=True, pairs=rule, workers=workers)
     n = len(frames)
     assert got.kept.tolist() == list(range(n)) and got.unreadable == []
     # the stages as they were: the attitude from each frame's lines, matches of each pair decoded again
-    ref_att = cp._image_attitude(frames, frames.flight.camera, False)
+    ref_att = ct._image_attitude(frames, frames.flight.camera, False)
     assert np.array_equal(got.image_attitude, ref_att, equal_nan=True)
     ref = match_pairs(frames, {"min_dh_m": 0.1, "max_dh_m": 3.0, "max_gap": 3}, True, True)
     assert list(got.matches) == sorted(ref) == sorted(rule.pairs(frames.flight.height_m))
@@ -64,7 +65,7 @@ def test_the_detector_sees_every_readable_frame_in_order_and_the_wanted_ones_are
     seen = []
     wanted = set(frames.flight.images[::2])
     got = _pass(frames, detect=lambda name, img: seen.append((name, img.shape)), wanted=wanted.__contains__,
-                pairs=cp.PairRule(depth=False, steps=True), workers=2)
+                pairs=ct.PairRule(depth=False, steps=True), workers=2)
     h, w = frames.flight.camera.height, frames.flight.camera.width
     assert seen == [(n, (h, w, 3)) for n in frames.flight.images]
     assert got.kept.tolist() == list(range(0, len(frames), 2)) and got.image_attitude is None
@@ -78,13 +79,13 @@ def test_an_unreadable_frame_is_warned_once_and_skipped(frames, tmp_path):
     shutil.copytree(frames.flight.root, seq)
     bad = sorted((seq / "images").glob("*.png"))[2]
     bad.write_bytes(b"broken")
-    src = cp.FrameSource(read_flight(seq))
+    src = fp.FrameSource(read_flight(seq))
     with pytest.warns(UserWarning, match=bad.name) as rec:
-        got = cp.scan_frames(src, src.flight.camera, lines=True, workers=2)
+        got = fp.scan_frames(src, src.flight.camera, lines=True, workers=2)
     assert got.unreadable == [bad.name] and 2 not in got.kept.tolist() and len(got.image_attitude) == len(src) - 1
     assert sum(bad.name in str(r.message) for r in rec) == 1
     assert sum(bad.name in m for m in src.flight.warnings) == 1
-    again = cp.scan_frames(src, workers=2)  # known unreadable: not decoded nor warned again
+    again = fp.scan_frames(src, workers=2)  # known unreadable: not decoded nor warned again
     assert again.unreadable == [bad.name] and sum(bad.name in m for m in src.flight.warnings) == 1
 
 
@@ -92,6 +93,6 @@ def test_an_error_in_a_worker_reaches_the_caller(frames, monkeypatch):
     def broken(flight, i):
         raise RuntimeError("decoder exploded")
 
-    monkeypatch.setattr(cp, "read_frame", broken)
+    monkeypatch.setattr(fp, "read_frame", broken)
     with pytest.raises(RuntimeError, match="decoder exploded"):
-        cp.scan_frames(cp.FrameSource(frames.flight), workers=2)
+        fp.scan_frames(fp.FrameSource(frames.flight), workers=2)

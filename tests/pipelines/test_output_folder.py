@@ -94,23 +94,3 @@ def test_prepare_output_folder_stops_naming_the_folder_and_logs_what_it_removed(
     with caplog.at_level(logging.INFO, logger="evaluate"):
         assert prepare_output_folder("evaluate", tmp_path / "o", ["metrics.json", "table1.md"]) == ["metrics.json"]
     assert "removed metrics.json of an earlier run" in caplog.text
-
-
-def test_counts_own_check_is_the_shared_one(tmp_path):
-    """count_report.prepare_output_dir is remove_owned(check_writable(DIR), OUTPUT_FILES): the same
-    files removed, the same folders refused."""
-    from windowcount.pipelines.count_report import OUTPUT_FILES, prepare_output_dir
-
-    folders = []
-    for k in range(2):
-        d = tmp_path / f"o{k}"
-        d.mkdir()
-        for name in (*OUTPUT_FILES, "mine.txt"):
-            (d / name).write_text("old")
-        folders.append(d)
-    assert prepare_output_dir(folders[0]) == remove_owned(check_writable(folders[1]), OUTPUT_FILES)
-    assert files_in(folders[0]) == files_in(folders[1]) == ["mine.txt"]
-    (tmp_path / "f").write_text("x")
-    for call in (prepare_output_dir, lambda d: remove_owned(check_writable(d), OUTPUT_FILES)):
-        with pytest.raises(OSError):
-            call(tmp_path / "f" / "out")

@@ -1,0 +1,180 @@
+"""The camera and its track over a flight, for counting: the intrinsics that fit the frames, which
+frames are feature-matched (:class:`PairRule`), the attitude under each pitch source, the facade
+distance from the matches, the camera heights and sideways positions, and the choice of attitude.
+
+The geometry itself is ``windowcount.mapping`` (pure, over arrays); this module binds it to a
+:class:`~windowcount.flights.flight.Flight` and to count's rules (a warning recorded for count.json,
+a stop naming the key or file).
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING, Mapping
+
+import numpy as np
+
+from windowcount.camera import CameraIntrinsics
+from windowcount.flights.flight import Flight
+from windowcount.flights.validation import check_depth, check_frame_sizes
+from windowcount.flights.warnings_log import record_warning
+from windowcount.image_io import image_size
+from windowcount.mapping.counting import FlightCount
+from windowcount.mapping.depth import ORB_FEATURES
+from windowcount.mapping.plane import camera_attitude
+from windowcount.progress import progress_bar
+
+if TYPE_CHECKING:
+    from windowcount.pipelines.frame_pass import FrameSource
+
+__all__ = ["PairRule", "frame_sizes", "fit_camera", "attitude_candidates", "reliable_heights", "estimate_depth",
+           "facade_depth", "camera_tracks", "choose_attitude"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PairRule:
+    """Which kept frames are feature-matched (:func:`windowcount.mapping.depth.pair_indices` for
+    the depth, and every consecutive pair for the height steps)."""
+
+    depth: bool
+    steps: bool
+    min_dh_m: float = 0.4
+    max_dh_m: float = 2.5
+    max_gap: int = 4
+    n_features: int = ORB_FEATURES  # ORB keypoints per frame
+
+    def pairs(self, heights_m: np.ndarray) -> set[tuple[int, int]]:
+        """All pairs of a flight with these heights (what :func:`scan_frames` matches as it goes)."""
+        from windowcount.mapping.depth import pair_indices
+
+        out = set()
+        if self.depth:
+            out |= set(pair_indices(heights_m, self.min_dh_m, self.max_dh_m, self.max_gap))
+        if self.steps:
+            out |= {(k, k + 1) for k in range(len(heights_m) - 1)}
+        return out
+
+    def wants(self, a: int, b: int, h_a: float, h_b: float) -> bool:
+        """Pair (a, b), a < b, in :meth:`pairs`, from the two frames alone."""
+        return (self.steps and b == a + 1) or (self.depth and b - a <= self.max_gap
+                                              and self.min_dh_m <= abs(h_b - h_a) <= self.max_dh_m)
+
+
+def frame_sizes(flight: Flight) -> np.ndarray:
+    """(F, 2) frame sizes ``(width, height)`` from the file headers; -1 where unreadable (the
+    decoder names those later)."""
+    out = np.full((len(flight), 2), -1, np.int64)
+    for i, p in enumerate(flight.paths()):
+        try:
+            h, w = image_size(p)
+        except (OSError, ValueError):
+            continue
+        out[i] = w, h
+    return out
+
+
+def fit_camera(flight: Flight, sizes: np.ndarray) -> tuple[np.ndarray, CameraIntrinsics]:
+    """The frames of the flight's one size (the others warned, recorded and dropped: one set of
+    intrinsics cannot map them) and the camera scaled to that size when it differs (warned)."""
+    keep, notes = check_frame_sizes(sizes, flight.images, str(flight.image_dir))
+    for msg in notes:
+        record_warning(flight.warnings, msg)
+    cam = flight.camera
+    known = sizes[keep & (sizes > 0).all(axis=1)]
+    if len(known):
+        w, h = (int(v) for v in known[0])
+        if (w, h) != (cam.width, cam.height):
+            sx, sy = w / cam.width, h / cam.height
+            cx, cy = cam.principal_point
+            record_warning(flight.warnings, f"{flight.image_dir}: frames are {w}x{h}, camera says {cam.width}x{cam.height}; "
+                                   "intrinsics scaled")
+            cam = CameraIntrinsics(w, h, cam.fx * sx, cam.fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5)
+    return keep, cam
+
+
+def _image_attitude(frames: FrameSource, cam: CameraIntrinsics, progress: bool) -> np.ndarray:
+    from windowcount.mapping.attitude import estimate_attitude, line_segments
+
+    n = len(frames)
+    est = np.full((n, 3), np.nan)
+    for i in progress_bar(range(n), n, "attitude from lines", progress, unit="frame"):
+        img = frames[i]
+        if img is not None:
+            est[i] = estimate_attitude(line_segments(img), cam)
+    return est
+
+
+def attitude_candidates(frames: FrameSource, cam: CameraIntrinsics, candidates: list[str],
+                        progress: bool = False, image_est: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The (F, 3) camera attitude of the flight under each pitch source in ``candidates``;
+    ``image_est``: the frames' attitudes from line segments when already found (:func:`scan_frames`)."""
+    fl = frames.flight
+    if image_est is None and "image" in candidates:
+        image_est = _image_attitude(frames, cam, progress)
+    return {c: camera_attitude(fl.pitch_deg, fl.roll_deg, fl.yaw_deg, fl.pitch_offset_deg, fl.pitch_is_camera, c, image_est)
+            for c in candidates}
+
+
+def reliable_heights(flight: Flight) -> np.ndarray:
+    """Logged heights to trust: the Tello's ToF ground sensor in range (above it the height is
+    barometric and drifts); every frame when the log has no ToF at all."""
+    tof = np.isfinite(flight.tof_cm)
+    return tof if tof.any() else np.ones(len(flight), bool)
+
+
+def estimate_depth(matches: Mapping[tuple[int, int], tuple], flight: Flight, reliable: np.ndarray, att: np.ndarray,
+                   cam: CameraIntrinsics, min_dh_m: float, fallback_m: float) -> tuple[float, str, dict]:
+    """Facade distance from the feature matches (pairs of trusted heights first): depth, its
+    source (``auto`` or ``fallback``) and ``{pairs, spread_m}``."""
+    from windowcount.mapping.depth import depth_from_matches
+
+    trusted = [(a, b, *mt) for (a, b), mt in matches.items() if reliable[a] and reliable[b]]
+    est = depth_from_matches(trusted, flight.height_m, att, cam, min_dh_m=min_dh_m)
+    if est.pairs < 3:  # too few trusted pairs: every pair
+        est = depth_from_matches([(a, b, *mt) for (a, b), mt in matches.items()], flight.height_m, att, cam, min_dh_m=min_dh_m)
+    info = {"pairs": est.pairs, "spread_m": est.spread_m}
+    if est.depth_m is None:
+        record_warning(flight.warnings, f"count: no depth estimate from {flight.root} (too few feature matches); using "
+                               f"{float(fallback_m)} m (depth.fallback_m; give depth_m= when known)")
+        return float(fallback_m), "fallback", info
+    try:  # a negative or absurd estimate maps every window to nonsense: stop
+        return check_depth(est.depth_m, f"the flight's feature matches, estimated over {est.pairs} frame pairs of "
+                                        f"{flight.root}; give depth_m=METRES"), "auto", info
+    except ValueError as e:
+        raise SystemExit(f"count: {e}") from None
+
+
+def facade_depth(matches: Mapping[tuple[int, int], tuple], flight: Flight, reliable: np.ndarray, att: np.ndarray,
+                 cam: CameraIntrinsics, *, estimate: bool, given: bool, min_dh_m: float,
+                 fallback_m: float) -> tuple[float, str, dict]:
+    """The facade distance, its source and the estimate's ``{pairs, spread_m}``: estimated from the
+    matches when ``estimate`` (:func:`estimate_depth`), else the flight's own (``given`` on the
+    command line, else from sequence.yaml)."""
+    if estimate:
+        return estimate_depth(matches, flight, reliable, att, cam, min_dh_m, fallback_m)
+    return flight.depth_m, "given" if given else "sequence.yaml", {}
+
+
+def camera_tracks(matches: Mapping[tuple[int, int], tuple], flight: Flight, reliable: np.ndarray, att: np.ndarray,
+                  cam: CameraIntrinsics, depth: float, heights: str, lateral: str) -> tuple[np.ndarray, np.ndarray]:
+    """(F,) camera heights and sideways positions (metres): the logged heights and 0, or with
+    ``heights=visual`` refined by the images' vertical steps (and ``lateral=visual`` their sideways ones)."""
+    h, x = flight.height_m, np.zeros(len(flight))
+    if heights != "visual":
+        return h, x
+    from windowcount.mapping.depth import refine_heights, step_scale, visual_height_steps
+
+    steps, ok = visual_height_steps(matches, len(flight), att, cam, depth)
+    steps = steps * step_scale(steps[:, 1], ok, flight.height_m, reliable)  # D error would drift
+    h = refine_heights(flight.height_m, reliable, steps[:, 1], ok)
+    if lateral == "visual":  # no sideways telemetry: the image chain, anchored at 0 on average
+        x = refine_heights(np.zeros(len(flight)), np.zeros(len(flight), bool), steps[:, 0], ok, sigma_unreliable_m=10.0)
+        x = x - x.mean()
+    return h, x
+
+
+def choose_attitude(results: Mapping[str, FlightCount]) -> str:
+    """The attitude under which the frames agree best: fewest windows merged from the frames'
+    boxes (wrong attitudes split windows; the fusion's count is not used, as it drops the split
+    halves), then the highest mean IoU of the frames' boxes with their window."""
+    return min(results, key=lambda c: (results[c].extra.get("merged_windows", results[c].windows),
+                                       -results[c].extra["consistency"]))

@@ -1,0 +1,116 @@
+"""count.json's result keys for one counted flight (:func:`count_summary`, docs/counting.md) and the
+flight's confidence warnings (:func:`fusion_warnings`): what a person reads, from the count under
+the chosen attitude, the others tried, the frames used and how the camera was placed.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from windowcount.flights.flight import Flight
+from windowcount.mapping.counting import FlightCount
+
+__all__ = ["count_summary", "fusion_warnings", "UNIQUE_WINDOW_BOX_FORMAT"]
+
+UNIQUE_WINDOW_BOX_FORMAT = "[x_left, y_bottom, x_right, y_top] metres on the facade plane (X right, Y up from take-off)"
+
+
+def _r(v: float | None, nd: int) -> float | None:
+    return None if v is None else round(v, nd)
+
+
+def _window_evidence(res: FlightCount, i: int) -> dict[str, Any]:
+    """Why unique window ``i`` was counted (count.json): its support over the flight."""
+    if len(res.visibility_support) != len(res.unique):  # a FlightCount without fusion fields
+        return {}
+    return {"visibility_support": round(float(res.visibility_support[i]), 4), "detections": int(res.detections[i]),
+            "expected_views": int(res.expected_views[i]), "partial": bool(res.partial[i]),
+            "visible_fraction": round(float(res.visible_fraction[i]), 4),
+            "low_support": bool(res.low_support[i]), "sources": dict(res.sources[i])}
+
+
+def _fusion_summary(res: FlightCount, names: Sequence[str], frame_of_box: np.ndarray, opts: Mapping[str, Any]) -> dict[str, Any]:
+    """count.json's ``fusion``: what was not counted and why, re-detections, empty frames."""
+    per = np.bincount(frame_of_box, minlength=len(names)) if len(names) else np.zeros(0, np.int64)
+    return {
+        "enabled": bool(opts.get("fusion", True)),
+        "windows_merged": int(res.extra.get("merged_windows", res.windows)),  # today's per-frame merge, for comparison
+        "redetected_boxes": int((res.peak_labels >= 0).sum()),
+        "frames_without_detections": [n for n, c in zip(names, per) if c == 0],
+        "rejected": [r for r in res.rejected if r["reason"] != "off_plane"],
+        "off_plane": [r for r in res.rejected if r["reason"] == "off_plane"],
+    }
+
+
+def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -> list[str]:
+    """The flight's confidence warnings: a count that rests on low-support windows, a partial top
+    or bottom storey, many frames without a detection."""
+    out = []
+    low = np.flatnonzero(res.low_support) if len(res.low_support) == res.windows else np.zeros(0, np.int64)
+    if len(low):
+        out.append(f"count: {len(low)} of {res.windows} counted windows have low visibility support (ids "
+                   f"{low.tolist()[:20]}): found in few of the frames where they were in view; check them on panorama.png")
+    if len(res.sources) == res.windows:  # evidence only from template matching / re-detection, never the model's own
+        weak = [i for i, src in enumerate(res.sources) if not (set(src) - {"template", "redetect"})]
+        if weak:
+            out.append(f"count: {len(weak)} of {res.windows} counted windows (ids {weak[:20]}) rest only on template "
+                       "matching and re-detected low-score peaks, never a detection at the operating threshold")
+    part = [i for i, p in enumerate(res.storey_partial) if p]
+    if part and res.storeys:
+        ends = [name for i, name in ((0, "bottom"), (res.storeys - 1, "top")) if i in part]
+        if ends:
+            out.append(f"count: the {' and '.join(ends)} storey was seen only cut by the frame border (partial); "
+                       "its windows were completed to their row's size")
+    empty = n_frames - len(np.unique(frame_of_box))
+    if n_frames and empty / n_frames >= 0.25:
+        out.append(f"count: {empty} of {n_frames} frames have no detection; the count rests on the others "
+                   "(a detector weak on these frames, or frames off the facade)")
+    return out
+
+
+def count_summary(res: FlightCount, results: Mapping[str, FlightCount], chosen: str, flight: Flight, used: Flight,
+              frame_of_box: np.ndarray, heights_m: np.ndarray, camera_x_m: np.ndarray, depth: float,
+              depth_source: str, depth_info: dict, opts: Mapping[str, Any], detections: str,
+              input_long_side: int | None, skipped: list[str]) -> dict[str, Any]:
+    """count.json's result keys (docs/counting.md)."""
+    names = used.images
+    return {
+        "windows": res.windows,
+        "storeys": res.storeys,
+        "windows_per_storey": res.windows_per_storey,
+        "window_to_facade_ratio": _r(res.window_to_facade_ratio, 6),
+        "top_window_height_m": _r(res.top_window_height_m, 4),
+        "frames": len(used),
+        "unique_windows": [
+            {"id": i, "storey": int(res.storey_of[i]), "box_m": [round(float(v), 4) for v in b], "frames": int(res.support[i]),
+             **_window_evidence(res, i)}
+            for i, b in enumerate(res.unique)
+        ],
+        "storeys_partial": [bool(v) for v in res.storey_partial],
+        "fusion": _fusion_summary(res, names, frame_of_box, opts),
+        "storey_heights_m": [round(v, 4) for v in res.storey_heights_m],
+        "depth_m": round(float(depth), 4),
+        "depth_source": depth_source,
+        "depth_estimate": depth_info,
+        "heights": opts["heights"],
+        "lateral": opts["lateral"],
+        "camera_x_m": {n: round(float(v), 3) for n, v in zip(names, camera_x_m)},
+        "heights_m": {n: round(float(v), 3) for n, v in zip(names, heights_m)},
+        "method": opts["method"],
+        "pitch_source": chosen,
+        "pitch_source_requested": opts["source"],
+        "consistency": {c: round(r.extra["consistency"], 4) for c, r in results.items()},
+        "counts_by_pitch_source": {c: {"windows": r.windows, "storeys": r.storeys} for c, r in results.items()},
+        "facade_area_m2": _r(res.facade_area_m2, 4),
+        "facade_extent_m": [round(v, 4) for v in res.facade_extent],
+        "unique_window_box_format": UNIQUE_WINDOW_BOX_FORMAT,
+        "detections": detections,
+        "input_long_side": input_long_side,  # the detector's input size (null: the model's own, or no detector)
+        "frames_skipped": skipped,
+        "frames_interpolated": [n for n, b in zip(names, used.interpolated) if b],
+        "per_frame_windows": {n: int((frame_of_box == k).sum()) for k, n in enumerate(names)},
+        "sequence": str(flight.root),
+        "telemetry": str(flight.telemetry_path) if flight.telemetry_path else flight.telemetry_kind,
+        "warnings": list(flight.warnings) + fusion_warnings(res, len(names), frame_of_box),
+    }
