@@ -15,11 +15,12 @@ class FlightWarning(UserWarning):
     """A frame or reading was skipped or repaired while reading a flight (always named)."""
 
 
-def record_warning(notes: list[str], msg: str) -> None:
+def record_warning(notes: list[str], msg: str, *, stacklevel: int = 3) -> None:
     """Append ``msg`` to ``notes`` (e.g. ``flight.warnings``) and emit it as a FlightWarning.
 
-    The warning is attributed to the caller of the function that records it (stacklevel 3):
-    that is the code which asked for the flight, not the reader's internals.
+    ``stacklevel`` as :func:`warnings.warn` counts it from here: the default 3 attributes the
+    warning to the caller of the function recording it, i.e. the code that asked for the flight,
+    not the reader's internals; a step one call further down passes 4.
     """
     notes.append(msg)
-    warnings.warn(msg, FlightWarning, stacklevel=3)
+    warnings.warn(msg, FlightWarning, stacklevel=stacklevel)

@@ -1,0 +1,57 @@
+"""Given detections of a flight (``count detections=FILE``): the one reader of such a CSV.
+
+The file is parsed once (:mod:`windowcount.detections_csv`), checked against the flight's frames,
+and keyed by its image names; in the earlier system's headerless form a row is a line of the
+flight's telemetry log, so only a flight can map it.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from windowcount.detections_csv import (
+    DetectionsCSVError, check_for_frames, is_legacy, parse_legacy, parse_plain, read_lines, to_detections,
+)
+from windowcount.flights.record import Flight, FlightError
+from windowcount.flights.warnings_log import record_warning
+from windowcount.structures import Detections
+
+__all__ = ["read_detections"]
+
+
+def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
+    """Per-frame windows from a CSV, keyed by image name (parsed by :mod:`windowcount.detections_csv`).
+
+    Two formats: the earlier system's (no header, one row per line of the telemetry log, groups
+    of ``x1,y1,x2,y2`` padded with ``nan``), or ``image,x1,y1,x2,y2[,score[,source]]`` (one window
+    per row, optional header; image paths are matched by file name). Frames the file does not
+    mention have no windows; every frame of ``flight`` is a key, in flight order.
+
+    Raises FileNotFoundError (no such file), DetectionsCSVError (text not UTF-8 or too large; an
+    empty file, one without a window, or one naming none of the flight's frames: it would count
+    0 windows), FlightError (a malformed row or score, naming its line; an earlier-system file
+    whose row count is not the telemetry log's). Recorded in ``flight.warnings`` (and emitted as
+    FlightWarning), in this order: windows of images the flight lacks (how many, an example),
+    rows with non-finite boxes dropped (their lines).
+    """
+    path = Path(str(path)).expanduser()
+    lines = read_lines(path)
+    legacy = is_legacy(lines)
+    try:
+        parsed = parse_legacy(lines, path) if legacy else parse_plain(lines, path)
+    except DetectionsCSVError as e:
+        raise FlightError(str(e)) from None
+    notes = check_for_frames(parsed, flight.images)
+    if legacy:
+        # its rows are the telemetry log's lines: another flight's file would shift every window
+        if len(lines) != len(flight.log_order):
+            raise FlightError(f"{path}: {len(lines)} rows but the telemetry log {flight.telemetry_path} has "
+                              f"{len(flight.log_order)} frames; the earlier system's CSV has one row per log line")
+        keys = [flight.log_order[i - 1] for i in parsed.line]
+    else:
+        keys = [Path(n).name for n in parsed.images]
+    for msg in notes:
+        record_warning(flight.warnings, msg)
+    if parsed.non_finite_lines:
+        record_warning(flight.warnings, f"{path}: {len(parsed.non_finite_lines)} rows with non-finite boxes ignored "
+                                        f"(lines {parsed.non_finite_lines[:10]})")
+    return to_detections(keys, parsed, flight.images)
