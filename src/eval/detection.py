@@ -57,18 +57,29 @@ def _envelope(precision: np.ndarray) -> np.ndarray:
     return np.maximum.accumulate(precision[::-1])[::-1] if len(precision) else precision
 
 
-def average_precision(scores: np.ndarray, labels: np.ndarray, n_gt: int) -> float:
-    """All-point interpolated AP (area under the monotone PR curve); NaN when ``n_gt == 0``."""
+def _interpolated_ap(scores: np.ndarray, labels: np.ndarray, n_gt: int, recall_points: int | None) -> float:
+    """AP from the monotone PR curve: its area (``recall_points=None``) or its mean over that
+    many evenly spaced recalls; NaN when ``n_gt == 0``, 0 without any detection."""
     if n_gt == 0:
         return float("nan")
     precision, recall, _ = pr_curve(scores, labels, n_gt)
     if len(precision) == 0:
         return 0.0
-    # Recall rises by 1 / n_gt at each true positive and nowhere else, so the area is the mean
-    # of the monotone precision at the true positives over n_gt (exact for a perfect ranking).
     p = _envelope(precision)
-    rises = np.diff(np.concatenate([[0.0], recall * n_gt])) > 0.5
-    return float(np.sum(p[rises]) / n_gt)
+    if recall_points is None:
+        # Recall rises by 1 / n_gt at each true positive and nowhere else, so the area is the mean
+        # of the monotone precision at the true positives over n_gt (exact for a perfect ranking).
+        rises = np.diff(np.concatenate([[0.0], recall * n_gt])) > 0.5
+        return float(np.sum(p[rises]) / n_gt)
+    r_thr = np.linspace(0.0, 1.0, recall_points)
+    idx = np.searchsorted(recall, r_thr, side="left")
+    q = np.where(idx < len(p), p[np.minimum(idx, len(p) - 1)], 0.0)
+    return float(q.mean())
+
+
+def average_precision(scores: np.ndarray, labels: np.ndarray, n_gt: int) -> float:
+    """All-point interpolated AP (area under the monotone PR curve); NaN when ``n_gt == 0``."""
+    return _interpolated_ap(scores, labels, n_gt, None)
 
 
 def best_f1(scores: np.ndarray, labels: np.ndarray, n_gt: int) -> tuple[float, float]:
@@ -91,16 +102,7 @@ def average_precision_101(scores: np.ndarray, labels: np.ndarray, n_gt: int) -> 
     It samples the same monotone curve at 101 recall values instead of integrating it; for any
     curve the two differ by at most 0.01 (see docs/evaluation.md).
     """
-    if n_gt == 0:
-        return float("nan")
-    precision, recall, _ = pr_curve(scores, labels, n_gt)
-    if len(precision) == 0:
-        return 0.0
-    p = _envelope(precision)
-    r_thr = np.linspace(0.0, 1.0, 101)
-    idx = np.searchsorted(recall, r_thr, side="left")
-    q = np.where(idx < len(p), p[np.minimum(idx, len(p) - 1)], 0.0)
-    return float(q.mean())
+    return _interpolated_ap(scores, labels, n_gt, 101)
 
 
 def summarize(match: MatchResult, iou_threshold: float = 0.5, score_threshold: float = 0.5,
