@@ -15,8 +15,14 @@ from windowcount.mapping.plane import (METHODS, cut_sides, frame_footprints, map
 from windowcount.mapping.storeys import Storeys, count_storeys, swept_extent, window_to_facade_ratio
 
 
+_F = FusionParams  # the fusion's keys: their defaults are written once, in FusionParams
+
+
 @dataclass
 class CountParams:
+    """The counting stage's parameters: the keys of the ``mapping`` config group. These defaults
+    are conf/mapping/pinhole.yaml's values (tests/mapping/test_defaults.py fails when they part)."""
+
     method: str = "pinhole"
     merge_iou: float = 0.15
     contain_threshold: float = 0.6
@@ -29,16 +35,16 @@ class CountParams:
     # multi-view fusion (windowcount.mapping.fusion); fusion=false reproduces the per-frame merge
     fusion: bool = True
     redetection: bool = True
-    min_support: float = 0.5
-    min_detections: int = 2
-    view_fraction: float = 0.5
-    redetect_iou: float = 0.3
-    partial_min_fraction: float = 0.45
-    partial_size_tolerance: float = 0.35
-    offplane_max_slope: float = 0.25
-    offplane_min_span_m: float = 0.6
-    low_support_below: float = 0.65
-    duplicate_iou: float = 0.3
+    min_support: float = _F.min_support
+    min_detections: int = _F.min_detections
+    view_fraction: float = _F.view_fraction
+    redetect_iou: float = _F.redetect_iou
+    partial_min_fraction: float = _F.partial_min_fraction
+    partial_size_tolerance: float = _F.partial_size_tolerance
+    offplane_max_slope: float = _F.offplane_max_slope
+    offplane_min_span_m: float = _F.offplane_min_span_m
+    low_support_below: float = _F.low_support_below
+    duplicate_iou: float = _F.duplicate_iou
 
     @property
     def fusion_params(self) -> FusionParams:

@@ -14,8 +14,8 @@ import math
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-from typing import Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Sequence
 
 import cv2
 import numpy as np
@@ -249,28 +249,62 @@ def box_std(integrals: tuple[np.ndarray, np.ndarray], boxes: np.ndarray) -> np.n
     return np.where(n > 0, np.sqrt(var), 0.0)
 
 
+@dataclass(frozen=True)
+class MatchSettings:
+    """The template search's settings, written once: ``conf/postproc/default.yaml`` gives the same
+    values (``tests/postproc/test_defaults.py`` fails when they part), so a library caller and the
+    CLI get the same results. Checked and normalised (floats, ints, tuples) on construction; the
+    meaning of each key is in :func:`match_templates`."""
+
+    angles: tuple[float, ...] = (-2.5, 0.0, 2.5)
+    match_threshold: float = 0.65
+    padding: float = 0.15
+    min_template_size: int = 4
+    strip_margin: float = 0.25
+    scales: tuple[float, ...] = (1.0,)
+    peak_window: float = 1.0
+    match_side: int = 32
+    max_candidates_per_template: int = 200
+    known_iou: float | None = 0.5
+    refine_side: int = 64
+    templates_per_storey: int = 0
+    min_contrast: float = 0.5  # docs/postproc.md: precision 0.74 against 0.71 at 0, recall equal
+    workers: int = 1
+
+    def __post_init__(self) -> None:
+        if not -1.0 <= float(self.match_threshold) <= 1.0:
+            raise ValueError(f"postproc.match_threshold must be in [-1, 1] (TM_CCOEFF_NORMED), got {self.match_threshold}")
+        if float(self.min_contrast) < 0:
+            raise ValueError(f"postproc.min_contrast must be >= 0, got {self.min_contrast}")
+        if self.padding < 0 or self.strip_margin < 0:
+            raise ValueError(f"postproc.padding and strip_margin must be >= 0, got {self.padding}, {self.strip_margin}")
+        if any(float(v) <= 0 for v in self.scales):
+            raise ValueError(f"postproc.scales must be > 0, got {list(self.scales)}")
+        if int(self.workers) < 1:
+            raise ValueError(f"postproc.workers must be >= 1 (threads matching templates at once), got {self.workers}")
+        norm = {"angles": tuple(float(a) for a in self.angles), "scales": tuple(float(v) for v in self.scales),
+                "known_iou": None if self.known_iou is None else float(self.known_iou)}
+        norm.update({k: float(getattr(self, k)) for k in ("match_threshold", "padding", "strip_margin", "peak_window",
+                                                           "min_contrast")})
+        norm.update({k: int(getattr(self, k)) for k in ("min_template_size", "match_side", "max_candidates_per_template",
+                                                         "refine_side", "templates_per_storey", "workers")})
+        for k, v in norm.items():  # frozen: set once here
+            object.__setattr__(self, k, v)
+
+
 def match_templates(
     image: np.ndarray,
     detections: Detections,
-    angles: Sequence[float] = (-2.5, 0.0, 2.5),
-    match_threshold: float = 0.65,
-    padding: float = 0.15,
-    min_template_size: int = 4,
-    strip_margin: float = 0.25,
-    scales: Sequence[float] = (1.0,),
-    peak_window: float = 1.0,
-    match_side: int = 0,
-    max_candidates_per_template: int = 200,
-    known_iou: float | None = 0.5,
-    refine_side: int = 64,
-    templates_per_storey: int = 0,
-    min_contrast: float = 0.0,
+    settings: MatchSettings | None = None,
+    *,
     stats: MatchStats | None = None,
-    workers: int = 1,
+    **keys: Any,
 ) -> Detections:
     """Candidate windows found by matching every detected window along its own storey.
 
     image: HxW / HxWx1 / HxWx3 RGB / HxWx4 frame, the raw one (no drawings on it).
+    settings: a :class:`MatchSettings` (default: its defaults, those of conf/postproc/default.yaml);
+    ``keys``: any of its fields, replacing the settings' (``match_templates(img, det, match_side=0)``).
     angles: template rotations in degrees. padding: wall kept around a window, as a fraction of
     its width/height. min_template_size: windows whose clipped box is smaller (either side, px)
     are skipped. strip_margin: extra rows above and below the padded window searched, as a
@@ -293,13 +327,21 @@ def match_templates(
     scores = match score, source "template"). Candidates that overlap detections less than
     ``known_iou`` or each other are left to :func:`windowcount.postproc.nms.merge`.
     """
+    cfg = settings if settings is not None else MatchSettings()
+    if keys:
+        cfg = replace(cfg, **keys)
+    (match_threshold, padding, min_template_size, strip_margin, peak_window, match_side, max_candidates_per_template,
+     known_iou, refine_side, templates_per_storey, min_contrast, workers) = (
+        cfg.match_threshold, cfg.padding, cfg.min_template_size, cfg.strip_margin, cfg.peak_window, cfg.match_side,
+        cfg.max_candidates_per_template, cfg.known_iou, cfg.refine_side, cfg.templates_per_storey, cfg.min_contrast,
+        cfg.workers)
     stats = stats if stats is not None else MatchStats()
     if len(detections) == 0:
         return Detections()
     gray = to_gray(image)
     h_img, w_img = gray.shape
-    angles = [float(a) for a in angles] or [0.0]
-    scales = [float(s) for s in scales] or [1.0]
+    angles = list(cfg.angles) or [0.0]
+    scales = list(cfg.scales) or [1.0]
     quads = detections.quads.astype(np.float64)
     boxes = detections.boxes.astype(np.float64)
     finite = np.isfinite(boxes).all(axis=1)

@@ -173,7 +173,7 @@ def test_legacy_and_plain_detection_csvs(tmp_path):
 
 def test_windows_of_unknown_images_are_one_warning(tmp_path):
     """count.py's check_for_frames and read_detections both saw them: count.json got two warnings (issue 15)."""
-    from windowcount.pipelines.counting_pipeline import read_given_detections
+    from windowcount.pipelines.count_config import read_given_detections
 
     root = _bakul(tmp_path, heights=(130, 90, 100))
     plain = tmp_path / "plain.csv"

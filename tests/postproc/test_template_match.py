@@ -248,9 +248,9 @@ def test_min_contrast_drops_a_faint_ghost_of_the_window_and_keeps_real_ones():
     gray[y1:y2, x1:x2] = ghost
     img2 = np.clip(gray, 0, 255).astype(np.uint8)
     det = Detections(quads[:1], np.array([0.9]), "model")
-    plain = match_templates(img2, det)
+    plain = match_templates(img2, det, min_contrast=0.0)
     assert (box_iou(quads_to_boxes(quads[3:4]), plain.boxes) >= 0.5).any()  # the ghost matches without the check
     stats = MatchStats()
-    checked = match_templates(img2, det, min_contrast=0.5, stats=stats)
+    checked = match_templates(img2, det, stats=stats)  # the default (0.5, conf/postproc/default.yaml's)
     assert not (box_iou(quads_to_boxes(quads[3:4]), checked.boxes) >= 0.5).any() and stats.low_contrast >= 1
     assert (box_iou(quads_to_boxes(quads[1:3]), checked.boxes).max(axis=1) >= 0.5).all()  # real windows stay

@@ -86,7 +86,7 @@ def test_threads_give_the_same_candidates_and_stats(kwargs):
 def test_postprocessor_workers_are_checked_and_passed_on():
     with pytest.raises(ValueError, match="postproc.workers"):
         PostProcessor(workers=0)
-    assert PostProcessor(workers=2).match_kwargs["workers"] == 2
+    assert PostProcessor(workers=2).settings.workers == 2
 
 
 @pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
