@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from windowcount.camera import CameraIntrinsics, CameraPose, project_points  # noqa: E402
-from windowcount.mapping.counting import CountParams, count_flight, flatten  # noqa: E402
+from windowcount.mapping.counting import CountParams, count_from_boxes, flatten  # noqa: E402
 from windowcount.mapping.merge import merge_windows  # noqa: E402
 from windowcount.mapping.plane import map_boxes_pinhole, truncated_boxes  # noqa: E402
 from windowcount.mapping.storeys import count_storeys  # noqa: E402
@@ -76,12 +76,12 @@ def main() -> None:
 
     params = CountParams()
     t_mm = time_ms(map_merge, a.repeats)
-    t_all = time_ms(lambda: count_flight(b, fr, s, hs, att, intr, 8.0, params), a.repeats)
-    res = count_flight(b, fr, s, hs, att, intr, 8.0, params)
+    t_all = time_ms(lambda: count_from_boxes(b, fr, s, hs, att, intr, 8.0, params), a.repeats)
+    res = count_from_boxes(b, fr, s, hs, att, intr, 8.0, params)
     print(f"machine: {cpu_model()}, {os.cpu_count()} cpus visible, numpy {np.__version__}, python {platform.python_version()}")
     print(f"input: {len(hs)} frames, {len(b)} boxes ({len(b) / len(hs):.1f} per frame) -> {res.windows} windows, {res.storeys} storeys")
     print(f"map + merge + storeys: median {statistics.median(t_mm):.1f} ms (min {min(t_mm):.1f}) over {a.repeats} runs  [target < 50 ms]")
-    print(f"count_flight (all, with ratio/footprints): median {statistics.median(t_all):.1f} ms (min {min(t_all):.1f})")
+    print(f"count_from_boxes (all, with ratio/footprints): median {statistics.median(t_all):.1f} ms (min {min(t_all):.1f})")
 
 
 if __name__ == "__main__":

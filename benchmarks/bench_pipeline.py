@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> dict:
     from windowcount.config import CONFIG_DIR
     from windowcount.flights.flight import read_flight
     from windowcount.synthetic.generator import generate_flights, generator_config
-    from windowcount.mapping.counting import CountParams, count_flight, flatten
+    from windowcount.mapping.counting import CountParams, count_from_boxes, flatten
     from windowcount.models.detector import WindowDetector
 
     det = WindowDetector.from_checkpoint(a.ckpt)
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         att = np.column_stack([np.full(len(frames), flight.pitch_offset_deg), np.zeros(len(frames)), np.zeros(len(frames))])
-        count_flight(boxes, frame, scores, np.asarray(flight.height_m, float)[: len(frames)], att, flight.camera,
+        count_from_boxes(boxes, frame, scores, np.asarray(flight.height_m, float)[: len(frames)], att, flight.camera,
                      7.5, CountParams())
     t_map = (time.perf_counter() - t0) / len(frames)
     per_frame = float(np.median(t_det) + np.median(t_post) + t_map + t_scale / len(frames))

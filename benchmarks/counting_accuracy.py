@@ -17,12 +17,12 @@ import time
 import numpy as np
 
 from windowcount.synthetic.generator import build_facade, generator_config, make_flight
-from windowcount.mapping.counting import CountParams, count_flight, flatten
+from windowcount.mapping.counting import CountParams, count_from_boxes, flatten
 from windowcount.mapping.plane import camera_attitude
 
 
 def flight_inputs(flight) -> dict:
-    """Arrays count_flight takes, from an in-memory synthetic flight (no images)."""
+    """Arrays count_from_boxes takes, from an in-memory synthetic flight (no images)."""
     intr = flight.intrinsics
     boxes = []
     for anns in flight.annotations:
@@ -65,7 +65,7 @@ def evaluate(flights, pitch_source: str, params: CountParams) -> dict:
         best = None
         for src in (("fixed", "telemetry") if pitch_source == "auto" else (pitch_source,)):
             att = camera_attitude(x["pitch"], x["roll"], x["yaw"], x["offset"], False, src)
-            r = count_flight(b, fr, s, x["height"], att, x["intr"], x["depth"], params)
+            r = count_from_boxes(b, fr, s, x["height"], att, x["intr"], x["depth"], params)
             if best is None or (r.windows, -r.extra["consistency"]) < (best.windows, -best.extra["consistency"]):
                 best = r
         r = best

@@ -10,7 +10,7 @@ geometry-only flight ``(0, s)`` of ``windowcount.synthetic.generator`` (flight_s
 ``benchmarks.counting_accuracy --seed 0``); its detections come from
 ``windowcount.synthetic.detector_errors`` with the rng ``(DETECTION_STREAM, s)`` at every level,
 so the levels differ by their errors only (realistic_second_plane = realistic + a neighbour).
-``count_flight`` runs twice a flight, with ``fusion=False`` and ``fusion=True`` (both given the
+``count_from_boxes`` runs twice a flight, with ``fusion=False`` and ``fusion=True`` (both given the
 boxes' sources and the low-score peaks); truth is ``flight.truth`` (windows at least half in view
 in some frame). ``--set key=value`` overrides CountParams fields for both runs (yaml values;
 ``fusion`` itself is set by the run).
@@ -33,7 +33,7 @@ import yaml
 
 from benchmarks.machine import cpu_model
 from windowcount.mapping import counting
-from windowcount.mapping.counting import CountParams, count_flight
+from windowcount.mapping.counting import CountParams, count_from_boxes
 from windowcount.mapping.plane import camera_attitude
 from windowcount.synthetic.detector_errors import ErrorModel, SimulatedDetections, error_levels, simulate_detections
 from windowcount.synthetic.generator import build_facade, generator_config, make_flight
@@ -45,7 +45,7 @@ LATERAL_NOISE_M = 0.03  # sd of the stand-in for count.py's visual lateral estim
 
 
 def lateral_x(flight, kind: str, seed: int) -> np.ndarray | None:
-    """The camera X per frame given to count_flight: ``none`` -> None (all zeros, the old
+    """The camera X per frame given to count_from_boxes: ``none`` -> None (all zeros, the old
     behaviour); ``truth`` -> the true pose X minus its mean plus N(0, 3 cm) noise (seeded by
     ``(LATERAL_STREAM, seed)``), a stand-in for count.py's visual lateral estimate."""
     if kind == "none":
@@ -114,15 +114,15 @@ def detect(flight, model: ErrorModel, seed: int) -> SimulatedDetections:
 
 
 def fusion_api() -> bool:
-    """Whether count_flight has the fusion switch and the sources/peaks inputs."""
-    sig = inspect.signature(count_flight).parameters
+    """Whether count_from_boxes has the fusion switch and the sources/peaks inputs."""
+    sig = inspect.signature(count_from_boxes).parameters
     return "fusion" in {f.name for f in dataclasses.fields(CountParams)} and "sources" in sig and "peaks" in sig
 
 
 @contextlib.contextmanager
 def timed_fusion(spent: list[float]):
     """Adds the seconds spent in ``counting.fuse_windows`` to ``spent`` while active: the
-    fusion's own cost (count_flight calls it with fusion=False too, for its diagnostics, so the
+    fusion's own cost (count_from_boxes calls it with fusion=False too, for its diagnostics, so the
     difference of the two calls' times does not show it)."""
     inner = getattr(counting, "fuse_windows", None)
     if inner is None:
@@ -145,7 +145,7 @@ def timed_fusion(spent: list[float]):
 
 def count_both(flight, det: SimulatedDetections, params: CountParams, pitch_source: str = "fixed",
                camera_x_m: np.ndarray | None = None) -> dict:
-    """count_flight over one flight's simulated detections, old merge and new fusion: counts,
+    """count_from_boxes over one flight's simulated detections, old merge and new fusion: counts,
     truth and seconds per call (``new`` is None without the fusion API)."""
     st = flight.plan.states
     heights = np.array([s["h"] / 100.0 for s in st])
@@ -165,10 +165,10 @@ def count_both(flight, det: SimulatedDetections, params: CountParams, pitch_sour
         with timed_fusion(spent):
             t0 = time.perf_counter()
             if api:
-                r = count_flight(*args, dataclasses.replace(params, fusion=fusion), camera_x_m=camera_x_m,
+                r = count_from_boxes(*args, dataclasses.replace(params, fusion=fusion), camera_x_m=camera_x_m,
                                 sources=x["sources"], peaks=x["peaks"])
-            else:  # the merge-only count_flight
-                r = count_flight(*args, params, camera_x_m=camera_x_m)
+            else:  # the merge-only count_from_boxes
+                r = count_from_boxes(*args, params, camera_x_m=camera_x_m)
             seconds = time.perf_counter() - t0
         out[name] = {"windows": int(r.windows), "storeys": int(r.storeys), "seconds": seconds,
                      "fuse_seconds": float(sum(spent))}
@@ -208,7 +208,7 @@ def table(level: str, s: dict) -> str:
     for name in ("old", "new"):
         r = s[name]
         if r is None:
-            lines.append(f"  {name:6s} (count_flight has no fusion yet)")
+            lines.append(f"  {name:6s} (count_from_boxes has no fusion yet)")
             continue
         lines.append(f"  {name:6s} {r['windows_exact']:13.2f} {r['storeys_exact']:13.2f} {r['both_exact']:10.2f} "
                      f"{r['window_error_mean']:+10.2f} {r['window_abs_error_mean']:6.2f} {r['ms_per_frame']:8.3f}")
@@ -229,7 +229,7 @@ def main(argv: typing.Sequence[str] | None = None) -> dict:
     ap.add_argument("--depth-error", type=float, default=0.05)
     ap.add_argument("--h-cm", type=float, default=5.0)
     ap.add_argument("--lateral", default="truth", choices=["none", "truth"],
-                    help="camera X given to count_flight: truth = true X - mean + N(0, 3 cm) (stand-in for "
+                    help="camera X given to count_from_boxes: truth = true X - mean + N(0, 3 cm) (stand-in for "
                          "lateral=visual); none = all zeros")
     ap.add_argument("--json", default=None, metavar="OUT", help="write the summaries and per-flight rows here")
     a = ap.parse_args(argv)
@@ -238,7 +238,7 @@ def main(argv: typing.Sequence[str] | None = None) -> dict:
     params = CountParams(**parse_sets(a.set))
     print(f"machine: {cpu_model()}, {os.cpu_count()} cpus visible, numpy {np.__version__}, python {platform.python_version()}")
     print(f"seeds {a.seeds} ({len(seeds)} flights), mode={a.mode}, pitch_source={a.pitch_source}, "
-          f"lateral={a.lateral}, overrides {parse_sets(a.set) or 'none'}" + ("" if fusion_api() else "; count_flight has no fusion API yet"))
+          f"lateral={a.lateral}, overrides {parse_sets(a.set) or 'none'}" + ("" if fusion_api() else "; count_from_boxes has no fusion API yet"))
     t0 = time.perf_counter()
     flights = make_flights(seeds, a.mode, a.depth_error, a.h_cm)
     print(f"{len(flights)} flights generated in {time.perf_counter() - t0:.1f} s")

@@ -141,7 +141,7 @@ def _facade_boxes_to_images(boxes: np.ndarray, method: str, intrinsics: CameraIn
     return np.stack([np.stack([x1, y1], -1), np.stack([x2, y1], -1), np.stack([x2, y2], -1), np.stack([x1, y2], -1)], -2)
 
 
-def count_flight(
+def count_from_boxes(
     boxes: np.ndarray,
     frame: np.ndarray,
     scores: np.ndarray,

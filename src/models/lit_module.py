@@ -167,7 +167,7 @@ class WindowDetectorModule(L.LightningModule):
         if tb is None or not hasattr(tb, "add_image") or self.trainer.sanity_checking:
             return
         for k, (img, det, gt, scale) in enumerate(self._val_images):
-            tb.add_image(f"val/prediction_{k}", draw_windows(img, det, gt, scale), self.global_step, dataformats="HWC")
+            tb.add_image(f"val/prediction_{k}", draw_truth_and_detections(img, det, gt, scale), self.global_step, dataformats="HWC")
 
 
 def _distill_config(distill: dict | None) -> dict | None:
@@ -200,7 +200,7 @@ def score_detections(preds: list[Detections], gts: list[FacadeSample], score_thr
     return {"ap50": float(m["ap"]), "precision": float(m["precision"]), "recall": float(m["recall"])}
 
 
-def draw_windows(image: np.ndarray, det: Detections, gt: FacadeSample, scale: np.ndarray) -> np.ndarray:
+def draw_truth_and_detections(image: np.ndarray, det: Detections, gt: FacadeSample, scale: np.ndarray) -> np.ndarray:
     """Letterboxed input image with ground truth (blue) and detections (green), for TensorBoard."""
     out = np.ascontiguousarray(image.copy())
     for quads, colour in ((gt.quads, (0, 0, 255)), (det.quads, (0, 255, 0))):

@@ -42,7 +42,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from windowcount.camera import CameraIntrinsics
 from windowcount.flights.flight import Flight
-from windowcount.mapping.counting import count_flight, flatten
+from windowcount.mapping.counting import count_from_boxes, flatten
 from windowcount.pipelines.camera_trajectory import (attitude_candidates, camera_tracks, choose_attitude, facade_depth,
                                                      fit_camera, frame_sizes, reliable_heights)
 from windowcount.pipelines.count_config import (DETECTIONS_INSTEAD, compose_count, count_options, count_params, facade_size,
@@ -174,7 +174,7 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     # 4. the count under each attitude (windowcount.mapping), and the attitude whose frames agree best
     params = count_params(cfg.mapping, opts["method"])
     facade, peaks = facade_size(cfg, used), _flat(found.peaks, used.images)
-    results = {c: count_flight(boxes, frame_of_box, scores, tracks[c][0], atts[c], cam, depth, params, facade, tracks[c][1],
+    results = {c: count_from_boxes(boxes, frame_of_box, scores, tracks[c][0], atts[c], cam, depth, params, facade, tracks[c][1],
                                sources=sources, peaks=peaks, distortion=used.distortion)
                for c in candidates}
     chosen = choose_attitude(results)

@@ -108,7 +108,7 @@ def make_templates(
     return templates, rect
 
 
-def find_peaks(score: np.ndarray, threshold: float, window: tuple[int, int]) -> np.ndarray:
+def score_peaks(score: np.ndarray, threshold: float, window: tuple[int, int]) -> np.ndarray:
     """Local maxima of a score map above ``threshold``: (K, 2) integer ``(x, y)``, best first.
 
     Dilate-and-compare: a pixel is a peak if it equals the maximum of its ``window`` (w, h)
@@ -490,7 +490,7 @@ def _match_one_scale(
         score, maps = _match_all_angles(coarse.strip, coarse.templates)
         ctw, cth = coarse.templates[0].shape[1], coarse.templates[0].shape[0]
         # Lower threshold at the coarse level: downscaling changes scores a little both ways.
-        peaks = find_peaks(score, threshold * 0.9, (peak_window * ctw, peak_window * cth))[:max_candidates]
+        peaks = score_peaks(score, threshold * 0.9, (peak_window * ctw, peak_window * cth))[:max_candidates]
         if len(peaks) == 0:
             return empty
         ang_idx = _best_angle(maps, peaks)
@@ -509,7 +509,7 @@ def _match_one_scale(
         xy, sc, ang_idx = fine.to_full(fxy[keep]), sc[keep], ang_idx[keep]
     else:
         score, maps = _match_all_angles(strip, templates)
-        peaks = find_peaks(score, threshold, (peak_window * tw, peak_window * th))[:max_candidates]
+        peaks = score_peaks(score, threshold, (peak_window * tw, peak_window * th))[:max_candidates]
         if len(peaks) == 0:
             return empty
         xy = peaks.astype(np.float64) + subpixel_offsets(score, peaks)

@@ -118,7 +118,7 @@ class SimulatedDetections:
     true_boxes: list[np.ndarray] = field(default_factory=list)  # the perfect boxes of the facade windows
 
     def flat(self) -> dict[str, typing.Any]:
-        """Flat arrays for ``count_flight``: boxes (M, 4), frame (M,), scores, sources, kinds,
+        """Flat arrays for ``count_from_boxes``: boxes (M, 4), frame (M,), scores, sources, kinds,
         window_ids, and ``peaks`` = (boxes (P, 4), frame (P,), scores (P,)) with peak_kinds,
         peak_window_ids."""
         def cat(parts: list[np.ndarray], dtype, width: int = 0) -> np.ndarray:

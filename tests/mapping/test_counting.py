@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from windowcount.camera import CameraIntrinsics
-from windowcount.mapping.counting import CountParams, count_flight, flatten
+from windowcount.mapping.counting import CountParams, count_from_boxes, flatten
 from windowcount.mapping.plane import camera_attitude
 from tests.helpers.mapping_scenes import facade_windows, seen_in_view, seen_whole, simulate_flight
 
@@ -18,7 +18,7 @@ def _run(seed: int, method: str = "pinhole", source: str = "telemetry", depth_er
     b, fr, s = flatten(boxes)
     att = camera_attitude(log_pitch, np.zeros(len(poses)), np.zeros(len(poses)), -11.5, False, source)
     depth = 7.5 * (1 + rng.choice([-1, 1]) * depth_error)
-    res = count_flight(b, fr, s, log_h, att, intr, depth, CountParams(method=method, border_px=0.0, fusion=fusion))
+    res = count_from_boxes(b, fr, s, log_h, att, intr, depth, CountParams(method=method, border_px=0.0, fusion=fusion))
     # the fusion counts windows half in view in some frame; the per-frame merge those seen whole
     truth = seen_in_view(win, intr, poses) if fusion else seen_whole(win, intr, poses)
     storeys = len(np.unique(np.round(win[truth, 1], 3)))
@@ -46,7 +46,7 @@ def test_paper_method_counts_with_exact_telemetry():
     intr = CameraIntrinsics()
     poses, boxes, whole, log_h, log_pitch = simulate_flight(win, rng, mount=0.0, pitch_jitter=0.0, h_noise=0.0)
     b, fr, s = flatten(boxes)
-    res = count_flight(b, fr, s, log_h, np.zeros((len(poses), 3)), intr, 7.5, CountParams(method="paper", border_px=0.0))
+    res = count_from_boxes(b, fr, s, log_h, np.zeros((len(poses), 3)), intr, 7.5, CountParams(method="paper", border_px=0.0))
     assert (res.windows, res.storeys) == (int(seen_whole(win, intr, poses).sum()), 3)
     # X came back in metres for the output (D/f about the principal point)
     assert np.all(np.abs(res.unique[:, 0] - np.array([-3.0, -0.5])[None].T).min(0) < 0.1)
@@ -59,7 +59,7 @@ def test_ratio_uses_given_facade_size():
     area = np.sum((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]))
     assert 0 < res.window_to_facade_ratio < 1
     rng = np.random.default_rng(0)
-    from windowcount.mapping.counting import count_flight as cf  # same inputs, user-given 10 x 20 m facade
+    from windowcount.mapping.counting import count_from_boxes as cf  # same inputs, user-given 10 x 20 m facade
     win = facade_windows(storeys=int(rng.integers(2, 6)), per_storey=int(rng.integers(1, 4)),
                          storey_h=float(rng.uniform(2.8, 3.8)), x0=float(rng.uniform(-3.5, -1.0)))
     poses, boxes, _, log_h, log_pitch = simulate_flight(win, rng)

@@ -1,10 +1,10 @@
-"""Multi-view fusion (windowcount.mapping.fusion) through count_flight on simulated climbs: exact
+"""Multi-view fusion (windowcount.mapping.fusion) through count_from_boxes on simulated climbs: exact
 projection of known windows, then a detector's errors put in by hand."""
 import numpy as np
 import pytest
 
 from windowcount.camera import CameraIntrinsics, CameraPose
-from windowcount.mapping.counting import CountParams, count_flight, flatten
+from windowcount.mapping.counting import CountParams, count_from_boxes, flatten
 from windowcount.mapping.fusion import FusionParams, local_slopes, plane_slopes, redetect
 from windowcount.mapping.plane import facade_to_pixels, in_image_fraction, pixels_to_facade, plane_boxes_in_frames
 from tests.helpers.mapping_scenes import facade_windows, project_boxes, seen_in_view, seen_whole
@@ -23,7 +23,7 @@ def _count(poses, boxes, scores=None, peaks=None, **params):
     b, fr, s = flatten(boxes, scores)
     att = np.array([[p.pitch_deg, 0.0, 0.0] for p in poses])
     h = np.array([p.height for p in poses])
-    return count_flight(b, fr, s, h, att, INTR, poses[0].depth, CountParams(border_px=0.0, **params),
+    return count_from_boxes(b, fr, s, h, att, INTR, poses[0].depth, CountParams(border_px=0.0, **params),
                         camera_x_m=np.array([p.x for p in poses]), peaks=peaks)
 
 
@@ -224,7 +224,7 @@ def test_a_cut_window_is_completed_from_the_window_of_its_own_column():
 def test_flights_without_windows_and_with_only_peaks():
     att = np.tile([-11.5, 0.0, 0.0], (5, 1))
     peaks = (np.array([[100, 100, 200, 300.0]]), np.array([0]), np.array([0.2]))
-    res = count_flight(np.zeros((0, 4)), np.zeros(0, np.int64), np.zeros(0), np.linspace(1, 2, 5), att, INTR, 7.0, peaks=peaks)
+    res = count_from_boxes(np.zeros((0, 4)), np.zeros(0, np.int64), np.zeros(0), np.linspace(1, 2, 5), att, INTR, 7.0, peaks=peaks)
     assert (res.windows, res.storeys) == (0, 0) and res.peak_labels.tolist() == [-1]
-    one = count_flight(np.array([[100, 100, 200, 300.0]]), np.array([0]), np.ones(1), np.ones(1), att[:1], INTR, 7.0)
+    one = count_from_boxes(np.array([[100, 100, 200, 300.0]]), np.array([0]), np.ones(1), np.ones(1), att[:1], INTR, 7.0)
     assert (one.windows, one.storeys) == (1, 1) and one.expected_views.tolist() == [1]

@@ -6,7 +6,7 @@ import pytest
 
 from windowcount.geometry import box_iou
 from windowcount.synthetic.toy_facade import synthetic_facade
-from windowcount.postproc.template_match import MatchStats, find_peaks, make_templates, match_templates, to_gray
+from windowcount.postproc.template_match import MatchStats, score_peaks, make_templates, match_templates, to_gray
 from windowcount.structures import Detections, quads_to_boxes
 
 
@@ -36,9 +36,9 @@ def test_find_peaks_returns_local_maxima_above_threshold_best_first():
     yy, xx = np.mgrid[0:60, 0:100].astype(np.float32)
     score = 0.9 * np.exp(-((xx - 20) ** 2 + (yy - 30) ** 2) / 20) + 0.7 * np.exp(-((xx - 70) ** 2 + (yy - 10) ** 2) / 20)
     score += 0.5 * np.exp(-((xx - 45) ** 2 + (yy - 50) ** 2) / 20)  # a peak below the threshold
-    peaks = find_peaks(score.astype(np.float32), 0.6, (9, 9))
+    peaks = score_peaks(score.astype(np.float32), 0.6, (9, 9))
     np.testing.assert_array_equal(peaks, [[20, 30], [70, 10]])
-    assert find_peaks(np.zeros((0, 0), np.float32), 0.5, (3, 3)).shape == (0, 2)
+    assert score_peaks(np.zeros((0, 0), np.float32), 0.5, (3, 3)).shape == (0, 2)
 
 
 def test_make_templates_crops_raw_frame_with_padding_and_rotates_without_empty_corners():

@@ -7,7 +7,7 @@ import pytest
 
 from windowcount.postproc.post_processor import PostProcessor
 from windowcount.postproc.template_match import (
-    MatchStats, _best_angle, _match_all_angles, _subpixel_one, find_peaks, match_templates, subpixel_offsets,
+    MatchStats, _best_angle, _match_all_angles, _subpixel_one, score_peaks, match_templates, subpixel_offsets,
 )
 from windowcount.synthetic.toy_facade import synthetic_facade
 from windowcount.structures import Detections
@@ -60,9 +60,9 @@ def test_best_angle_is_the_first_argmax_and_the_score_the_max():
 
 def test_find_peaks_below_threshold_is_empty_without_work():
     score = np.full((30, 40), 0.2, np.float32)
-    assert find_peaks(score, 0.5, (5, 5)).shape == (0, 2)
+    assert score_peaks(score, 0.5, (5, 5)).shape == (0, 2)
     score[10, 20] = 0.9
-    np.testing.assert_array_equal(find_peaks(score, 0.5, (5, 5)), [[20, 10]])
+    np.testing.assert_array_equal(score_peaks(score, 0.5, (5, 5)), [[20, 10]])
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"match_side": 0}, {"scales": [0.9, 1.0], "min_contrast": 0.0}])
