@@ -20,6 +20,7 @@ from windowcount.datasets.splits import check_split
 from windowcount.image_io import (  # noqa: F401  (the datasets' names for them)
     IMAGE_EXTS, ImageTooLarge, TruncatedImage, decode_rgb, image_size, read_rgb,
 )
+from windowcount.geometry import signed_polygon_area
 from windowcount.structures import FacadeSample
 
 BAD_IMAGE_POLICIES = ("warn", "error")
@@ -161,10 +162,7 @@ def check_quads(
 
 def zero_area_mask(quads: np.ndarray) -> np.ndarray:
     """(N,) True where a quad's shoelace area is below :data:`ZERO_AREA_PX2`."""
-    q = np.asarray(quads, np.float64).reshape(-1, 4, 2)
-    r = np.roll(q, -1, axis=1)
-    area = 0.5 * (q[..., 0] * r[..., 1] - r[..., 0] * q[..., 1]).sum(axis=1)
-    return np.abs(area) < ZERO_AREA_PX2
+    return np.abs(signed_polygon_area(np.asarray(quads, np.float64).reshape(-1, 4, 2))) < ZERO_AREA_PX2
 
 
 class FacadeDataset:  # a map-style dataset (len + getitem): DataLoader takes it; no torch import for evaluate

@@ -115,11 +115,6 @@ def annotation_quads(path: Path, anns: list[dict[str, Any]]) -> np.ndarray:
     return q
 
 
-def annotation_quad(path: Path, ann: dict[str, Any]) -> np.ndarray:
-    """(4, 2) quad of one COCO annotation: a 4-point polygon segmentation, else its bbox."""
-    return annotation_quads(path, [ann])[0]
-
-
 class CocoDataset(FacadeDataset):
     """``CocoDataset(root, split, ann_file, category="window")``."""
 

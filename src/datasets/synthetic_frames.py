@@ -92,11 +92,6 @@ def texture_images_for(cfg: GeneratorConfig, flight_split: str | None = None) ->
     return _TEXTURE_IMAGES[key]
 
 
-def cmp_images_for(cfg: GeneratorConfig) -> FacadeDataset | None:
-    """:func:`texture_images_for` without a flight split (the name from when only cmp existed)."""
-    return texture_images_for(cfg)
-
-
 def ensure_generated(cfg: GeneratorConfig, folder: Path, n: int, seed: int, stream: int,
                      split: str | None = None) -> Path:
     """``folder`` holding ``n`` flights of a seed stream (of flight ``split``, which picks the

@@ -148,9 +148,7 @@ def map_boxes_paper(
     return np.column_stack([boxes[:, 0], y_of(boxes[:, 3]), boxes[:, 2], y_of(boxes[:, 1])])
 
 
-def frame_footprints(
-    intrinsics: CameraIntrinsics, centres: np.ndarray, attitude: np.ndarray, max_range_m: float | None = None
-) -> np.ndarray:
+def frame_footprints(intrinsics: CameraIntrinsics, centres: np.ndarray, attitude: np.ndarray) -> np.ndarray:
     """(F, 4, 2) facade-plane corners of each frame's image (TL, TR, BR, BL); NaN where a
     corner ray misses the plane (camera looking away)."""
     w, h = intrinsics.width, intrinsics.height
@@ -201,15 +199,6 @@ def plane_quads_in_frames(
     corners = np.stack([b[..., [0, 3]], b[..., [2, 3]], b[..., [2, 1]], b[..., [0, 1]]], 2)  # TL, TR, BR, BL (F, K, 4, 2)
     frame = np.broadcast_to(np.arange(f)[:, None, None], (f, k, 4))
     return facade_to_pixels(corners, frame, intrinsics, centres, attitude)
-
-
-def plane_boxes_in_frames(
-    boxes: np.ndarray, intrinsics: CameraIntrinsics, centres: np.ndarray, attitude: np.ndarray
-) -> np.ndarray:
-    """(K, 4) facade boxes (or (F, K, 4)) -> (F, K, 4) image boxes ``x1, y1, x2, y2`` in every
-    frame: the hull of each box's four projected corners."""
-    px = plane_quads_in_frames(boxes, intrinsics, centres, attitude)
-    return np.concatenate([px.min(axis=2), px.max(axis=2)], axis=-1)
 
 
 def in_image_fraction(image_boxes: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -165,7 +165,3 @@ def predict_maps(net: WindowNet, x: torch.Tensor, flip_tta: bool = False) -> Net
         if off is not None:
             off = back(flip_merge_offsets(off, out_f.offsets.float()))
     return NetOutput(hm, tg, off)
-
-
-def count_parameters(module: nn.Module) -> int:
-    return sum(p.numel() for p in module.parameters())

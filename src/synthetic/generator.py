@@ -37,7 +37,7 @@ import yaml
 from windowcount.synthetic.facade import OCCLUDER_KINDS, Facade, FacadeConfig, facade_from_image, generate_facade
 from windowcount.synthetic.flight_plan import CameraConfig, FlightConfig, FlightPlan, TelemetryNoise, plan_flight, telemetry_row
 from windowcount.synthetic.render import FrameRenderer, RenderConfig, frame_annotations
-from windowcount.flights.tello_log import format_log_line
+from windowcount.flights.tello_log import write_tello_log
 from windowcount.atomic_io import atomic_write_bytes
 from windowcount.camera import CameraIntrinsics, image_to_facade
 from windowcount.image_io import write_image_atomic
@@ -323,8 +323,7 @@ def write_flight(flight: RenderedFlight, out_dir: str | Path, png_compression: i
             old.unlink()
     for name, img in zip(flight.image_names, flight.frames):
         write_image_atomic(img_dir / name, img, order="rgb", png_compression=int(png_compression))
-    log = "".join(format_log_line(nm, st) + "\n" for nm, st in zip(flight.image_names, flight.plan.states))
-    atomic_write_bytes(img_dir / "myfile.txt", log.encode("utf-8"))
+    write_tello_log(img_dir / "myfile.txt", list(zip(flight.image_names, flight.plan.states)))
     s = io.StringIO()
     wr = csv.DictWriter(s, fieldnames=TELEMETRY_COLUMNS, lineterminator="\n")
     wr.writeheader()

@@ -76,3 +76,13 @@ def seen_in_view(windows: np.ndarray, intr: CameraIntrinsics, poses, fraction: f
         inside = np.clip(np.minimum(b_hi, hi) - np.maximum(b_lo, lo), 0, None).prod(1)
         out |= (z.reshape(-1, 4) > 0).all(1) & (inside >= fraction * (b_hi - b_lo).prod(1))
     return out
+
+
+def plane_boxes_in_frames(boxes: np.ndarray, intrinsics: CameraIntrinsics, centres: np.ndarray,
+                          attitude: np.ndarray) -> np.ndarray:
+    """(K, 4) facade boxes (or (F, K, 4)) -> (F, K, 4) image boxes ``x1, y1, x2, y2`` in every
+    frame: the hull of each box's four projected corners (the tests' check of the fusion's views)."""
+    from windowcount.mapping.plane import plane_quads_in_frames
+
+    px = plane_quads_in_frames(boxes, intrinsics, centres, attitude)
+    return np.concatenate([px.min(axis=2), px.max(axis=2)], axis=-1)

@@ -6,8 +6,9 @@ import pytest
 from windowcount.camera import CameraIntrinsics, CameraPose
 from windowcount.mapping.counting import CountParams, count_from_boxes, flatten
 from windowcount.mapping.fusion import FusionParams, local_slopes, plane_slopes, redetect
-from windowcount.mapping.plane import facade_to_pixels, in_image_fraction, pixels_to_facade, plane_boxes_in_frames
-from tests.helpers.mapping_scenes import facade_windows, project_boxes, seen_in_view, seen_whole
+from windowcount.mapping.plane import facade_to_pixels, in_image_fraction, pixels_to_facade
+
+from tests.helpers.mapping_scenes import facade_windows, plane_boxes_in_frames, project_boxes, seen_in_view, seen_whole
 
 INTR = CameraIntrinsics()
 

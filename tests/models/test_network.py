@@ -7,8 +7,12 @@ import torch
 from torchvision.models import shufflenet_v2_x0_5
 
 from windowcount.models.backbones import EfficientNetLite0Backbone, ShuffleNetV2Backbone, lite0_weights_path
-from windowcount.models.network import WindowNet, count_parameters
+from windowcount.models.network import WindowNet
 
+
+
+def count_parameters(module) -> int:
+    return sum(p.numel() for p in module.parameters())
 
 def test_paper_network_matches_li_et_al() -> None:
     net = WindowNet({"name": "shufflenet_v2", "width": 1.0}, {"channels": 256, "num_deconv": 3, "shared": False})

@@ -371,11 +371,11 @@ def test_cmp_facade_flight(shared_data):
     cfg = small_config(source="cmp")
     cfg.cmp = dataclasses.replace(cfg.cmp, root=str(shared_data / "cmp_facade"), split="val")
     cfg.render = RenderConfig(degrade=False)
-    from windowcount.datasets.synthetic_frames import cmp_images_for
+    from windowcount.datasets.synthetic_frames import texture_images_for
 
     with pytest.raises(ValueError, match="give the CMP dataset"):
         build_facade(cfg, (0, 0), "")
-    facade, rng = build_facade(cfg, (0, 0), "", cmp_images_for(cfg))
+    facade, rng = build_facade(cfg, (0, 0), "", texture_images_for(cfg))
     assert facade.facade_id.startswith("cmp:") and len(facade.windows_m) >= cfg.cmp.min_windows
     w = facade.windows_m
     assert np.median(w[:, 2] - w[:, 0]) == pytest.approx(1.2, rel=1e-6)  # the metric scale
