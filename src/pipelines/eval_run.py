@@ -255,20 +255,10 @@ def compute_run_metrics(
     return RunMetrics(all_row, per, detail, mm, mp, coco_all)
 
 
-def compute_metrics(
-    result: EvalResult,
-    iou_threshold: float = 0.5,
-    score_threshold: float = 0.5,
-    iou_type: str = "quad",
-    group_by: str = "facade_id",
-    coco_per_building: bool = True,
-) -> dict[str, RunMetrics]:
-    """:func:`compute_run_metrics` for every checkpoint of ``result``, in order."""
-    return {
-        name: compute_run_metrics(result.samples, run, iou_threshold, score_threshold, iou_type, group_by,
-                                  coco_per_building)
-        for name, run in result.runs.items()
-    }
+def compute_metrics(result: EvalResult, **options: Any) -> dict[str, RunMetrics]:
+    """:func:`compute_run_metrics` for every checkpoint of ``result``, in order (``options``: its
+    keyword arguments, ``iou_threshold`` ... ``coco_per_building``)."""
+    return {name: compute_run_metrics(result.samples, run, **options) for name, run in result.runs.items()}
 
 
 def metrics_document(metrics: Mapping[str, RunMetrics], config: Mapping, provenance: Mapping | None = None) -> dict:

@@ -168,8 +168,9 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
         postproc_fn = lambda image, d: post(image, d.select(d.scores >= thr))  # noqa: E731
     result = run_evaluation(predictors, postproc_fn, dataset, limit=cfg.get("limit"), progress=bool(cfg.progress))
     config_doc["n_images"] = len(result.samples)
-    metrics = compute_metrics(result, float(cfg.iou_threshold), float(cfg.score_threshold), str(cfg.iou_type),
-                              str(cfg.group_by), bool(cfg.coco_per_building))
+    metrics = compute_metrics(result, iou_threshold=float(cfg.iou_threshold), score_threshold=float(cfg.score_threshold),
+                              iou_type=str(cfg.iou_type), group_by=str(cfg.group_by),
+                              coco_per_building=bool(cfg.coco_per_building))
     tables = write_report(out_dir, result, metrics, config_doc, load_image=lambda i: dataset[i].image,
                           iou_threshold=float(cfg.iou_threshold), score_threshold=float(cfg.score_threshold),
                           iou_type=str(cfg.iou_type), n_worst=int(cfg.n_worst), counting=counting, provenance=prov)
