@@ -3,6 +3,7 @@ facade measures (pure function over arrays; ``count.py`` does the I/O)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import Mapping
 
 import numpy as np
 
@@ -275,6 +276,14 @@ def count_from_boxes(
         rejected=rejected,
         peak_labels=peak_labels,
     )
+
+
+def choose_attitude(results: Mapping[str, FlightCount]) -> str:
+    """The attitude under which the frames agree best: fewest windows merged from the frames'
+    boxes (wrong attitudes split windows; the fusion's count is not used, as it drops the split
+    halves), then the highest mean IoU of the frames' boxes with their window."""
+    return min(results, key=lambda c: (results[c].extra.get("merged_windows", results[c].windows),
+                                       -results[c].extra["consistency"]))
 
 
 def counting_errors(result: dict, truth: dict) -> dict:

@@ -1,6 +1,7 @@
-"""The camera and its track over a flight, for counting: the intrinsics that fit the frames, which
-frames are feature-matched (:class:`PairRule`), the attitude under each pitch source, the facade
-distance from the matches, the camera heights and sideways positions, and the choice of attitude.
+"""The camera's track over a flight, for counting: which frames are feature-matched
+(:class:`PairRule`), the attitude under each pitch source, the facade distance from the matches,
+the camera heights and sideways positions (:func:`track_camera`: all of them for the frames
+counted).
 
 The geometry itself is ``windowcount.mapping`` (pure, over arrays); this module binds it to a
 :class:`~windowcount.flights.flight.Flight` and to count's rules (a warning recorded for count.json,
@@ -9,16 +10,14 @@ a stop naming the key or file).
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
 from windowcount.camera import CameraIntrinsics
 from windowcount.flights.flight import Flight
-from windowcount.flights.validation import check_depth, check_frame_sizes
+from windowcount.flights.validation import check_depth
 from windowcount.flights.warnings_log import record_warning
-from windowcount.image_io import image_size
-from windowcount.mapping.counting import FlightCount
 from windowcount.mapping.depth import ORB_FEATURES
 from windowcount.mapping.plane import camera_attitude
 from windowcount.progress import progress_bar
@@ -26,8 +25,8 @@ from windowcount.progress import progress_bar
 if TYPE_CHECKING:
     from windowcount.pipelines.frame_pass import FrameSource
 
-__all__ = ["PairRule", "frame_sizes", "fit_camera", "attitude_candidates", "reliable_heights", "estimate_depth",
-           "facade_depth", "camera_tracks", "choose_attitude"]
+__all__ = ["PairRule", "CameraTrack", "track_camera", "attitude_candidates", "reliable_heights", "estimate_depth",
+           "facade_depth", "camera_tracks"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,38 +56,6 @@ class PairRule:
         """Pair (a, b), a < b, in :meth:`pairs`, from the two frames alone."""
         return (self.steps and b == a + 1) or (self.depth and b - a <= self.max_gap
                                               and self.min_dh_m <= abs(h_b - h_a) <= self.max_dh_m)
-
-
-def frame_sizes(flight: Flight) -> np.ndarray:
-    """(F, 2) frame sizes ``(width, height)`` from the file headers; -1 where unreadable (the
-    decoder names those later)."""
-    out = np.full((len(flight), 2), -1, np.int64)
-    for i, p in enumerate(flight.paths()):
-        try:
-            h, w = image_size(p)
-        except (OSError, ValueError):
-            continue
-        out[i] = w, h
-    return out
-
-
-def fit_camera(flight: Flight, sizes: np.ndarray) -> tuple[np.ndarray, CameraIntrinsics]:
-    """The frames of the flight's one size (the others warned, recorded and dropped: one set of
-    intrinsics cannot map them) and the camera scaled to that size when it differs (warned)."""
-    keep, notes = check_frame_sizes(sizes, flight.images, str(flight.image_dir))
-    for msg in notes:
-        record_warning(flight.warnings, msg)
-    cam = flight.camera
-    known = sizes[keep & (sizes > 0).all(axis=1)]
-    if len(known):
-        w, h = (int(v) for v in known[0])
-        if (w, h) != (cam.width, cam.height):
-            sx, sy = w / cam.width, h / cam.height
-            cx, cy = cam.principal_point
-            record_warning(flight.warnings, f"{flight.image_dir}: frames are {w}x{h}, camera says {cam.width}x{cam.height}; "
-                                   "intrinsics scaled")
-            cam = CameraIntrinsics(w, h, cam.fx * sx, cam.fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5)
-    return keep, cam
 
 
 def _image_attitude(frames: FrameSource, cam: CameraIntrinsics, progress: bool) -> np.ndarray:
@@ -172,9 +139,30 @@ def camera_tracks(matches: Mapping[tuple[int, int], tuple], flight: Flight, reli
     return h, x
 
 
-def choose_attitude(results: Mapping[str, FlightCount]) -> str:
-    """The attitude under which the frames agree best: fewest windows merged from the frames'
-    boxes (wrong attitudes split windows; the fusion's count is not used, as it drops the split
-    halves), then the highest mean IoU of the frames' boxes with their window."""
-    return min(results, key=lambda c: (results[c].extra.get("merged_windows", results[c].windows),
-                                       -results[c].extra["consistency"]))
+@dataclasses.dataclass(frozen=True)
+class CameraTrack:
+    """The camera over the frames counted: the (F, 3) attitude under each pitch source tried, the
+    facade distance (its source and the estimate's ``{pairs, spread_m}``), and under each pitch
+    source the (F,) heights and sideways positions in metres."""
+
+    attitudes: dict[str, np.ndarray]
+    depth_m: float
+    depth_source: str
+    depth_info: dict
+    tracks: dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+def track_camera(frames: "FrameSource", cam: CameraIntrinsics, opts: Mapping[str, Any], scan: Any, *,
+                 estimate_depth_m: bool, given_depth: bool, min_dh_m: float, fallback_m: float,
+                 progress: bool = False) -> CameraTrack:
+    """The camera stage of a count: the attitude candidates (the frame pass's line segments when it
+    found them), the facade distance (estimated from the pass's matches when ``estimate_depth_m``,
+    its first candidate's attitude) and every candidate's heights and sideways track."""
+    used, candidates = frames.flight, opts["candidates"]
+    atts = attitude_candidates(frames, cam, candidates, progress, image_est=scan.image_attitude)
+    reliable = reliable_heights(used)
+    depth, source, info = facade_depth(scan.matches, used, reliable, atts[candidates[0]], cam, estimate=estimate_depth_m,
+                                       given=given_depth, min_dh_m=min_dh_m, fallback_m=fallback_m)
+    tracks = {c: camera_tracks(scan.matches, used, reliable, atts[c], cam, depth, opts["heights"], opts["lateral"])
+              for c in candidates}
+    return CameraTrack(atts, depth, source, info, tracks)

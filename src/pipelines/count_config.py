@@ -1,6 +1,6 @@
-"""count.yaml read and checked for one run, before any work: the flight folder with the command
-line's overrides, the mapping choices, the frame pass's settings, the given boxes, the counting
-parameters. Every mistake stops here with ``SystemExit("count: ...")`` naming the key or file,
+"""count.yaml read and checked for one run, before any work (:func:`read_count_setup`): the flight
+folder with the command line's overrides, the mapping choices, the frames' sizes and the camera
+fitted to them, the frame pass's settings, the counting parameters; and the given boxes. Every mistake stops here with ``SystemExit("count: ...")`` naming the key or file,
 so an hour of detection is never lost to a typo found at the end.
 """
 from __future__ import annotations
@@ -9,10 +9,14 @@ import dataclasses
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from windowcount.camera import CameraIntrinsics
 from windowcount.flights.flight import Flight, FlightError, read_detections, read_flight
-from windowcount.flights.validation import check_depth
+from windowcount.flights.validation import check_depth, check_frame_sizes
+from windowcount.flights.warnings_log import record_warning
+from windowcount.image_io import image_size
 from windowcount.detections_csv import DetectionsCSVError
 from windowcount.mapping.counting import CountParams
 from windowcount.mapping.plane import PITCH_SOURCES
@@ -20,10 +24,37 @@ from windowcount.pipelines.camera_trajectory import PairRule
 from windowcount.pipelines.frame_pass import FRAME_WORKERS
 from windowcount.structures import Detections
 
-__all__ = ["compose_count", "read_count_flight", "count_options", "frame_pass_options", "read_given_detections",
-           "count_params", "facade_size", "DETECTIONS_INSTEAD"]
+__all__ = ["CountSetup", "read_count_setup", "compose_count", "read_count_flight", "count_options", "frame_sizes",
+           "fit_camera", "frame_pass_options", "read_given_detections", "count_params", "facade_size", "DETECTIONS_INSTEAD"]
 
 DETECTIONS_INSTEAD = "detections=FILE (a CSV of per-frame boxes, see docs/counting.md)"  # what count takes without a model
+
+
+@dataclasses.dataclass(frozen=True)
+class CountSetup:
+    """One count's inputs, checked: what every later stage reads instead of the config."""
+
+    opts: dict[str, Any]  # the mapping choices (count_options)
+    flight: Flight  # every frame of the folder; its ``warnings`` collect the run's
+    one_size: np.ndarray  # (F,) bool: frames of the flight's one size (the others are never decoded)
+    camera: CameraIntrinsics  # scaled to the frames' size
+    estimate_depth: bool  # depth_m=auto, or none given nor in sequence.yaml
+    given_depth: bool  # depth_m=METRES on the command line
+    frame_pass: dict[str, Any]  # scan_frames' keyword arguments
+    params: CountParams
+    facade_size_m: tuple[float, float] | None
+
+
+def read_count_setup(cfg: DictConfig) -> CountSetup:
+    """count.yaml's checked inputs for ``cfg.sequence``; ``SystemExit("count: ...")`` naming the
+    key or file at the first mistake."""
+    opts = count_options(cfg)
+    flight = read_count_flight(cfg)
+    one_size, cam = fit_camera(flight, frame_sizes(flight))
+    estimate = cfg.depth_m == "auto" or flight.depth_m is None
+    return CountSetup(opts, flight, one_size, cam, estimate, cfg.depth_m not in (None, "auto"),
+                      frame_pass_options(cfg, opts, estimate), count_params(cfg.mapping, opts["method"]),
+                      facade_size(cfg, flight))
 
 
 def compose_count(overrides: Sequence[str] = ()) -> DictConfig:
@@ -84,6 +115,38 @@ def frame_pass_options(cfg: DictConfig, opts: Mapping[str, Any], need_depth: boo
                     _positive_int(d.orb_features, "depth.orb_features")) if (need_depth or need_steps) else None
     return {"lines": "image" in opts["candidates"], "pairs": rule, "workers": _frame_workers(cfg), "progress": bool(cfg.progress),
             "line_max_side": _positive_int(cfg.attitude.line_max_side, "attitude.line_max_side")}
+
+
+def frame_sizes(flight: Flight) -> np.ndarray:
+    """(F, 2) frame sizes ``(width, height)`` from the file headers; -1 where unreadable (the
+    decoder names those later)."""
+    out = np.full((len(flight), 2), -1, np.int64)
+    for i, p in enumerate(flight.paths()):
+        try:
+            h, w = image_size(p)
+        except (OSError, ValueError):
+            continue
+        out[i] = w, h
+    return out
+
+
+def fit_camera(flight: Flight, sizes: np.ndarray) -> tuple[np.ndarray, CameraIntrinsics]:
+    """The frames of the flight's one size (the others warned, recorded and dropped: one set of
+    intrinsics cannot map them) and the camera scaled to that size when it differs (warned)."""
+    keep, notes = check_frame_sizes(sizes, flight.images, str(flight.image_dir))
+    for msg in notes:
+        record_warning(flight.warnings, msg)
+    cam = flight.camera
+    known = sizes[keep & (sizes > 0).all(axis=1)]
+    if len(known):
+        w, h = (int(v) for v in known[0])
+        if (w, h) != (cam.width, cam.height):
+            sx, sy = w / cam.width, h / cam.height
+            cx, cy = cam.principal_point
+            record_warning(flight.warnings, f"{flight.image_dir}: frames are {w}x{h}, camera says {cam.width}x{cam.height}; "
+                                   "intrinsics scaled")
+            cam = CameraIntrinsics(w, h, cam.fx * sx, cam.fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5)
+    return keep, cam
 
 
 def read_given_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:

@@ -29,7 +29,8 @@ from windowcount.progress import progress_bar
 from windowcount.provenance import SCHEMA_VERSION
 from windowcount.structures import Detections
 
-__all__ = ["CountReport", "OUTPUT_FILES", "write_count_report", "unique_windows_csv", "run_detections", "render_panorama"]
+__all__ = ["CountReport", "OUTPUT_FILES", "write_count_report", "unique_windows_csv", "labelled_peaks", "run_detections",
+           "render_panorama"]
 
 # what a run owns in its folder (cleared before a rerun: windowcount.pipelines.output_folder)
 OUTPUT_FILES = ("count.json", "unique_windows.csv", "detections.csv", "detections.png", "panorama.png")
@@ -109,6 +110,19 @@ def run_detections(report: CountReport) -> dict[str, Detections]:
     names = list(dict.fromkeys([*report.flight.images, *report.detections, *report.peaks]))
     return {n: Detections.concat([report.detections.get(n, Detections()), report.peaks.get(n, Detections())])
             for n in names}
+
+
+def labelled_peaks(peaks: Mapping[str, Detections], names: Sequence[str], peak_labels: np.ndarray) -> dict[str, Detections]:
+    """The candidates per frame, source ``redetect`` where one re-detected a counted window
+    (``peak_labels``, in the order of ``names``), else ``peak``."""
+    out, k = {}, 0
+    for n in names:
+        d = peaks.get(n, Detections())
+        used = peak_labels[k:k + len(d)] >= 0
+        k += len(d)
+        if len(d):
+            out[n] = Detections(d.quads, d.scores, np.where(used, "redetect", "peak"))
+    return out
 
 
 def render_panorama(report: CountReport, images: Iterable[np.ndarray | None], px_per_m: float = 40.0,

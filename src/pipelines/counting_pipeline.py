@@ -5,15 +5,17 @@
 
 This module is the recipe, a call per stage; each stage has its own module:
 
-==========================  ===================================================================
-``count_config``            count.yaml read and checked before any work (flight, choices, boxes)
-``frame_pass``              the frames decoded once, every per-frame stage run on them
-``frame_detection``         the detector's part of the pass, given boxes split into windows/peaks
-``camera_trajectory``       intrinsics, attitude candidates, depth, camera tracks, the attitude chosen
-``windowcount.mapping``     the count itself over arrays (plane, fusion, storeys)
-``count_summary``           count.json's keys and the flight's warnings
-``count_report``            the report record and its writer (count.json, CSVs, pictures)
-==========================  ===================================================================
+=============================  ================================================================
+1. ``count_config``            count.yaml read and checked before any work: the flight, the
+                               choices, frame sizes and the camera fitted to them, parameters
+2. ``frame_detection``         the boxes, given or detected, in one pass over the frames
+                               (``frame_pass``: each frame decoded once, no pixels kept)
+3. ``camera_trajectory``       attitude candidates, facade distance, heights and sideways track
+4. ``windowcount.mapping``     the count under each attitude (plane, fusion, storeys), the
+                               attitude whose frames agree best
+5. ``count_summary``           count.json's keys and the flight's warnings
+   ``count_report``            the report record, and its writer (count.json, CSVs, pictures)
+=============================  ================================================================
 
 :func:`build_count_report` runs the stages and writes nothing; :func:`count_flight_folder` is the
 library call (a folder + detector or boxes -> the report, composing the config itself, written
@@ -34,23 +36,18 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 from time import perf_counter
-from typing import Any, Mapping, NamedTuple, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from windowcount.camera import CameraIntrinsics
-from windowcount.flights.flight import Flight
-from windowcount.mapping.counting import count_from_boxes, flatten
-from windowcount.pipelines.camera_trajectory import (attitude_candidates, camera_tracks, choose_attitude, facade_depth,
-                                                     fit_camera, frame_sizes, reliable_heights)
-from windowcount.pipelines.count_config import (DETECTIONS_INSTEAD, compose_count, count_options, count_params, facade_size,
-                                                frame_pass_options, read_count_flight, read_given_detections)
-from windowcount.pipelines.count_report import OUTPUT_FILES, CountReport, write_count_report
+from windowcount.mapping.counting import choose_attitude, count_from_boxes
+from windowcount.pipelines.camera_trajectory import track_camera
+from windowcount.pipelines.count_config import compose_count, read_count_setup
+from windowcount.pipelines.count_report import OUTPUT_FILES, CountReport, labelled_peaks, write_count_report
 from windowcount.pipelines.count_summary import count_summary
-from windowcount.pipelines.frame_detection import configured_detect_step, labelled_peaks, split_peaks
-from windowcount.pipelines.frame_pass import FramePass, FrameSource, scan_frames
+from windowcount.pipelines.frame_detection import frame_boxes
 from windowcount.pipelines.output_folder import prepare_output_folder
 from windowcount.provenance import provenance
 from windowcount.structures import Detections, Detector
@@ -60,67 +57,6 @@ __all__ = ["CountReport", "build_count_report", "count_flight_folder", "run_coun
            "compose_count"]
 
 log = logging.getLogger("count")
-
-
-class _FrameBoxes(NamedTuple):
-    """Every frame's boxes as the pass left them, and where they came from."""
-
-    windows: dict[str, Detections]  # by image name
-    peaks: dict[str, Detections]  # the fusion's low-score candidates, by image name
-    scan: FramePass
-    label: str  # count.json's ``detections``: model, given, or the CSV's path
-    model: str | Path | None  # the model file, for the provenance
-    inputs: dict[str, Path] | None  # a detections file, traced like a model file
-    input_long_side: int | None
-
-
-def _frame_boxes(cfg: DictConfig, flight: Flight, frames: FrameSource, cam: CameraIntrinsics, scan_opts: dict[str, Any],
-                 detector: Detector | None, model: str | Path | None, detections: Mapping[str, Detections] | None,
-                 timings: dict[str, float], t0: float) -> _FrameBoxes:
-    """The frame pass, with the boxes given (in memory or ``cfg.detections``) or detected in it."""
-    if detections is not None or cfg.detections:
-        label, inputs = ("given", None) if detections is not None else (str(cfg.detections), None)
-        if detections is None:
-            detections = read_given_detections(cfg.detections, flight)  # checked against every frame of the folder
-            inputs = {"detections": Path(str(cfg.detections)).expanduser()}
-        windows, peaks = split_peaks(detections)
-        timings["read"] = perf_counter() - t0
-        # every frame decoded once (unreadable ones named); the per-frame geometry of the counted ones
-        scan = scan_frames(frames, cam, wanted=windows.__contains__, **scan_opts)
-        return _FrameBoxes(windows, peaks, scan, label, None, inputs, None)
-    if detector is None:  # imported here: torch alone is ~0.7 GB resident, not needed for given boxes
-        from windowcount.pipelines.detector_loading import load_detector
-
-        t1 = perf_counter()
-        detector, model = load_detector(cfg, "count", alternative=DETECTIONS_INSTEAD)
-        timings["load_detector"] = perf_counter() - t1
-    t1 = perf_counter()
-    step, input_long_side = configured_detect_step(cfg, detector, frames)
-    if input_long_side is not None:
-        timings["input_size"] = perf_counter() - t1
-    scan = scan_frames(frames, cam, detect=step, label="detecting", **scan_opts)
-    timings.update(step.seconds)
-    return _FrameBoxes(step.out, step.peaks, scan, "model", model, None, input_long_side)
-
-
-def _counted_frames(flight: Flight, one_size: np.ndarray, frames: FrameSource, found: _FrameBoxes) -> tuple[np.ndarray, list[str]]:
-    """The positions in ``frames`` of the frames counted (read, of the flight's size, with boxes)
-    and the names of the frames skipped (unreadable or of another size), in flight order."""
-    dropped = set(found.scan.unreadable) | {n for n, ok in zip(flight.images, one_size) if not ok}
-    skipped = [n for n in flight.images if n in dropped]
-    keep = np.array([n in found.windows and n not in dropped for n in frames.flight.images])
-    if not keep.any():
-        raise SystemExit(f"count: no readable frame in {flight.image_dir}")
-    idx = np.flatnonzero(keep)
-    if not np.array_equal(idx, found.scan.kept):  # the pass kept exactly the frames counted (its attitudes, matches)
-        raise RuntimeError(f"count: frame pass kept {found.scan.kept.tolist()}, expected {idx.tolist()}")
-    return idx, skipped
-
-
-def _flat(per_image: Mapping[str, Detections], names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(M, 4) boxes, (M,) frame index, (M,) scores of the frames ``names`` (none where absent)."""
-    none = Detections()
-    return flatten([per_image.get(n, none).boxes for n in names], [per_image.get(n, none).scores for n in names])
 
 
 def _provenance(cfg: DictConfig, model: str | Path | None, inputs: Mapping[str, str | Path] | None) -> dict[str, Any]:
@@ -140,58 +76,38 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     load. Bad input stops with ``SystemExit("count: ...")``.
     """
     t0, timings = perf_counter(), {}
-    # 1. the run's inputs, checked; frames of another size are never decoded nor detected
-    opts = count_options(cfg)
-    flight = read_count_flight(cfg)
-    one_size, cam = fit_camera(flight, frame_sizes(flight))
-    sized = np.flatnonzero(one_size)
-    frames = FrameSource(flight).select(sized)
-    given_depth = cfg.depth_m not in (None, "auto")
-    need_depth = cfg.depth_m == "auto" or frames.flight.depth_m is None
-    scan_opts = frame_pass_options(cfg, opts, need_depth)
+    # 1. the inputs, checked before any work: flight, choices, frame sizes and camera, parameters
+    setup = read_count_setup(cfg)
     timings["read"] = perf_counter() - t0
-
     # 2. one pass over the frames: the boxes (given or detected), line segments, feature matches
-    found = _frame_boxes(cfg, flight, frames, cam, scan_opts, detector, model, detections, timings, t0)
-    timings["frames"] = found.scan.seconds.pop("pass")
-    timings.update({k: v for k, v in found.scan.seconds.items() if v})
+    counted = frame_boxes(cfg, setup, detector=detector, model=model, detections=detections, timings=timings, t0=t0)
     t1 = perf_counter()
-    idx, skipped = _counted_frames(flight, one_size, frames, found)
-    sub = frames.select(idx)
-    used = sub.flight
-    boxes, frame_of_box, scores = _flat(found.windows, used.images)
-    sources = np.concatenate([found.windows[n].sources for n in used.images]) if len(used) else np.zeros(0, "<U8")
-
-    # 3. the camera: attitude under each pitch source, the facade distance, heights and sideways track
-    candidates = opts["candidates"]
-    atts = attitude_candidates(sub, cam, candidates, bool(cfg.progress), image_est=found.scan.image_attitude)
-    reliable = reliable_heights(used)
-    depth, depth_source, depth_info = facade_depth(found.scan.matches, used, reliable, atts[candidates[0]], cam, estimate=need_depth,
-                                                   given=given_depth, min_dh_m=cfg.depth.min_dh_m, fallback_m=cfg.depth.fallback_m)
-    tracks = {c: camera_tracks(found.scan.matches, used, reliable, atts[c], cam, depth, opts["heights"], opts["lateral"])
-              for c in candidates}
-
-    # 4. the count under each attitude (windowcount.mapping), and the attitude whose frames agree best
-    params = count_params(cfg.mapping, opts["method"])
-    facade, peaks = facade_size(cfg, used), _flat(found.peaks, used.images)
-    results = {c: count_from_boxes(boxes, frame_of_box, scores, tracks[c][0], atts[c], cam, depth, params, facade, tracks[c][1],
-                               sources=sources, peaks=peaks, distortion=used.distortion)
-               for c in candidates}
+    # 3. the camera: the attitude under each pitch source, the facade distance, heights and sideways track
+    track = track_camera(counted.frames, setup.camera, setup.opts, counted.scan, estimate_depth_m=setup.estimate_depth,
+                         given_depth=setup.given_depth, min_dh_m=cfg.depth.min_dh_m, fallback_m=cfg.depth.fallback_m,
+                         progress=bool(cfg.progress))
+    # 4. the count under each attitude, and the attitude whose frames agree best
+    used, depth = counted.frames.flight, track.depth_m
+    results = {c: count_from_boxes(counted.boxes, counted.frame_of_box, counted.scores, track.tracks[c][0],
+                                   track.attitudes[c], setup.camera, depth, setup.params, setup.facade_size_m,
+                                   track.tracks[c][1], sources=counted.sources, peaks=counted.peak_arrays,
+                                   distortion=used.distortion)
+               for c in setup.opts["candidates"]}
     chosen = choose_attitude(results)
-    heights_m, camera_x_m = tracks[chosen]
-
-    # 5. the summary: count.json's keys and warnings
-    summary = count_summary(results[chosen], results, chosen, flight, used, frame_of_box, heights_m, camera_x_m, depth,
-                            depth_source, depth_info, opts, found.label, found.input_long_side, skipped)
+    heights_m, camera_x_m = track.tracks[chosen]
+    # 5. the report: count.json's keys and warnings, where it came from
+    summary = count_summary(results[chosen], results, chosen, setup.flight, used, counted.frame_of_box, heights_m,
+                            camera_x_m, depth, track.depth_source, track.depth_info, setup.opts, counted.label,
+                            counted.input_long_side, counted.skipped)
     timings["mapping"] = perf_counter() - t1
     timings["build"] = perf_counter() - t0
     summary["timings_s"] = {k: round(float(v), 4) for k, v in timings.items()}
     return CountReport(
-        summary=summary, provenance=_provenance(cfg, found.model, found.inputs), result=results[chosen], candidates=results,
-        params=params, flight=used, frame_index=sized[idx], camera=cam, attitude=atts[chosen],
-        centres=np.column_stack([camera_x_m, heights_m, np.full(len(used), depth)]), depth_m=float(depth),
-        detections={n: found.windows[n] for n in used.images},
-        peaks=labelled_peaks(found.peaks, used.images, results[chosen].peak_labels),
+        summary=summary, provenance=_provenance(cfg, counted.model, counted.inputs), result=results[chosen],
+        candidates=results, params=setup.params, flight=used, frame_index=counted.index, camera=setup.camera,
+        attitude=track.attitudes[chosen], centres=np.column_stack([camera_x_m, heights_m, np.full(len(used), depth)]),
+        depth_m=float(depth), detections={n: counted.windows[n] for n in used.images},
+        peaks=labelled_peaks(counted.peaks, used.images, results[chosen].peak_labels),
     )
 
 

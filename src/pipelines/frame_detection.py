@@ -1,10 +1,16 @@
-"""The detector's part of counting a flight: one input size for the flight, each frame's windows
-(scores at the operating threshold, then the post-processing) and its low-score peaks, from one
-network pass per frame (:class:`DetectStep`, run inside the frame pass); and the split of given
-boxes into windows and the fusion's candidates (``peak`` / ``redetect`` rows).
+"""The boxes of a count: every frame's windows and low-score peaks, given or detected, from one
+pass over the frames (:func:`frame_boxes`), and the frames counted with their boxes as flat
+arrays (:class:`CountedFrames`).
+
+Detected: one input size for the flight, each frame's windows (scores at the operating threshold,
+then the post-processing) and its low-score peaks, from one network pass per frame
+(:class:`DetectStep`, run inside the frame pass). Given: the rows split into windows and the
+fusion's candidates (``peak`` / ``redetect`` rows).
 """
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
 from time import perf_counter
 from typing import Any, Callable, Mapping, Sequence
 
@@ -12,11 +18,15 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig
 
+from windowcount.flights.flight import Flight
+from windowcount.mapping.counting import flatten
+from windowcount.pipelines.count_config import DETECTIONS_INSTEAD, CountSetup, read_given_detections
 from windowcount.pipelines.detector_loading import predict_options, takes_keyword
-from windowcount.pipelines.frame_pass import FrameSource, scan_frames
+from windowcount.pipelines.frame_pass import FramePass, FrameSource, scan_frames
 from windowcount.structures import Detections, Detector
 
-__all__ = ["DetectStep", "detect_frames", "configured_detect_step", "split_peaks", "labelled_peaks", "PEAK_SOURCES"]
+__all__ = ["CountedFrames", "frame_boxes", "DetectStep", "detect_frames", "configured_detect_step", "split_peaks",
+           "PEAK_SOURCES"]
 
 
 def _flight_long_side(detector: Detector, frames: FrameSource, predict: dict) -> int | None:
@@ -120,14 +130,92 @@ def split_peaks(dets: Mapping[str, Detections]) -> tuple[dict[str, Detections], 
     return win, peaks
 
 
-def labelled_peaks(peaks: Mapping[str, Detections], names: Sequence[str], peak_labels: np.ndarray) -> dict[str, Detections]:
-    """The candidates per frame, source ``redetect`` where one re-detected a counted window
-    (``peak_labels``, in the order of ``names``), else ``peak``."""
-    out, k = {}, 0
-    for n in names:
-        d = peaks.get(n, Detections())
-        used = peak_labels[k:k + len(d)] >= 0
-        k += len(d)
-        if len(d):
-            out[n] = Detections(d.quads, d.scores, np.where(used, "redetect", "peak"))
-    return out
+@dataclasses.dataclass(frozen=True)
+class CountedFrames:
+    """The frames a count rests on (read, of the flight's one size, with boxes), their boxes, and
+    where the boxes came from."""
+
+    frames: FrameSource  # the frames counted (``frames.flight``: their poses)
+    index: np.ndarray  # their positions in the flight folder
+    skipped: list[str]  # frames dropped (unreadable, another size), in flight order
+    windows: dict[str, Detections]  # by image name (every frame counted has an entry)
+    peaks: dict[str, Detections]  # the fusion's low-score candidates, by image name
+    scan: FramePass  # the pass's line-segment attitudes and feature matches, of the frames counted
+    boxes: np.ndarray  # (M, 4) every window box of the frames counted, in frame order
+    frame_of_box: np.ndarray  # (M,)
+    scores: np.ndarray  # (M,)
+    sources: np.ndarray  # (M,)
+    peak_arrays: tuple[np.ndarray, np.ndarray, np.ndarray]  # the candidates' boxes, frame index, scores
+    label: str  # count.json's ``detections``: model, given, or the CSV's path
+    model: str | Path | None  # the model file, for the provenance
+    inputs: dict[str, Path] | None  # a detections file, traced like a model file
+    input_long_side: int | None
+
+
+def frame_boxes(cfg: DictConfig, setup: CountSetup, *, detector: Detector | None = None, model: str | Path | None = None,
+                detections: Mapping[str, Detections] | None = None, timings: dict[str, float] | None = None,
+                t0: float | None = None) -> CountedFrames:
+    """One pass over the frames of ``setup`` (of the flight's one size): the boxes given
+    (``detections``, else ``cfg.detections``) or detected (``detector``, else the one count
+    loads), with the line segments and feature matches the camera stage needs; ``timings`` gets
+    each part's seconds (``t0``: the count's start, for ``read``)."""
+    timings = {} if timings is None else timings
+    t0 = perf_counter() if t0 is None else t0
+    flight = setup.flight
+    sized = np.flatnonzero(setup.one_size)
+    frames = FrameSource(flight).select(sized)
+    if detections is not None or cfg.detections:
+        label, inputs = ("given", None) if detections is not None else (str(cfg.detections), None)
+        if detections is None:
+            detections = read_given_detections(cfg.detections, flight)  # checked against every frame of the folder
+            inputs = {"detections": Path(str(cfg.detections)).expanduser()}
+        windows, peaks = split_peaks(detections)
+        timings["read"] = perf_counter() - t0
+        # every frame decoded once (unreadable ones named); the per-frame geometry of the counted ones
+        scan = scan_frames(frames, setup.camera, wanted=windows.__contains__, **setup.frame_pass)
+        input_long_side = model = None
+    else:
+        label, inputs = "model", None
+        if detector is None:  # imported here: torch alone is ~0.7 GB resident, not needed for given boxes
+            from windowcount.pipelines.detector_loading import load_detector
+
+            t1 = perf_counter()
+            detector, model = load_detector(cfg, "count", alternative=DETECTIONS_INSTEAD)
+            timings["load_detector"] = perf_counter() - t1
+        t1 = perf_counter()
+        step, input_long_side = configured_detect_step(cfg, detector, frames)
+        if input_long_side is not None:
+            timings["input_size"] = perf_counter() - t1
+        scan = scan_frames(frames, setup.camera, detect=step, label="detecting", **setup.frame_pass)
+        timings.update(step.seconds)
+        windows, peaks = step.out, step.peaks
+    timings["frames"] = scan.seconds.pop("pass")
+    timings.update({k: v for k, v in scan.seconds.items() if v})
+    idx, skipped = _counted(flight, setup.one_size, frames, windows, scan)
+    sub = frames.select(idx)
+    names = sub.flight.images
+    boxes, frame_of_box, scores = _flat(windows, names)
+    sources = np.concatenate([windows[n].sources for n in names]) if len(names) else np.zeros(0, "<U8")
+    return CountedFrames(sub, sized[idx], skipped, windows, peaks, scan, boxes, frame_of_box, scores, sources,
+                         _flat(peaks, names), label, model, inputs, input_long_side)
+
+
+def _counted(flight: Flight, one_size: np.ndarray, frames: FrameSource, windows: Mapping[str, Detections],
+             scan: FramePass) -> tuple[np.ndarray, list[str]]:
+    """The positions in ``frames`` of the frames counted (read, of the flight's size, with boxes)
+    and the names of the frames skipped (unreadable or of another size), in flight order."""
+    dropped = set(scan.unreadable) | {n for n, ok in zip(flight.images, one_size) if not ok}
+    skipped = [n for n in flight.images if n in dropped]
+    keep = np.array([n in windows and n not in dropped for n in frames.flight.images])
+    if not keep.any():
+        raise SystemExit(f"count: no readable frame in {flight.image_dir}")
+    idx = np.flatnonzero(keep)
+    if not np.array_equal(idx, scan.kept):  # the pass kept exactly the frames counted (its attitudes, matches)
+        raise RuntimeError(f"count: frame pass kept {scan.kept.tolist()}, expected {idx.tolist()}")
+    return idx, skipped
+
+
+def _flat(per_image: Mapping[str, Detections], names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M, 4) boxes, (M,) frame index, (M,) scores of the frames ``names`` (none where absent)."""
+    none = Detections()
+    return flatten([per_image.get(n, none).boxes for n in names], [per_image.get(n, none).scores for n in names])
