@@ -16,9 +16,6 @@ from windowcount.mapping.plane import (METHODS, cut_sides, frame_footprints, map
 from windowcount.mapping.storeys import Storeys, count_storeys, swept_extent, window_to_facade_ratio
 
 
-_F = FusionParams  # the fusion's keys: their defaults are written once, in FusionParams
-
-
 @dataclass
 class CountParams:
     """The counting stage's parameters: the keys of the ``mapping`` config group. These defaults
@@ -33,19 +30,20 @@ class CountParams:
     register: bool = False
     register_max_shift: float = 0.5
     storey_overlap: float = 0.3
-    # multi-view fusion (windowcount.mapping.fusion); fusion=false reproduces the per-frame merge
+    # multi-view fusion (windowcount.mapping.fusion); fusion=false reproduces the per-frame merge;
+    # the fusion's own keys take their defaults from FusionParams, where they are written once
     fusion: bool = True
     redetection: bool = True
-    min_support: float = _F.min_support
-    min_detections: int = _F.min_detections
-    view_fraction: float = _F.view_fraction
-    redetect_iou: float = _F.redetect_iou
-    partial_min_fraction: float = _F.partial_min_fraction
-    partial_size_tolerance: float = _F.partial_size_tolerance
-    offplane_max_slope: float = _F.offplane_max_slope
-    offplane_min_span_m: float = _F.offplane_min_span_m
-    low_support_below: float = _F.low_support_below
-    duplicate_iou: float = _F.duplicate_iou
+    min_support: float = FusionParams.min_support
+    min_detections: int = FusionParams.min_detections
+    view_fraction: float = FusionParams.view_fraction
+    redetect_iou: float = FusionParams.redetect_iou
+    partial_min_fraction: float = FusionParams.partial_min_fraction
+    partial_size_tolerance: float = FusionParams.partial_size_tolerance
+    offplane_max_slope: float = FusionParams.offplane_max_slope
+    offplane_min_span_m: float = FusionParams.offplane_min_span_m
+    low_support_below: float = FusionParams.low_support_below
+    duplicate_iou: float = FusionParams.duplicate_iou
 
     @property
     def fusion_params(self) -> FusionParams:

@@ -1,5 +1,4 @@
-"""The camera's track over a flight, for counting: which frames are feature-matched
-(:class:`PairRule`), the attitude under each pitch source, the facade distance from the matches,
+"""The camera's track over a flight, for counting: the attitude under each pitch source, the facade distance from the matches,
 the camera heights and sideways positions (:func:`track_camera`: all of them for the frames
 counted).
 
@@ -10,7 +9,7 @@ a stop naming the key or file).
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -18,44 +17,13 @@ from windowcount.camera import CameraIntrinsics
 from windowcount.flights.flight import Flight
 from windowcount.flights.validation import check_depth
 from windowcount.flights.warnings_log import record_warning
-from windowcount.mapping.depth import ORB_FEATURES
 from windowcount.mapping.plane import camera_attitude
+from windowcount.pipelines.frame_pass import FramePass, FrameSource
 from windowcount.progress import progress_bar
 
-if TYPE_CHECKING:
-    from windowcount.pipelines.frame_pass import FrameSource
 
-__all__ = ["PairRule", "CameraTrack", "track_camera", "attitude_candidates", "reliable_heights", "estimate_depth",
+__all__ = ["CameraTrack", "track_camera", "attitude_candidates", "reliable_heights", "estimate_depth",
            "facade_depth", "camera_tracks"]
-
-
-@dataclasses.dataclass(frozen=True)
-class PairRule:
-    """Which kept frames are feature-matched (:func:`windowcount.mapping.depth.pair_indices` for
-    the depth, and every consecutive pair for the height steps)."""
-
-    depth: bool
-    steps: bool
-    min_dh_m: float = 0.4
-    max_dh_m: float = 2.5
-    max_gap: int = 4
-    n_features: int = ORB_FEATURES  # ORB keypoints per frame
-
-    def pairs(self, heights_m: np.ndarray) -> set[tuple[int, int]]:
-        """All pairs of a flight with these heights (what :func:`scan_frames` matches as it goes)."""
-        from windowcount.mapping.depth import pair_indices
-
-        out = set()
-        if self.depth:
-            out |= set(pair_indices(heights_m, self.min_dh_m, self.max_dh_m, self.max_gap))
-        if self.steps:
-            out |= {(k, k + 1) for k in range(len(heights_m) - 1)}
-        return out
-
-    def wants(self, a: int, b: int, h_a: float, h_b: float) -> bool:
-        """Pair (a, b), a < b, in :meth:`pairs`, from the two frames alone."""
-        return (self.steps and b == a + 1) or (self.depth and b - a <= self.max_gap
-                                              and self.min_dh_m <= abs(h_b - h_a) <= self.max_dh_m)
 
 
 def _image_attitude(frames: FrameSource, cam: CameraIntrinsics, progress: bool) -> np.ndarray:
@@ -101,7 +69,7 @@ def estimate_depth(matches: Mapping[tuple[int, int], tuple], flight: Flight, rel
     info = {"pairs": est.pairs, "spread_m": est.spread_m}
     if est.depth_m is None:
         record_warning(flight.warnings, f"count: no depth estimate from {flight.root} (too few feature matches); using "
-                               f"{float(fallback_m)} m (depth.fallback_m; give depth_m= when known)")
+                                        f"{float(fallback_m)} m (depth.fallback_m; give depth_m= when known)")
         return float(fallback_m), "fallback", info
     try:  # a negative or absurd estimate maps every window to nonsense: stop
         return check_depth(est.depth_m, f"the flight's feature matches, estimated over {est.pairs} frame pairs of "
@@ -152,7 +120,7 @@ class CameraTrack:
     tracks: dict[str, tuple[np.ndarray, np.ndarray]]
 
 
-def track_camera(frames: "FrameSource", cam: CameraIntrinsics, opts: Mapping[str, Any], scan: Any, *,
+def track_camera(frames: FrameSource, cam: CameraIntrinsics, opts: Mapping[str, Any], scan: FramePass, *,
                  estimate_depth_m: bool, given_depth: bool, min_dh_m: float, fallback_m: float,
                  progress: bool = False) -> CameraTrack:
     """The camera stage of a count: the attitude candidates (the frame pass's line segments when it

@@ -20,8 +20,7 @@ from windowcount.image_io import image_size
 from windowcount.detections_csv import DetectionsCSVError
 from windowcount.mapping.counting import CountParams
 from windowcount.mapping.plane import PITCH_SOURCES
-from windowcount.pipelines.camera_trajectory import PairRule
-from windowcount.pipelines.frame_pass import FRAME_WORKERS
+from windowcount.pipelines.frame_pass import FRAME_WORKERS, PairRule
 from windowcount.structures import Detections
 
 __all__ = ["CountSetup", "read_count_setup", "compose_count", "read_count_flight", "count_options", "frame_sizes",
@@ -101,7 +100,7 @@ def count_options(cfg: DictConfig) -> dict[str, Any]:
     except ValueError as e:
         raise SystemExit(f"count: {e}") from None
     return {"method": cfg.method or m.method, "source": source, "candidates": candidates, "heights": heights, "lateral": lateral,
-            "fusion": bool(m.fusion)}
+            "fusion": bool(m.get("fusion", CountParams.fusion))}  # a key it lacks: CountParams' default, as count_params
 
 
 def frame_pass_options(cfg: DictConfig, opts: Mapping[str, Any], need_depth: bool) -> dict[str, Any]:
@@ -143,8 +142,8 @@ def fit_camera(flight: Flight, sizes: np.ndarray) -> tuple[np.ndarray, CameraInt
         if (w, h) != (cam.width, cam.height):
             sx, sy = w / cam.width, h / cam.height
             cx, cy = cam.principal_point
-            record_warning(flight.warnings, f"{flight.image_dir}: frames are {w}x{h}, camera says {cam.width}x{cam.height}; "
-                                   "intrinsics scaled")
+            record_warning(flight.warnings, f"{flight.image_dir}: frames are {w}x{h}, camera says "
+                                            f"{cam.width}x{cam.height}; intrinsics scaled")
             cam = CameraIntrinsics(w, h, cam.fx * sx, cam.fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5)
     return keep, cam
 

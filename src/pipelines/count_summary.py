@@ -70,9 +70,9 @@ def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -
 
 
 def count_summary(res: FlightCount, results: Mapping[str, FlightCount], chosen: str, flight: Flight, used: Flight,
-              frame_of_box: np.ndarray, heights_m: np.ndarray, camera_x_m: np.ndarray, depth: float,
-              depth_source: str, depth_info: dict, opts: Mapping[str, Any], detections: str,
-              input_long_side: int | None, skipped: list[str]) -> dict[str, Any]:
+                  frame_of_box: np.ndarray, heights_m: np.ndarray, camera_x_m: np.ndarray, depth: float,
+                  depth_source: str, depth_info: dict, opts: Mapping[str, Any], detections: str,
+                  input_long_side: int | None, skipped: list[str]) -> dict[str, Any]:
     """count.json's result keys (docs/counting.md)."""
     names = used.images
     return {

@@ -122,9 +122,13 @@ def _prepared(cfg: DictConfig) -> Path:
 
 
 def _write(cfg: DictConfig, report: CountReport, out_dir: Path) -> None:
+    """The report written as count.yaml's ``detections_sheet:`` / ``panorama:`` ask, and logged."""
     sheet = cfg.get("detections_sheet") or {}
     write_count_report(report, out_dir, detections_sheet=sheet if sheet.get("enabled", False) else None,
                        panorama=cfg.panorama, progress=bool(cfg.progress))
+    s = report.summary
+    log.info("%s: %s (%d frames, pitch source %s, D = %.2f m %s) -> %s", s["sequence"], report.text, s["frames"],
+             s["pitch_source"], report.depth_m, s["depth_source"], out_dir)
 
 
 def count_flight_folder(sequence: str | Path, *, detector: Detector | None = None,
@@ -138,15 +142,16 @@ def count_flight_folder(sequence: str | Path, *, detector: Detector | None = Non
     ``detections=FILE``), else ``detector``, else the model count.py loads (``ckpt``, default
     the shipped model)."""
     # output_dir=null: nothing is written (and the provenance's config resolves outside a Hydra app)
-    args = [f"sequence={sequence}", f"output_dir={output_dir if output_dir is not None else 'null'}", "progress=false"]
-    if ckpt is not None:
+    args = [f"sequence={sequence}", f"output_dir={output_dir if output_dir is not None else 'null'}", "progress=false",
+            *overrides]
+    if ckpt is not None:  # after the overrides: an argument given wins (Hydra keeps the last value)
         args.append(f"ckpt={ckpt}")
     given = None
     if isinstance(detections, (str, Path)):
         args.append(f"detections={detections}")
     elif detections is not None:
         given = detections
-    cfg = compose_count([*args, *overrides])
+    cfg = compose_count(args)
     if output_dir is None:
         return build_count_report(cfg, detector=detector, detections=given)
     out_dir = _prepared(cfg)
@@ -161,9 +166,6 @@ def run_count(cfg: DictConfig) -> dict:
     out_dir = _prepared(cfg)
     report = build_count_report(cfg)
     _write(cfg, report, out_dir)
-    s = report.summary
-    log.info("%s: %s (%d frames, pitch source %s, D = %.2f m %s) -> %s", s["sequence"], report.text, s["frames"],
-             s["pitch_source"], report.depth_m, s["depth_source"], out_dir)
     print(count_line(report, out_dir))
     return report.to_json()
 

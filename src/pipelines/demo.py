@@ -21,16 +21,8 @@ os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 
 from windowcount.config import CHECKPOINT_DIR, default_root_dir  # noqa: E402
 from windowcount.synthetic.generator import generator_config, generate_flights  # noqa: E402
-from windowcount.pipelines.counting_pipeline import count_flight_folder, count_line  # noqa: E402
-from windowcount.pipelines.ground_truth_boxes import gt_detections_csv  # noqa: E402
+from windowcount.pipelines.evaluation import count_for_metrics  # noqa: E402
 from windowcount.models.checkpoint import find_shipped_checkpoint  # noqa: E402
-
-
-def _count(flight: Path, out_dir: Path, **kw) -> dict:
-    """count's outputs for ``flight`` in ``out_dir`` and its line printed; the count.json document."""
-    report = count_flight_folder(flight, output_dir=out_dir, **kw)
-    print(count_line(report, out_dir))
-    return report.to_json()
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -54,10 +46,9 @@ def main(argv: list[str] | None = None) -> dict:
         if ckpt is None:
             print("[2/3] no shipped model in checkpoints/: skipping detection (see checkpoints/README.md)")
         else:
-            results["detector"] = _count(flight, out / "count_detector" / flight.name, ckpt=str(ckpt))
+            results["detector"] = count_for_metrics(flight, out / "count_detector", ckpt=str(ckpt))
             print(f"[2/3] detector {ckpt.name} + post-processing + mapping -> {out / 'count_detector' / flight.name}")
-        gt_out = out / "count_ground_truth" / flight.name
-        results["ground_truth_boxes"] = _count(flight, gt_out, detections=gt_detections_csv(flight, gt_out / "ground_truth_boxes.csv"))
+        results["ground_truth_boxes"] = count_for_metrics(flight, out / "count_ground_truth", detections="ground_truth")
         print(f"[3/3] ground-truth boxes + mapping -> {out / 'count_ground_truth' / flight.name}")
 
     print(f"\n| input | windows | storeys | windows per storey | window/facade ratio |\n|---|---|---|---|---|")

@@ -20,9 +20,9 @@ log = logging.getLogger(__name__)
 
 def count_for_metrics(sequence: str | Path, output_root: str | Path | None = None, ckpt: str | None = None,
                       detections: str | None = None, overrides: Sequence[str] = ()) -> dict:
-    """``counting.count_fn``: one flight counted by count's pipeline
+    """``counting.count_fn`` (and the demo's count): one flight counted by count's pipeline
     (``windowcount.pipelines.counting_pipeline.count_flight_folder``), written to
-    ``output_root/<name>`` (default ``DIR/count_eval``); its count.json document.
+    ``output_root/<name>`` (default ``DIR/count_eval``) and its line printed; its count.json document.
 
     ``detections``: None runs the detector (``ckpt``, default the shipped model);
     ``"ground_truth"`` uses the flight's annotated boxes (synthetic flights), which measures the

@@ -25,8 +25,7 @@ from windowcount.pipelines.detector_loading import predict_options, takes_keywor
 from windowcount.pipelines.frame_pass import FramePass, FrameSource, scan_frames
 from windowcount.structures import Detections, Detector
 
-__all__ = ["CountedFrames", "frame_boxes", "DetectStep", "detect_frames", "configured_detect_step", "split_peaks",
-           "PEAK_SOURCES"]
+__all__ = ["CountedFrames", "frame_boxes", "DetectStep", "configured_detect_step", "split_peaks", "PEAK_SOURCES"]
 
 
 def _flight_long_side(detector: Detector, frames: FrameSource, predict: dict) -> int | None:
@@ -87,22 +86,6 @@ class DetectStep:
         self.out[name] = det
         self.seconds["detect"] += t1 - t0
         self.seconds["postproc"] += perf_counter() - t1
-
-
-def detect_frames(detector: Detector, frames: FrameSource, predict: Mapping[str, Any], score_threshold: float,
-                  postproc: Callable[[np.ndarray, Detections], Detections] | None = None, progress: bool = False,
-                  peak_threshold: float | None = None,
-                  ) -> tuple[dict[str, Detections], list[str], int | None, dict[str, Detections]]:
-    """Every readable frame's windows (scores >= ``score_threshold``, then ``postproc``), the
-    unreadable frames' names, the input long side used (None: the model's own) and the low-score
-    peaks (``peak_threshold <= score < score_threshold``, source ``peak``) that the fusion looks
-    up where a window is expected but was not found: one network pass gives both.
-    (``build_count_report`` runs the detector inside :func:`scan_frames`, beside the other
-    per-frame work.)"""
-    predict, low = _prepare_predict(detector, frames, predict, score_threshold, peak_threshold)
-    step = DetectStep(detector, predict, score_threshold, postproc, low)
-    scan = scan_frames(frames, detect=step, progress=progress, label="detecting")
-    return step.out, scan.unreadable, predict.get("long_side"), step.peaks
 
 
 def configured_detect_step(cfg: DictConfig, detector: Detector, frames: FrameSource) -> tuple[DetectStep, int | None]:

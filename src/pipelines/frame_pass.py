@@ -13,7 +13,7 @@ import dataclasses
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from time import perf_counter
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -21,12 +21,10 @@ from windowcount.camera import CameraIntrinsics
 from windowcount.flights.flight import Flight, load_frame, read_frame
 from windowcount.flights.warnings_log import record_warning
 from windowcount.mapping.attitude import LINE_MAX_SIDE
+from windowcount.mapping.depth import ORB_FEATURES
 from windowcount.progress import progress_bar
 
-if TYPE_CHECKING:  # the pairing rule is the camera stage's; the pass only asks it
-    from windowcount.pipelines.camera_trajectory import PairRule
-
-__all__ = ["FrameSource", "FramePass", "scan_frames", "FRAME_WORKERS"]
+__all__ = ["FrameSource", "PairRule", "FramePass", "scan_frames", "FRAME_WORKERS"]
 
 
 class FrameSource:
@@ -74,6 +72,35 @@ class FrameSource:
 # detected: cv2 releases the GIL; the results do not depend on the number. 3 even on 2 cores: the
 # network's threads leave gaps (Bakul flight 1: 4.6 s with 3, 4.7 s with 2, 5.7 s with 1)
 FRAME_WORKERS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class PairRule:
+    """Which kept frames are feature-matched (:func:`windowcount.mapping.depth.pair_indices` for
+    the depth, and every consecutive pair for the height steps)."""
+
+    depth: bool
+    steps: bool
+    min_dh_m: float = 0.4
+    max_dh_m: float = 2.5
+    max_gap: int = 4
+    n_features: int = ORB_FEATURES  # ORB keypoints per frame
+
+    def pairs(self, heights_m: np.ndarray) -> set[tuple[int, int]]:
+        """All pairs of a flight with these heights (what :func:`scan_frames` matches as it goes)."""
+        from windowcount.mapping.depth import pair_indices
+
+        out = set()
+        if self.depth:
+            out |= set(pair_indices(heights_m, self.min_dh_m, self.max_dh_m, self.max_gap))
+        if self.steps:
+            out |= {(k, k + 1) for k in range(len(heights_m) - 1)}
+        return out
+
+    def wants(self, a: int, b: int, h_a: float, h_b: float) -> bool:
+        """Pair (a, b), a < b, in :meth:`pairs`, from the two frames alone."""
+        return (self.steps and b == a + 1) or (self.depth and b - a <= self.max_gap
+                                              and self.min_dh_m <= abs(h_b - h_a) <= self.max_dh_m)
 
 
 @dataclasses.dataclass

@@ -10,10 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from windowcount.geometry import box_ios, box_iou_ios  # noqa: F401 (box_ios: its old home, still imported)
+from windowcount.geometry import box_iou_ios
 from windowcount.structures import Detections
-
-_iou_ios = box_iou_ios  # its old name here, still imported by tests
 
 
 def suppress_candidates(

@@ -7,7 +7,7 @@ import yaml
 from windowcount.config import CONFIG_DIR
 from windowcount.mapping.attitude import LINE_MAX_SIDE, line_segments
 from windowcount.mapping.depth import ORB_FEATURES, orb_features
-from windowcount.pipelines.camera_trajectory import PairRule
+from windowcount.pipelines.frame_pass import PairRule
 
 
 def test_the_frame_pass_defaults_are_count_yaml_ones():

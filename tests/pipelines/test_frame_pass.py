@@ -23,7 +23,7 @@ def match_pairs(frames, depth_opts, need_depth, need_steps):
     each pair's frames decoded again, features computed per frame, in pair order."""
     from windowcount.mapping.depth import match_feature_sets, orb_features
 
-    rule = ct.PairRule(need_depth, need_steps, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"])
+    rule = fp.PairRule(need_depth, need_steps, depth_opts["min_dh_m"], depth_opts["max_dh_m"], depth_opts["max_gap"])
     out, live = {}, {}
     for a, b in sorted(rule.pairs(frames.flight.height_m)):
         for k in [k for k in live if k < a]:
@@ -45,7 +45,7 @@ def _pass(frames, **kw):
 
 @pytest.mark.parametrize("workers", [0, 2])
 def test_the_pass_gives_what_the_stages_gave_one_by_one(frames, workers):
-    rule = ct.PairRule(depth=True, steps=True, min_dh_m=0.1, max_dh_m=3.0, max_gap=3)
+    rule = fp.PairRule(depth=True, steps=True, min_dh_m=0.1, max_dh_m=3.0, max_gap=3)
     got = _pass(frames, lines=True, pairs=rule, workers=workers)
     n = len(frames)
     assert got.kept.tolist() == list(range(n)) and got.unreadable == []
@@ -65,7 +65,7 @@ def test_the_detector_sees_every_readable_frame_in_order_and_the_wanted_ones_are
     seen = []
     wanted = set(frames.flight.images[::2])
     got = _pass(frames, detect=lambda name, img: seen.append((name, img.shape)), wanted=wanted.__contains__,
-                pairs=ct.PairRule(depth=False, steps=True), workers=2)
+                pairs=fp.PairRule(depth=False, steps=True), workers=2)
     h, w = frames.flight.camera.height, frames.flight.camera.width
     assert seen == [(n, (h, w, 3)) for n in frames.flight.images]
     assert got.kept.tolist() == list(range(0, len(frames), 2)) and got.image_attitude is None

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from windowcount.postproc.nms import box_ios, merge, suppress_candidates
+from windowcount.geometry import box_ios
+from windowcount.postproc.nms import merge, suppress_candidates
 from windowcount.structures import Detections
 
 
@@ -63,12 +64,12 @@ def test_merge_with_nothing_to_merge():
 
 def test_iou_from_the_shared_intersection_agrees_with_geometry():
     from windowcount.geometry import box_iou
-    from windowcount.postproc.nms import _iou_ios
+    from windowcount.geometry import box_iou_ios
 
     rng = np.random.default_rng(0)
     xy = rng.uniform(0, 50, (30, 2))
     boxes = np.concatenate([xy, xy + rng.uniform(0, 20, (30, 2))], axis=1)
     boxes[3, 2:] = boxes[3, :2]  # a zero-area box
-    iou, ios = _iou_ios(boxes[:12], boxes)
+    iou, ios = box_iou_ios(boxes[:12], boxes)
     np.testing.assert_allclose(iou, box_iou(boxes[:12], boxes), atol=1e-12)
     assert ((ios >= iou - 1e-12) & (ios <= 1 + 1e-12)).all()

@@ -32,7 +32,7 @@ def test_to_gray_accepts_gray_rgb_rgba_and_rejects_other_shapes():
         to_gray(np.zeros(5, np.uint8))
 
 
-def test_find_peaks_returns_local_maxima_above_threshold_best_first():
+def test_score_peaks_returns_local_maxima_above_threshold_best_first():
     yy, xx = np.mgrid[0:60, 0:100].astype(np.float32)
     score = 0.9 * np.exp(-((xx - 20) ** 2 + (yy - 30) ** 2) / 20) + 0.7 * np.exp(-((xx - 70) ** 2 + (yy - 10) ** 2) / 20)
     score += 0.5 * np.exp(-((xx - 45) ** 2 + (yy - 50) ** 2) / 20)  # a peak below the threshold

@@ -58,7 +58,7 @@ def test_best_angle_is_the_first_argmax_and_the_score_the_max():
     assert set(np.unique(_best_angle(maps, xy))) <= {0, 2}  # never 1: the tie goes to the first
 
 
-def test_find_peaks_below_threshold_is_empty_without_work():
+def test_score_peaks_below_threshold_is_empty_without_work():
     score = np.full((30, 40), 0.2, np.float32)
     assert score_peaks(score, 0.5, (5, 5)).shape == (0, 2)
     score[10, 20] = 0.9
