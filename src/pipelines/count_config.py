@@ -1,7 +1,8 @@
 """count.yaml read and checked for one run, before any work (:func:`read_count_setup`): the flight
 folder with the command line's overrides, the mapping choices, the frames' sizes and the camera
-fitted to them, the frame pass's settings, the counting parameters; and the given boxes. Every mistake stops here with ``SystemExit("count: ...")`` naming the key or file,
-so an hour of detection is never lost to a typo found at the end.
+fitted to them, the frame pass's settings, the counting parameters; and the given boxes. A mistake
+stops with ``SystemExit("count: ...")`` naming the key or file, so an hour of detection is never
+lost to a typo found at the end.
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ DETECTIONS_INSTEAD = "detections=FILE (a CSV of per-frame boxes, see docs/counti
 class CountSetup:
     """One count's inputs, checked: what every later stage reads instead of the config."""
 
-    opts: dict[str, Any]  # the mapping choices (count_options)
+    opts: dict[str, Any]  # the mapping choices (count_options), and ``fusion`` (params.fusion)
     flight: Flight  # every frame of the folder; its ``warnings`` collect the run's
     one_size: np.ndarray  # (F,) bool: frames of the flight's one size (the others are never decoded)
     camera: CameraIntrinsics  # scaled to the frames' size
@@ -51,9 +52,9 @@ def read_count_setup(cfg: DictConfig) -> CountSetup:
     flight = read_count_flight(cfg)
     one_size, cam = fit_camera(flight, frame_sizes(flight))
     estimate = cfg.depth_m == "auto" or flight.depth_m is None
-    return CountSetup(opts, flight, one_size, cam, estimate, cfg.depth_m not in (None, "auto"),
-                      frame_pass_options(cfg, opts, estimate), count_params(cfg.mapping, opts["method"]),
-                      facade_size(cfg, flight))
+    params = count_params(cfg.mapping, opts["method"])
+    return CountSetup({**opts, "fusion": params.fusion}, flight, one_size, cam, estimate, cfg.depth_m not in (None, "auto"),
+                      frame_pass_options(cfg, opts, estimate), params, facade_size(cfg, flight))
 
 
 def compose_count(overrides: Sequence[str] = ()) -> DictConfig:
@@ -99,8 +100,7 @@ def count_options(cfg: DictConfig) -> dict[str, Any]:
         check_depth(cfg.depth.fallback_m, "conf/count.yaml or the command line", key="depth.fallback_m")
     except ValueError as e:
         raise SystemExit(f"count: {e}") from None
-    return {"method": cfg.method or m.method, "source": source, "candidates": candidates, "heights": heights, "lateral": lateral,
-            "fusion": bool(m.get("fusion", CountParams.fusion))}  # a key it lacks: CountParams' default, as count_params
+    return {"method": cfg.method or m.method, "source": source, "candidates": candidates, "heights": heights, "lateral": lateral}
 
 
 def frame_pass_options(cfg: DictConfig, opts: Mapping[str, Any], need_depth: bool) -> dict[str, Any]:

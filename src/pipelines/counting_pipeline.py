@@ -80,7 +80,9 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     setup = read_count_setup(cfg)
     timings["read"] = perf_counter() - t0
     # 2. one pass over the frames: the boxes (given or detected), line segments, feature matches
-    counted = frame_boxes(cfg, setup, detector=detector, model=model, detections=detections, timings=timings, t0=t0)
+    counted = frame_boxes(cfg, setup, detector=detector, model=model, detections=detections)
+    for k, v in counted.seconds.items():  # its ``read`` (a detections file) adds to the inputs' read
+        timings[k] = timings.get(k, 0.0) + v
     t1 = perf_counter()
     # 3. the camera: the attitude under each pitch source, the facade distance, heights and sideways track
     track = track_camera(counted.frames, setup.camera, setup.opts, counted.scan, estimate_depth_m=setup.estimate_depth,

@@ -133,27 +133,26 @@ class CountedFrames:
     model: str | Path | None  # the model file, for the provenance
     inputs: dict[str, Path] | None  # a detections file, traced like a model file
     input_long_side: int | None
+    seconds: dict[str, float]  # count.json's timings_s of this stage (``read``: the detections file)
 
 
 def frame_boxes(cfg: DictConfig, setup: CountSetup, *, detector: Detector | None = None, model: str | Path | None = None,
-                detections: Mapping[str, Detections] | None = None, timings: dict[str, float] | None = None,
-                t0: float | None = None) -> CountedFrames:
+                detections: Mapping[str, Detections] | None = None) -> CountedFrames:
     """One pass over the frames of ``setup`` (of the flight's one size): the boxes given
     (``detections``, else ``cfg.detections``) or detected (``detector``, else the one count
-    loads), with the line segments and feature matches the camera stage needs; ``timings`` gets
-    each part's seconds (``t0``: the count's start, for ``read``)."""
-    timings = {} if timings is None else timings
-    t0 = perf_counter() if t0 is None else t0
+    loads), with the line segments and feature matches the camera stage needs."""
+    timings: dict[str, float] = {}
     flight = setup.flight
     sized = np.flatnonzero(setup.one_size)
     frames = FrameSource(flight).select(sized)
     if detections is not None or cfg.detections:
-        label, inputs = ("given", None) if detections is not None else (str(cfg.detections), None)
+        label, inputs = "given", None
         if detections is None:
+            t0 = perf_counter()
             detections = read_given_detections(cfg.detections, flight)  # checked against every frame of the folder
-            inputs = {"detections": Path(str(cfg.detections)).expanduser()}
+            label, inputs = str(cfg.detections), {"detections": Path(str(cfg.detections)).expanduser()}
+            timings["read"] = perf_counter() - t0
         windows, peaks = split_peaks(detections)
-        timings["read"] = perf_counter() - t0
         # every frame decoded once (unreadable ones named); the per-frame geometry of the counted ones
         scan = scan_frames(frames, setup.camera, wanted=windows.__contains__, **setup.frame_pass)
         input_long_side = model = None
@@ -180,7 +179,7 @@ def frame_boxes(cfg: DictConfig, setup: CountSetup, *, detector: Detector | None
     boxes, frame_of_box, scores = _flat(windows, names)
     sources = np.concatenate([windows[n].sources for n in names]) if len(names) else np.zeros(0, "<U8")
     return CountedFrames(sub, sized[idx], skipped, windows, peaks, scan, boxes, frame_of_box, scores, sources,
-                         _flat(peaks, names), label, model, inputs, input_long_side)
+                         _flat(peaks, names), label, model, inputs, input_long_side, timings)
 
 
 def _counted(flight: Flight, one_size: np.ndarray, frames: FrameSource, windows: Mapping[str, Detections],
