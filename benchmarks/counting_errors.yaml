@@ -15,3 +15,10 @@ realistic_second_plane:
   <<: *realistic
   second_plane: 1.0            # every flight also sees a neighbouring building's windows ...
   second_plane_depth_factor: 1.6   # ... 1.6 x as far away as the facade
+
+persistent:                    # the real flights' confident errors (issue 32), on top of realistic:
+  <<: *realistic
+  setback_openings: 1.0        # an opening set back 0.8-2 m from the wall (recessed balcony, corridor) ...
+  doorways: 0.5                # ... a doorway on the ground floor ...
+  persistent_hit_rate: 0.85    # ... each detected in 85% of the frames it is in view, at a window's score
+  persistent_miss_rate: 0.1    # a tenth of the windows missed in 80% of their frames

@@ -14,6 +14,15 @@ one error draw the same other errors for the same seed:
   border (a cut window's box runs to the border);
 - false boxes: Poisson(``false_per_frame``) window-sized boxes a frame on plain wall (on the
   facade, clear of every window), and Poisson(``false_peak_per_frame``) low-score peaks anywhere;
+- persistent false windows, seen in most frames where they are in view (``persistent_hit_rate``)
+  at a true window's score, as a real detector's confident errors are: openings set back from the
+  facade (``setback_openings`` per flight: a recessed balcony bay or a corridor opening,
+  window-sized, ``setback_depth_m`` behind the wall, clear of the windows, in the flight's strip)
+  and doorways (``doorways`` per flight: 0.9-1.3 m wide, 2.0-2.4 m and at least 1.25 x the
+  facade's median window tall, on the facade plane, standing on the ground, clear of the windows);
+- persistent misses: a share ``persistent_miss_rate`` of the facade windows is hard for the
+  detector: each of their boxes is dropped with ``persistent_miss_frames`` on top of
+  ``miss_rate`` (a weak peak left with ``weak_peak_rate``);
 - a second facade plane (``second_plane``: probability per flight): a small grid of windows of a
   neighbouring building at ``second_plane_depth_factor`` x the facade distance, beside the
   camera's view, so it shows at one side of the frames; its windows are detected like true ones
@@ -37,10 +46,10 @@ from windowcount.camera import CameraIntrinsics, CameraPose, image_to_facade, pr
 from windowcount.geometry import box_intersection, box_iou
 from windowcount.synthetic.generator import RenderedFlight, _build
 
-__all__ = ["ErrorModel", "KINDS", "MIN_BOX_PX", "NMS_IOU", "SecondPlane", "SimulatedDetections", "error_levels",
-           "error_model", "perfect_boxes", "second_plane_windows", "simulate_detections"]
+__all__ = ["ErrorModel", "KINDS", "MIN_BOX_PX", "NMS_IOU", "PersistentFalse", "SecondPlane", "SimulatedDetections", "error_levels",
+           "error_model", "perfect_boxes", "persistent_false_windows", "second_plane_windows", "simulate_detections"]
 
-KINDS = ("window", "false", "second_plane")  # what a simulated box is (SimulatedDetections.kinds)
+KINDS = ("window", "false", "second_plane", "setback", "doorway")  # what a simulated box is (SimulatedDetections.kinds)
 MIN_BOX_PX = 2.0  # thinner boxes (slivers at the image border) are not detected
 NMS_IOU = 0.5  # a second-plane box overlapping a facade window's box this much is suppressed
 FALSE_CANDIDATES = 256  # random places tried per frame for false boxes
@@ -57,20 +66,30 @@ class ErrorModel:
     false_peak_per_frame: float = 0.0  # expected low-score peaks at random places per frame
     second_plane: float = 0.0  # probability that the flight sees a second facade plane
     second_plane_depth_factor: float = 1.6  # its distance / the facade distance
+    setback_openings: float = 0.0  # expected openings set back from the facade per flight (Poisson)
+    setback_depth_m: tuple[float, float] = (0.8, 2.0)  # how far behind the wall (uniform)
+    doorways: float = 0.0  # expected doorways on the ground floor per flight (Poisson)
+    persistent_hit_rate: float = 0.85  # such a false window is detected in this share of its frames
+    persistent_miss_rate: float = 0.0  # share of facade windows the detector finds hard ...
+    persistent_miss_frames: float = 0.8  # ... each of their boxes dropped with this probability
     true_score: tuple[float, float] = (0.55, 0.95)  # uniform score ranges
     false_score: tuple[float, float] = (0.4, 0.75)
     peak_score: tuple[float, float] = (0.1, 0.4)
 
     def __post_init__(self) -> None:
-        for k in ("miss_rate", "weak_peak_rate", "second_plane"):
+        for k in ("miss_rate", "weak_peak_rate", "second_plane", "persistent_hit_rate", "persistent_miss_rate",
+                  "persistent_miss_frames"):
             if not 0.0 <= getattr(self, k) <= 1.0:
                 raise ValueError(f"detector errors: {k} must be in [0, 1], got {getattr(self, k)}")
-        for k in ("jitter", "false_per_frame", "false_peak_per_frame"):
+        for k in ("jitter", "false_per_frame", "false_peak_per_frame", "setback_openings", "doorways"):
             if getattr(self, k) < 0.0:
                 raise ValueError(f"detector errors: {k} must be >= 0, got {getattr(self, k)}")
         f = self.second_plane_depth_factor
         if not (f > 0.0 and f != 1.0):  # at 1 it would be the facade itself
             raise ValueError(f"detector errors: second_plane_depth_factor must be > 0 and not 1, got {f}")
+        lo, hi = self.setback_depth_m
+        if not 0.0 < lo <= hi:
+            raise ValueError(f"detector errors: setback_depth_m must be [low, high] with 0 < low <= high, got {self.setback_depth_m}")
         for k in ("true_score", "false_score", "peak_score"):
             lo, hi = getattr(self, k)
             if not 0.0 <= lo <= hi <= 1.0:
@@ -115,6 +134,7 @@ class SimulatedDetections:
     peak_kinds: list[np.ndarray]
     peak_window_ids: list[np.ndarray]
     second_plane: SecondPlane | None = None
+    persistent: PersistentFalse | None = None
     true_boxes: list[np.ndarray] = field(default_factory=list)  # the perfect boxes of the facade windows
 
     def flat(self) -> dict[str, typing.Any]:
@@ -203,6 +223,58 @@ def second_plane_windows(flight: RenderedFlight, model: ErrorModel, rng: np.rand
     return SecondPlane(z_m=dist * (1.0 - k), windows_m=windows, side=side)
 
 
+@dataclass
+class PersistentFalse:
+    """Persistent false windows of one flight: boxes ``[x_left, y_bottom, x_right, y_top]`` (metres,
+    facade frame) on planes ``z_m`` (negative: behind the facade), what each is (``kinds``)."""
+
+    boxes_m: np.ndarray  # (N, 4)
+    z_m: np.ndarray  # (N,)
+    kinds: np.ndarray  # (N,) "setback" | "doorway"
+
+
+def _clear_places(size: np.ndarray, x_range: tuple[float, float], y_range: tuple[float, float], windows: np.ndarray,
+                  n: int, rng: np.random.Generator, tries: int = 64) -> np.ndarray:
+    """Up to ``n`` boxes of ``size`` (w, h) with their lower-left corner drawn in the ranges, clear of
+    ``windows`` (a 0.3 m margin) and of one another."""
+    w, h = float(size[0]), float(size[1])
+    lo_x, hi_x = x_range[0], max(x_range[1] - w, x_range[0])
+    lo_y, hi_y = y_range[0], max(y_range[1] - h, y_range[0])
+    xy = np.column_stack([rng.uniform(lo_x, hi_x, tries), rng.uniform(lo_y, hi_y, tries)])
+    cand = np.column_stack([xy, xy + [w, h]])
+    pad = np.array([-0.3, -0.3, 0.3, 0.3])
+    clear = ~(box_intersection(cand + pad, windows) > 0).any(1) if len(windows) else np.ones(tries, bool)
+    chosen: list[np.ndarray] = []
+    for b in cand[clear]:  # a few accepted boxes must not overlap one another
+        if len(chosen) == n:
+            break
+        if not chosen or not (box_intersection((b + pad)[None], np.array(chosen)) > 0).any():
+            chosen.append(b)
+    return np.array(chosen).reshape(-1, 4)
+
+
+def persistent_false_windows(flight: RenderedFlight, model: ErrorModel, rng: np.random.Generator) -> PersistentFalse:
+    """Openings set back from the facade in the flight's strip (window-sized, the facade's median
+    window) and doorways standing on the ground, each clear of the facade's windows."""
+    lay, intr, poses = flight.facade.layout, flight.intrinsics, flight.plan.poses
+    n_set, n_door = int(rng.poisson(model.setback_openings)), int(rng.poisson(model.doorways))
+    depth = rng.uniform(*model.setback_depth_m, max(n_set, 1))
+    door_size = np.array([rng.uniform(0.9, 1.3), rng.uniform(2.0, 2.4)])
+    win = lay.windows_m
+    size = np.median(win[:, 2:] - win[:, :2], axis=0) if len(win) else np.array([1.2, 1.5])
+    door_size[1] = max(door_size[1], rng.uniform(1.25, 1.4) * size[1])  # a door is taller than the windows
+    xc = float(np.mean([p.x for p in poses]))
+    half = 0.45 * intr.width * float(flight.plan.depth_true_m) / intr.fx  # half the view's width on the facade
+    x_range = (max(0.0, xc - half), min(lay.width_m, xc + half))
+    heights = [p.height for p in poses]
+    openings = _clear_places(size, x_range, (max(0.0, min(heights) - 1.0), min(lay.height_m, max(heights) + 1.0)), win, n_set, rng)
+    doors = _clear_places(door_size, x_range, (0.0, 0.0), win, n_door, rng)
+    boxes = np.concatenate([openings, doors])
+    z = np.concatenate([-depth[:len(openings)], np.zeros(len(doors))])
+    kinds = np.array(["setback"] * len(openings) + ["doorway"] * len(doors), "<U12")
+    return PersistentFalse(boxes.reshape(-1, 4), z, kinds)
+
+
 # -- detection ---------------------------------------------------------------------------------
 
 
@@ -269,6 +341,7 @@ def simulate_detections(flight: RenderedFlight, model: ErrorModel, rng: np.rando
     n_frames = len(flight.annotations)
     # one stream per error: a model that differs in one error draws the same others
     r_true, r_false, r_peak, r_second = rng.spawn(4)
+    r_persist, r_hard = rng.spawn(2)  # spawned after the first four: their streams stay as they were
     perfect, ids = perfect_boxes(flight)
     lay = flight.facade.layout
     # all facade windows touching the image (slivers included): the false boxes keep clear of them
@@ -279,6 +352,13 @@ def simulate_detections(flight: RenderedFlight, model: ErrorModel, rng: np.rando
     counts = [len(b) for b in perfect]
     flat = np.concatenate(perfect) if perfect else np.zeros((0, 4))
     kept, jit, score, weak, pscore = _detect(flat, model, r_true, intr)
+    all_ids0 = np.concatenate(ids) if ids else np.zeros(0, np.int64)
+    n_win = len(lay.windows_m)
+    hard = r_hard.random(max(n_win, int(all_ids0.max()) + 1 if len(all_ids0) else 0)) < model.persistent_miss_rate
+    dropped = (hard[all_ids0] if len(all_ids0) else np.zeros(0, bool)) & (r_hard.random(len(all_ids0)) < model.persistent_miss_frames)
+    weak_hard = r_hard.random(len(all_ids0)) < model.weak_peak_rate
+    weak = weak | (kept & dropped & weak_hard)
+    kept = kept & ~dropped
     split = np.cumsum(counts)[:-1]
     all_ids = np.concatenate(ids) if ids else np.zeros(0, np.int64)
     kept_f, jit_f, score_f, weak_f, pscore_f, ids_f = (np.split(a, split) for a in (kept, jit, score, weak, pscore, all_ids))
@@ -302,6 +382,29 @@ def simulate_detections(flight: RenderedFlight, model: ErrorModel, rng: np.rando
     s_split = np.cumsum(s_counts)[:-1]
     s_parts = [np.split(a, s_split) for a in (s_kept, s_jit, s_score, s_weak, s_pscore, np.concatenate(sec_id))]
 
+    pers = persistent_false_windows(flight, model, r_persist)
+    p_boxes = [np.zeros((0, 4))] * n_frames
+    p_kinds = [np.zeros(0, "<U12")] * n_frames
+    p_scores = [np.zeros(0)] * n_frames
+    if len(pers.boxes_m):
+        p_boxes, p_kinds, p_scores = [], [], []
+        for f, pose in enumerate(poses):
+            b = np.concatenate([_plane_boxes(pers.boxes_m[i:i + 1], float(pers.z_m[i]), intr, pose) for i in range(len(pers.z_m))])
+            valid = np.isfinite(b).all(1)
+            c = _clip(np.where(valid[:, None], b, 0.0), intr)
+            area = np.maximum((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]), 1e-9)
+            inside = np.where(valid, (c[:, 2] - c[:, 0]) * (c[:, 3] - c[:, 1]) / area, 0.0)
+            hit = r_persist.random(len(b)) < model.persistent_hit_rate
+            noise = r_persist.normal(0.0, 1.0, (len(b), 4))
+            sc = r_persist.uniform(*model.true_score, len(b))
+            wh = c[:, 2:] - c[:, :2]
+            lo_, hi_ = np.array([-0.5, -0.5]), np.array([intr.width - 0.5, intr.height - 0.5])
+            free = np.concatenate([c[:, :2] > lo_, c[:, 2:] < hi_], 1)
+            c = _clip(c + model.jitter * noise * np.tile(wh, 2) * free, intr)
+            ok = valid & hit & (inside >= 0.5) & _big_enough(c) & ~(box_iou(c, _clip(every[f], intr)) > NMS_IOU).any(1)
+            p_boxes.append(c[ok])
+            p_kinds.append(pers.kinds[ok])
+            p_scores.append(sc[ok])
     n_false = r_false.poisson(model.false_per_frame, n_frames)
     n_fpeak = r_peak.poisson(model.false_peak_per_frame, n_frames)
     stacked = np.array(["window", "second_plane", "false"])  # the order boxes are stacked in a frame
@@ -314,10 +417,10 @@ def simulate_detections(flight: RenderedFlight, model: ErrorModel, rng: np.rando
         fpeak_s = r_peak.uniform(*model.peak_score, len(fpeak_b))
         sk, sj, ss, sw, sp, si = (p[f] for p in s_parts)
         k, j = kept_f[f], jit_f[f]
-        out["b"].append(np.concatenate([j[k], sj[sk], false_b]))
-        out["s"].append(np.concatenate([score_f[f][k], ss[sk], false_s]))
-        out["k"].append(np.repeat(stacked, [k.sum(), sk.sum(), len(false_b)]))
-        out["i"].append(np.concatenate([ids_f[f][k], si[sk], np.full(len(false_b), -1)]).astype(np.int64))
+        out["b"].append(np.concatenate([j[k], sj[sk], false_b, p_boxes[f]]))
+        out["s"].append(np.concatenate([score_f[f][k], ss[sk], false_s, p_scores[f]]))
+        out["k"].append(np.concatenate([np.repeat(stacked, [k.sum(), sk.sum(), len(false_b)]), p_kinds[f]]))
+        out["i"].append(np.concatenate([ids_f[f][k], si[sk], np.full(len(false_b) + len(p_boxes[f]), -1)]).astype(np.int64))
         w = weak_f[f]
         out["pb"].append(np.concatenate([j[w], sj[sw], fpeak_b]))
         out["ps"].append(np.concatenate([pscore_f[f][w], sp[sw], fpeak_s]))
@@ -327,5 +430,5 @@ def simulate_detections(flight: RenderedFlight, model: ErrorModel, rng: np.rando
         boxes=out["b"], scores=out["s"], sources=[np.full(len(b), "model", "<U8") for b in out["b"]],
         kinds=out["k"], window_ids=out["i"],
         peak_boxes=out["pb"], peak_scores=out["ps"], peak_sources=[np.full(len(b), "peak", "<U8") for b in out["pb"]],
-        peak_kinds=out["pk"], peak_window_ids=out["pi"], second_plane=plane, true_boxes=perfect,
+        peak_kinds=out["pk"], peak_window_ids=out["pi"], second_plane=plane, persistent=pers, true_boxes=perfect,
     )

@@ -194,7 +194,9 @@ def test_bad_config_is_an_error_naming_it():
 
 def test_committed_error_levels():
     levels = load_levels(ERRORS_YAML)
-    assert {"perfect", "realistic", "realistic_second_plane"} <= set(levels)
+    assert {"perfect", "realistic", "realistic_second_plane", "persistent"} <= set(levels)
+    p = levels["persistent"]
+    assert p.setback_openings > 0 and p.doorways > 0 and p.persistent_miss_rate > 0 and p.miss_rate == 0.25
     assert levels["perfect"] == ErrorModel()
     r = levels["realistic"]
     assert (r.miss_rate, r.jitter, r.false_per_frame, r.weak_peak_rate, r.second_plane) == (0.25, 0.05, 0.2, 0.5, 0.0)
@@ -217,3 +219,46 @@ def test_benchmark_helpers():
     assert row["truth_windows"] == fl.truth["windows"] and row["old"]["windows"] > 0
     s = summarise([row])
     assert s["flights"] == 1 and 0.0 <= s["old"]["windows_exact"] <= 1.0 and s["false_per_frame"] == 0.0
+
+
+def test_persistent_false_windows_are_seen_in_most_frames_and_are_not_windows():
+    model = ErrorModel(setback_openings=3.0, doorways=2.0, persistent_hit_rate=0.85)
+    found = {"setback": 0, "doorway": 0}
+    for seed in range(6):
+        fl = _flight(seed)
+        det = simulate_detections(fl, model, np.random.default_rng(seed))
+        pers = det.persistent
+        assert pers is not None and len(pers.boxes_m) == len(pers.z_m) == len(pers.kinds)
+        # set back behind the wall, doorways on it and standing on the ground, all clear of the windows
+        assert (pers.z_m[pers.kinds == "setback"] <= -0.8).all() and (pers.z_m[pers.kinds == "doorway"] == 0).all()
+        assert (pers.boxes_m[pers.kinds == "doorway", 1] == 0).all()
+        assert not _intersects(pers.boxes_m, fl.facade.layout.windows_m).any()
+        for kind in found:
+            n = sum(int((k == kind).sum()) for k in det.kinds)
+            found[kind] += n
+            ids = np.concatenate([i[k == kind] for i, k in zip(det.window_ids, det.kinds)])
+            assert (ids == -1).all()  # never a facade window: not in the truth
+    assert found["setback"] > 0 and found["doorway"] > 0
+
+
+def test_persistent_misses_drop_most_boxes_of_few_windows():
+    fl = _flight(1)
+    base = simulate_detections(fl, ErrorModel(), np.random.default_rng(3))
+    hard = simulate_detections(fl, ErrorModel(persistent_miss_rate=0.3, persistent_miss_frames=0.9),
+                               np.random.default_rng(3))
+    ids_b = np.concatenate(base.window_ids)
+    ids_h = np.concatenate(hard.window_ids)
+    kept = {int(w): np.mean(ids_h == w) * len(ids_h) / max(np.sum(ids_b == w), 1) for w in np.unique(ids_b)}
+    share = np.array(list(kept.values()))
+    assert ((share < 0.4).mean() > 0.1) and ((share == 1.0).mean() > 0.4)  # a few windows lose most boxes, most none
+
+
+def test_new_errors_off_leave_the_other_errors_as_they_were():
+    fl = _flight(2)
+    model = ErrorModel(miss_rate=0.25, weak_peak_rate=0.5, jitter=0.05, false_per_frame=0.2, second_plane=1.0)
+    a = simulate_detections(fl, model, np.random.default_rng(5)).flat()
+    b = simulate_detections(fl, dataclasses.replace(model, setback_openings=3.0, doorways=2.0),
+                            np.random.default_rng(5)).flat()
+    other = ~np.isin(b["kinds"], ["setback", "doorway"])
+    assert (~other).any()  # the new errors are there ...
+    assert np.array_equal(a["boxes"], b["boxes"][other]) and np.array_equal(a["peaks"][0], b["peaks"][0])  # ... on top
