@@ -10,9 +10,11 @@ import numpy as np
 from windowcount.geometry import box_area
 from windowcount.camera import CameraIntrinsics, distort_pixels, undistort_boxes
 from windowcount.mapping.fusion import FusedWindows, FusionParams, fuse_windows
-from windowcount.mapping.merge import MergeResult, merge_windows, register_frames
+from windowcount.mapping.merge import MergeResult, join_cut_pieces, merge_windows, register_frames
+from windowcount.mapping.parallax import ClusterDepths, ParallaxParams, cluster_depths, parallax_depths
 from windowcount.mapping.plane import (METHODS, cut_sides, frame_footprints, map_boxes_paper,
                                        map_boxes_pinhole, plane_quads_in_frames)
+from windowcount.mapping.verification import LatticeParams, door_like, fit_lattice
 from windowcount.mapping.storeys import Storeys, count_storeys, swept_extent, window_to_facade_ratio
 
 
@@ -44,6 +46,30 @@ class CountParams:
     offplane_min_span_m: float = FusionParams.offplane_min_span_m
     low_support_below: float = FusionParams.low_support_below
     duplicate_iou: float = FusionParams.duplicate_iou
+    piece_tolerance: float = 0.35  # cut pieces of one window: known edges within this x the typical window size
+    # depth from parallax (windowcount.mapping.parallax): boxes on tracks off the facade plane are not counted
+    parallax: bool = True
+    parallax_margin_m: float = ParallaxParams.margin_m
+    parallax_z: float = ParallaxParams.z
+    parallax_min_boxes: int = ParallaxParams.min_boxes
+    parallax_min_span_m: float = ParallaxParams.min_span_m
+    parallax_window_margin_m: float = 1.0  # a window (all its boxes) this much farther or nearer is off the plane
+    # facade verification (windowcount.mapping.verification): lattice columns and doors
+    verify: bool = True
+    lattice_column_tolerance: float = LatticeParams.column_tolerance
+    lattice_size_tolerance: float = LatticeParams.size_tolerance
+    door_height_ratio: float = LatticeParams.door_height_ratio
+    door_drop: float = LatticeParams.door_drop
+
+    @property
+    def lattice_params(self) -> LatticeParams:
+        return LatticeParams(self.lattice_column_tolerance, self.lattice_size_tolerance, self.door_height_ratio,
+                             self.door_drop)
+
+    @property
+    def parallax_params(self) -> ParallaxParams:
+        return ParallaxParams(margin_m=self.parallax_margin_m, z=self.parallax_z, min_boxes=self.parallax_min_boxes,
+                              min_span_m=self.parallax_min_span_m)
 
     @property
     def fusion_params(self) -> FusionParams:
@@ -87,6 +113,15 @@ class FlightCount:
     storey_partial: list = field(default_factory=list)  # (S,) every window of the storey partial
     rejected: list = field(default_factory=list)  # clusters not counted: box, reason, support, ...
     peak_labels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (P,) unique window re-detected, -1
+    slope: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (K,) plane drift per metre of camera motion (NaN: unmeasured)
+    # facade verification, per unique window (K,): see windowcount.mapping.parallax / verification
+    best_score: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the best score of its boxes
+    depth_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # its distance from parallax (NaN: unmeasured)
+    plane_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # ... less the facade plane's (+: behind)
+    lattice_column: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # -1: in no column
+    off_lattice: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # in no column of a found lattice
+    size_ratio: np.ndarray = field(default_factory=lambda: np.zeros(0))  # its size against the facade's median window (>= 1)
+    facade_depth_m: float | None = None  # the facade plane's distance from parallax (None: not measured)
 
 
 def paired_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -186,11 +221,20 @@ def count_from_boxes(
     if params.register and len(plane):
         shifts = register_frames(plane, frame, n_frames, params.register_max_shift, truncated=trunc)
         plane = plane + np.tile(shifts[frame], 2)
+    src = np.full(len(boxes), "given", "<U8") if sources is None else np.asarray(sources).astype(str).reshape(-1)
     # every cluster, cut-only ones included: the old rule (min_frames, whole windows) is applied below
     merged: MergeResult = merge_windows(
         plane, frame, scores, trunc, centrality, params.merge_iou, params.contain_threshold, 1, True,
     )
     old_keep = (merged.support >= params.min_frames) & (params.count_truncated_only | ~merged.truncated_only)
+    merged_windows = int(old_keep.sum())  # today's merge: the attitude is chosen by it
+    if params.fusion:  # pieces of one cut window, left apart by the merge, judged as one
+        merged = join_cut_pieces(merged, plane, frame, scores, sides, params.piece_tolerance)
+    depth = ClusterDepths.none(len(merged.boxes), float(depth_m))
+    if params.fusion and params.parallax and len(plane):
+        tracks = parallax_depths(plane, frame, sides, h, depth_m, params.parallax_params)
+        depth = cluster_depths(tracks, plane, sides, h, frame, merged.labels, len(merged.boxes), src, depth_m,
+                               params.parallax_params, params.parallax_window_margin_m)
 
     def project(facade_boxes: np.ndarray) -> np.ndarray:  # (K, 4) -> (F, K, 4, 2) image quads in every frame
         fb = np.asarray(facade_boxes, dtype=np.float64)[None] - np.tile(shifts, 2)[:, None, :]
@@ -203,13 +247,19 @@ def count_from_boxes(
         pf = pf.astype(np.int64).reshape(-1)
         pp = _map(undistort_boxes(pb, intrinsics, distortion), pf, params.method, intrinsics, centres, att, depth_m, h)
         peak_plane = (pp + np.tile(shifts[pf], 2) if len(pp) else pp, pf, ps.astype(np.float64).reshape(-1))
-    src = np.full(len(boxes), "given", "<U8") if sources is None else np.asarray(sources).astype(str).reshape(-1)
     fused: FusedWindows = fuse_windows(
         merged.boxes, merged.labels, plane, frame, sides,
         src, centres[:, :2], boxes, project, (intrinsics.width, intrinsics.height), params.fusion_params, peak_plane, params.fusion and params.redetection,
+        extra_off_plane=depth.off_plane,
     )
+    reason = fused.reason.copy()
+    k_all = len(merged.boxes)
+    info = {"lattice_column": np.full(k_all, -1, np.int64), "off_lattice": np.zeros(k_all, bool),
+            "size_ratio": np.full(k_all, np.nan)}
     if params.fusion:
         keep = fused.accepted & (merged.support >= params.min_frames)
+        if params.verify:
+            keep, info = _verify(fused, keep, reason, src, merged.labels, params)
         unique_boxes = fused.boxes[keep]
     else:  # today's merge: whole windows (or every cluster with count_truncated_only), as merged
         keep = old_keep
@@ -222,12 +272,23 @@ def count_from_boxes(
     labels = np.where(merged.labels >= 0, remap[np.maximum(merged.labels, 0)], -1)
     peak_labels = (np.where(fused.peak_labels >= 0, remap[np.maximum(fused.peak_labels, 0)], -1) if len(remap)
                    else np.full(len(fused.peak_labels), -1, np.int64))  # no window: no peak re-detects one
+    best = np.full(k_all, np.nan)  # the best score of each cluster's boxes
+    has = merged.labels >= 0
+    if has.any():
+        np.fmax.at(best, merged.labels[has], np.asarray(scores, dtype=np.float64)[has])
+
+    def _depth_keys(j: int) -> dict:
+        return ({"depth_m": round(float(depth.depth_m[j]), 3), "plane_offset_m": round(float(depth.offset_m[j]), 3)}
+                if np.isfinite(depth.offset_m[j]) else {})
+
     rejected = [
-        {"box_m": [round(float(v), 4) for v in fused.boxes[j]], "reason": str(fused.reason[j]) or "not_counted",
+        {"box_m": [round(float(v), 4) for v in fused.boxes[j]], "reason": str(reason[j]) or "not_counted",
          "detections": int(fused.detections[j]), "expected_views": int(fused.expected_views[j]),
          "visibility_support": round(float(fused.visibility_support[j]), 4), "partial": bool(fused.partial[j]),
          "visible_fraction": round(float(fused.visible_fraction[j]), 4),
-         **({"slope": round(float(fused.slope[j]), 4)} if np.isfinite(fused.slope[j]) else {})}
+         **({"slope": round(float(fused.slope[j]), 4)} if np.isfinite(fused.slope[j]) else {}),
+         **({"best_score": round(float(best[j]), 4)} if np.isfinite(best[j]) else {}), **_depth_keys(j),
+         **({"size_ratio": round(float(info["size_ratio"][j]), 3)} if np.isfinite(info["size_ratio"][j]) else {})}
         for j in np.flatnonzero(~keep)
     ]
     st: Storeys = count_storeys(unique_boxes, params.storey_overlap)
@@ -246,7 +307,7 @@ def count_from_boxes(
     consistency = float(paired_iou(plane[member], unique_boxes[labels[member]]).mean()) if member.any() else 0.0
     return FlightCount(
         # merged_windows: today's merge count, whatever the fusion (the attitude is chosen by it)
-        extra={"consistency": consistency, "merged_windows": int(old_keep.sum())},
+        extra={"consistency": consistency, "merged_windows": merged_windows},
         windows=len(unique_boxes),
         storeys=len(st.windows_per_storey),
         windows_per_storey=st.windows_per_storey,
@@ -273,7 +334,49 @@ def count_from_boxes(
         storey_partial=storey_partial,
         rejected=rejected,
         peak_labels=peak_labels,
+        slope=fused.slope[keep],
+        best_score=best[keep],
+        depth_m=depth.depth_m[keep],
+        plane_offset_m=depth.offset_m[keep],
+        lattice_column=info["lattice_column"][keep],
+        off_lattice=info["off_lattice"][keep],
+        size_ratio=info["size_ratio"][keep],
+        facade_depth_m=depth.facade_depth_m,
     )
+
+
+def _verify(fused: FusedWindows, keep: np.ndarray, reason: np.ndarray, sources: np.ndarray, labels: np.ndarray,
+            params: CountParams) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The counted windows checked against the facade's lattice and for doors: ``keep`` (K,) less
+    the doors and the weakly supported windows off the lattice and unlike the facade's (``reason``
+    filled in); a
+    window with a box a person added (source ``user``) stays. Returns the new ``keep`` and, per
+    cluster (K,), its lattice column (-1: none or not placed), whether it is off the lattice and
+    its size against the facade's median window (NaN where not placed)."""
+    idx = np.flatnonzero(keep)
+    user = np.zeros(len(keep), bool)
+    u = (labels >= 0) & (sources == "user")
+    user[labels[u]] = True
+    b = fused.boxes[idx]
+    st = count_storeys(b, params.storey_overlap).labels if len(b) else np.zeros(0, np.int64)
+    good = ~fused.partial[idx] & (fused.visibility_support[idx] >= params.low_support_below)
+    lp = params.lattice_params
+    lat = fit_lattice(b, st, good, lp)
+    door = door_like(b, ~fused.partial[idx], good & ~lat.unlike, lp) & ~user[idx]
+    # off every column and unlike the facade's windows: not counted when its support is weak too
+    # (irregular storeys are off the lattice and unlike as well, but seen in frame after frame)
+    weak = fused.visibility_support[idx] < params.low_support_below
+    off = lat.found & lat.off_lattice & lat.unlike & weak & ~user[idx] & ~door
+    reason[idx[door]] = "door"
+    reason[idx[off]] = "off_lattice"
+    out = keep.copy()
+    out[idx[door | off]] = False
+    k = len(keep)
+    info = {"lattice_column": np.full(k, -1, np.int64), "off_lattice": np.zeros(k, bool), "size_ratio": np.full(k, np.nan)}
+    info["lattice_column"][idx] = lat.column
+    info["off_lattice"][idx] = lat.found & lat.off_lattice
+    info["size_ratio"][idx] = lat.size_ratio
+    return out, info
 
 
 def choose_attitude(results: Mapping[str, FlightCount]) -> str:

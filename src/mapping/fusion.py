@@ -340,6 +340,7 @@ def fuse_windows(
     params: FusionParams = FusionParams(),
     peaks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     redetection: bool = True,
+    extra_off_plane: np.ndarray | None = None,
 ) -> FusedWindows:
     """Support, partial completion, off-plane test and acceptance of the clusters of one flight.
 
@@ -349,7 +350,8 @@ def fuse_windows(
     ``sources`` (M,) where each box came from; ``camera_xy`` (F, 2) camera X and height;
     ``project(boxes (K, 4)) -> (F, K, 4, 2)`` facade boxes into every frame's image as quads
     (TL, TR, BR, BL), of ``image_size`` (width, height); ``peaks``: the detector's low-score
-    candidates ``(plane boxes (P, 4), frame (P,), scores (P,))``.
+    candidates ``(plane boxes (P, 4), frame (P,), scores (P,))``; ``extra_off_plane`` (K,): clusters
+    another test (depth from parallax, :mod:`windowcount.mapping.parallax`) put off the plane.
     """
     boxes0 = np.asarray(cluster_boxes, dtype=np.float64).reshape(-1, 4)
     labels = np.asarray(labels, dtype=np.int64)
@@ -395,6 +397,8 @@ def fuse_windows(
     reliable = (det.sum(1) >= 5) & (full_support >= params.min_support) & np.isfinite(signed).any(1)
     slope = drift_beyond_trend(signed, boxes0, reliable, params.offplane_max_slope)
     off_plane = np.isfinite(slope) & (slope > params.offplane_max_slope)
+    if extra_off_plane is not None and len(extra_off_plane) == k:
+        off_plane = off_plane | np.asarray(extra_off_plane, bool)
 
     # whole windows first: their sizes are the reference the partial ones are checked against
     full_ok = ~partial & ~off_plane & (full_support >= params.min_support)

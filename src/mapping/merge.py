@@ -142,3 +142,102 @@ def merge_windows(
     remap[keep] = np.arange(keep.sum())
     labels = np.where(labels >= 0, remap[np.maximum(labels, 0)], -1)
     return MergeResult(res_boxes[keep], support_a[keep], np.asarray(mean_score)[keep], np.asarray(trunc_only, bool)[keep], labels)
+
+
+def join_cut_pieces(merged: MergeResult, plane: np.ndarray, frame: np.ndarray, scores: np.ndarray,
+                    cut: np.ndarray, tolerance: float = 0.35) -> MergeResult:
+    """Clusters that are pieces of one window seen only cut by the border, joined.
+
+    A window cut by the image border leaves boxes whose cut side is the border: their plane boxes
+    differ in extent, so the merge can leave them in several clusters (a sliver of a few pixels
+    beside a half), each then judged too small. Two clusters are one window when every member of
+    both is cut, the same sides were never seen uncut in either, their known edge on the cut axis
+    lies within ``tolerance`` x the flight's typical whole window width (height) of each other,
+    they overlap by half the shorter on the other axis, and no frame holds a box of both.
+    ``cut`` (M, 4): the facade-box sides (left, bottom, right, top) the border cut."""
+    labels = merged.labels
+    k = len(merged.boxes)
+    ok = labels >= 0
+    cut = np.asarray(cut, bool).reshape(-1, 4)
+    if k < 2 or not ok.any():
+        return merged
+    seen = np.zeros((k, 4))
+    np.add.at(seen, labels[ok], (~cut[ok]).astype(np.float64))
+    unknown = seen == 0
+    whole = np.zeros(k, bool)
+    whole[labels[ok & ~cut.any(1)]] = True
+    piece = np.flatnonzero(~whole & unknown.any(1))
+    if len(piece) < 2:
+        return merged
+    b = merged.boxes
+    ref = b[whole] if whole.any() else b
+    typ = np.median(ref[:, 2:] - ref[:, :2], axis=0)  # typical width, height
+    # each piece's known edge per side: the median of the members that saw it uncut
+    edge = np.full((k, 4), np.nan)
+    for side in range(4):  # four sides, each vectorised over members
+        use = ok & ~cut[:, side]
+        if use.any():
+            lab, v = labels[use], plane[use, side]
+            o = np.lexsort((v, lab))
+            lab, v = lab[o], v[o]
+            keys, start, count = np.unique(lab, return_index=True, return_counts=True)
+            edge[keys, side] = 0.5 * (v[start + (count - 1) // 2] + v[start + count // 2])
+    p = piece
+    u = unknown[p]
+    same_sides = (u[:, None, :] == u[None, :, :]).all(-1)
+    x_cut = u[:, [0, 2]].any(1)
+    y_cut = u[:, [1, 3]].any(1)
+    pb = b[p]
+
+    def overlap(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        ov = np.minimum(hi[:, None], hi[None, :]) - np.maximum(lo[:, None], lo[None, :])
+        return ov > 0.5 * np.minimum((hi - lo)[:, None], (hi - lo)[None, :])
+
+    def near(sides: tuple[int, int], size: float) -> np.ndarray:  # known edges of the axis close
+        e = edge[p][:, list(sides)]
+        d = np.abs(e[:, None, :] - e[None, :, :])
+        both = np.isfinite(d)
+        return (both.any(-1)) & (np.where(both, d, 0.0) <= tolerance * size).all(-1)
+
+    join = same_sides & (
+        (x_cut[:, None] & ~y_cut[:, None] & overlap(pb[:, 1], pb[:, 3]) & near((0, 2), typ[0]))
+        | (y_cut[:, None] & ~x_cut[:, None] & overlap(pb[:, 0], pb[:, 2]) & near((1, 3), typ[1]))
+    )
+    np.fill_diagonal(join, False)
+    if not join.any():
+        return merged
+    frames_of = np.zeros((k, int(frame.max()) + 1), bool)
+    frames_of[labels[ok], frame[ok]] = True
+    root = np.arange(k)
+    for i, j in zip(*np.nonzero(np.triu(join))):  # pairs among the pieces: few
+        a, c = p[i], p[j]
+        while root[a] != a:
+            a = root[a]
+        while root[c] != c:
+            c = root[c]
+        if a == c or (frames_of[a] & frames_of[c]).any():
+            continue
+        lo, hi = min(a, c), max(a, c)
+        root[hi] = lo
+        frames_of[lo] |= frames_of[hi]
+    for i in range(k):  # flatten the tree
+        r = i
+        while root[r] != r:
+            r = root[r]
+        root[i] = r
+    if (root == np.arange(k)).all():
+        return merged
+    keep, new = np.unique(root, return_inverse=True)
+    n = len(keep)
+    lab = np.where(ok, new[np.maximum(labels, 0)], -1)
+    lo_xy = np.full((n, 2), np.inf)
+    hi_xy = np.full((n, 2), -np.inf)
+    np.minimum.at(lo_xy, new, b[:, :2])
+    np.maximum.at(hi_xy, new, b[:, 2:])
+    boxes = np.where((np.bincount(new, minlength=n) > 1)[:, None], np.c_[lo_xy, hi_xy], b[keep])
+    support = frames_of[keep].sum(1).astype(np.int64)
+    sc = np.bincount(lab[ok], np.asarray(scores, dtype=np.float64)[ok], n) / np.maximum(np.bincount(lab[ok], minlength=n), 1)
+    trunc_only = np.zeros(n, bool)
+    np.logical_or.at(trunc_only, new, merged.truncated_only)
+    trunc_only &= np.bincount(new, ~merged.truncated_only, n) == 0
+    return MergeResult(boxes, support, sc, trunc_only, lab)
