@@ -35,6 +35,7 @@ from benchmarks.machine import cpu_model
 from windowcount.mapping import counting
 from windowcount.mapping.counting import CountParams, count_from_boxes
 from windowcount.mapping.plane import camera_attitude
+from windowcount.pipelines.count_summary import fusion_warnings
 from windowcount.synthetic.detector_errors import ErrorModel, SimulatedDetections, error_levels, simulate_detections
 from windowcount.synthetic.generator import build_facade, generator_config, make_flight
 
@@ -171,7 +172,8 @@ def count_both(flight, det: SimulatedDetections, params: CountParams, pitch_sour
                 r = count_from_boxes(*args, params, camera_x_m=camera_x_m)
             seconds = time.perf_counter() - t0
         out[name] = {"windows": int(r.windows), "storeys": int(r.storeys), "seconds": seconds,
-                     "fuse_seconds": float(sum(spent))}
+                     "fuse_seconds": float(sum(spent)),
+                     "warnings": fusion_warnings(r, len(st), x["frame"]) if fusion else []}
     return out
 
 
@@ -194,6 +196,10 @@ def summarise(rows: list[dict]) -> dict:
                      "window_abs_error_mean": float(np.abs(w).mean()),
                      "ms_per_frame": 1e3 * sum(g["seconds"] for g in got) / max(frames, 1),
                      "fuse_ms_per_frame": 1e3 * sum(g["fuse_seconds"] for g in got) / max(frames, 1)}
+        warned = np.array([bool(g.get("warnings")) for g in got])
+        exact = (w == 0) & (s == 0)
+        res[name].update({"exact_warned": int((exact & warned).sum()), "exact": int(exact.sum()),
+                          "wrong_unwarned": int((~exact & ~warned).sum()), "wrong": int((~exact).sum())})
     if res["new"]:  # what fusion=True costs on top of the merge: its fuse_windows call
         res["fusion_added_ms_per_frame"] = res["new"]["fuse_ms_per_frame"]
     return res
@@ -212,6 +218,10 @@ def table(level: str, s: dict) -> str:
             continue
         lines.append(f"  {name:6s} {r['windows_exact']:13.2f} {r['storeys_exact']:13.2f} {r['both_exact']:10.2f} "
                      f"{r['window_error_mean']:+10.2f} {r['window_abs_error_mean']:6.2f} {r['ms_per_frame']:8.3f}")
+    if s["new"]:
+        r = s["new"]
+        lines.append(f"  new: warnings on {r['exact_warned']} of {r['exact']} exact flights; "
+                     f"{r['wrong_unwarned']} of {r['wrong']} wrong counts without a warning")
     if "fusion_added_ms_per_frame" in s:
         lines.append(f"  fusion adds {s['fusion_added_ms_per_frame']:.3f} ms per frame (fuse_windows in the fusion=True "
                      f"calls; fusion=False spends {s['old']['fuse_ms_per_frame']:.3f} in it too)")

@@ -297,3 +297,28 @@ def test_a_rerun_clears_the_previous_run_files_and_says_so(small_flight, tmp_pat
     with pytest.raises(SystemExit, match="depth_m"):
         run_count(_cfg(sequence=small_flight, detections=det, output_dir=out, depth_m=-1))
     assert not (out / "count.json").exists() and (out / "mine.txt").exists()
+
+
+def test_every_warning_is_printed_as_a_warning_line(small_flight, tmp_path, capsys):
+    """count.json's warnings reach the terminal: one ``warning: `` line each, after the count line."""
+    det = _gt_csv(small_flight, tmp_path / "gt.csv")
+    rows = det.read_text().splitlines()
+    names = sorted({r.split(",")[0] for r in rows[1:]})
+    drop = set(names[: int(0.4 * len(names))])  # no boxes in the first 40% of the frames: a warning
+    thinned = tmp_path / "thin.csv"
+    thinned.write_text("\n".join([rows[0]] + [r for r in rows[1:] if r.split(",")[0] not in drop]) + "\n")
+    out = tmp_path / "out"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run_count(_cfg(sequence=small_flight, detections=thinned, output_dir=out, **{"mapping.border_px": 0.0}))
+    printed = capsys.readouterr().out.splitlines()
+    lines = [ln for ln in printed if ln.startswith("warning: ")]
+    assert any("have no detection" in w for w in res["warnings"])
+    assert len(lines) == len(res["warnings"]) and all(not ln.startswith("warning: count: ") for ln in lines)
+    assert printed.index(lines[0]) > next(i for i, ln in enumerate(printed) if "W = " in ln)
+    # every counted window carries its evidence; the facade's distance from parallax is recorded
+    ev = {"frames_in_view", "frames_detected", "best_score", "depth_m", "plane_offset_m", "lattice_row",
+          "lattice_column", "off_lattice", "size_ratio"}
+    assert all(ev <= set(u) for u in res["unique_windows"])
+    assert all(u["frames_detected"] <= u["frames_in_view"] and u["best_score"] == 1.0 for u in res["unique_windows"])
+    assert "facade_plane_depth_m" in res["fusion"]

@@ -11,7 +11,7 @@ import numpy as np
 from windowcount.flights.flight import Flight
 from windowcount.mapping.counting import FlightCount
 
-__all__ = ["count_summary", "fusion_warnings", "UNIQUE_WINDOW_BOX_FORMAT"]
+__all__ = ["count_summary", "fusion_warnings", "lattice_gaps", "UNIQUE_WINDOW_BOX_FORMAT"]
 
 UNIQUE_WINDOW_BOX_FORMAT = "[x_left, y_bottom, x_right, y_top] metres on the facade plane (X right, Y up from take-off)"
 
@@ -20,14 +20,28 @@ def _r(v: float | None, nd: int) -> float | None:
     return None if v is None else round(v, nd)
 
 
+def _finite(v: float, nd: int) -> float | None:
+    return round(float(v), nd) if np.isfinite(v) else None
+
+
 def _window_evidence(res: FlightCount, i: int) -> dict[str, Any]:
-    """Why unique window ``i`` was counted (count.json): its support over the flight."""
+    """Why unique window ``i`` was counted (count.json): its support over the flight, and what the
+    facade verification measured of it (null where it could not be measured)."""
     if len(res.visibility_support) != len(res.unique):  # a FlightCount without fusion fields
         return {}
-    return {"visibility_support": round(float(res.visibility_support[i]), 4), "detections": int(res.detections[i]),
-            "expected_views": int(res.expected_views[i]), "partial": bool(res.partial[i]),
-            "visible_fraction": round(float(res.visible_fraction[i]), 4),
-            "low_support": bool(res.low_support[i]), "sources": dict(res.sources[i])}
+    out = {"visibility_support": round(float(res.visibility_support[i]), 4), "detections": int(res.detections[i]),
+           "expected_views": int(res.expected_views[i]), "partial": bool(res.partial[i]),
+           "visible_fraction": round(float(res.visible_fraction[i]), 4),
+           "low_support": bool(res.low_support[i]), "sources": dict(res.sources[i]),
+           "frames_in_view": int(res.expected_views[i]), "frames_detected": int(res.detections[i])}
+    if len(res.best_score) == len(res.unique):
+        out.update({
+            "best_score": _finite(res.best_score[i], 4), "depth_m": _finite(res.depth_m[i], 3),
+            "plane_offset_m": _finite(res.plane_offset_m[i], 3), "lattice_row": int(res.storey_of[i]),
+            "lattice_column": int(res.lattice_column[i]) if res.lattice_column[i] >= 0 else None,
+            "off_lattice": bool(res.off_lattice[i]), "size_ratio": _finite(res.size_ratio[i], 3),
+        })
+    return out
 
 
 def _fusion_summary(res: FlightCount, names: Sequence[str], frame_of_box: np.ndarray, opts: Mapping[str, Any]) -> dict[str, Any]:
@@ -40,7 +54,28 @@ def _fusion_summary(res: FlightCount, names: Sequence[str], frame_of_box: np.nda
         "frames_without_detections": [n for n, c in zip(names, per) if c == 0],
         "rejected": [r for r in res.rejected if r["reason"] != "off_plane"],
         "off_plane": [r for r in res.rejected if r["reason"] == "off_plane"],
+        "facade_plane_depth_m": _r(res.facade_depth_m, 3),
     }
+
+
+def lattice_gaps(res: FlightCount) -> list[tuple[int, int]]:
+    """(storey, column) cells of the facade's lattice with no counted window where one is likely
+    missed: the column has windows in storeys above and below it, or the storey is the top or
+    bottom one and was seen only cut (its windows partial). 0-based."""
+    if len(res.lattice_column) != res.windows or res.storeys < 2:
+        return []
+    cols = sorted({int(c) for c in res.lattice_column if c >= 0})
+    out = []
+    for c in cols:
+        have = {int(s_) for s_, cc in zip(res.storey_of, res.lattice_column) if cc == c}
+        lo, hi = min(have), max(have)
+        for s_ in range(res.storeys):
+            if s_ in have:
+                continue
+            cut_end = s_ in (0, res.storeys - 1) and bool(res.storey_partial[s_]) if len(res.storey_partial) > s_ else False
+            if lo < s_ < hi or cut_end:
+                out.append((s_, c))
+    return sorted(out)
 
 
 def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -> list[str]:
@@ -56,6 +91,23 @@ def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -
         if weak:
             out.append(f"count: {len(weak)} of {res.windows} counted windows (ids {weak[:20]}) rest only on template "
                        "matching and re-detected low-score peaks, never a detection at the operating threshold")
+    if len(res.off_lattice) == res.windows:  # counted, but in no column of the facade's lattice
+        off = np.flatnonzero(res.off_lattice)
+        if len(off):
+            out.append(f"count: {len(off)} of {res.windows} counted windows (ids {off.tolist()[:20]}) are in no column "
+                       "of the facade's window lattice; check that they are windows of this facade")
+    if res.storeys and len(res.low_support) == res.windows:  # a storey that rests only on weak windows
+        weak = res.low_support | (res.partial & (res.visible_fraction < 0.5))
+        for s_ in range(res.storeys):
+            ids = np.flatnonzero(res.storey_of == s_)
+            if len(ids) and weak[ids].all():
+                out.append(f"count: storey {s_ + 1} (from the lowest) rests only on weakly seen windows (ids "
+                           f"{ids.tolist()[:20]}); check that it is a storey")
+    gaps = lattice_gaps(res)
+    if gaps:
+        where = ", ".join(f"storey {s_ + 1} column {c + 1}" for s_, c in gaps[:10])
+        out.append(f"count: the facade's window lattice has an empty cell where a window may have been missed ({where}: "
+                   "its column has windows above and below, or the storey was seen only cut); check panorama.png")
     part = [i for i, p in enumerate(res.storey_partial) if p]
     if part and res.storeys:
         ends = [name for i, name in ((0, "bottom"), (res.storeys - 1, "top")) if i in part]

@@ -53,7 +53,7 @@ from windowcount.provenance import provenance
 from windowcount.structures import Detections, Detector
 
 # write_count_report and compose_count are re-exported: docs/counting.md promises them here
-__all__ = ["CountReport", "build_count_report", "count_flight_folder", "run_count", "count_line", "write_count_report",
+__all__ = ["CountReport", "build_count_report", "count_flight_folder", "run_count", "count_line", "warning_lines", "write_count_report",
            "compose_count"]
 
 log = logging.getLogger("count")
@@ -169,7 +169,15 @@ def run_count(cfg: DictConfig) -> dict:
     report = build_count_report(cfg)
     _write(cfg, report, out_dir)
     print(count_line(report, out_dir))
+    for line in warning_lines(report.summary.get("warnings", [])):
+        print(line)
     return report.to_json()
+
+
+def warning_lines(warnings: Sequence[str]) -> list[str]:
+    """count.json's warnings as the lines ``count`` prints, each ``warning: ...`` (the ``count: ``
+    of the record dropped)."""
+    return [f"warning: {w[len('count: '):] if w.startswith('count: ') else w}" for w in warnings]
 
 
 def count_line(report: CountReport, out_dir: str | Path) -> str:
