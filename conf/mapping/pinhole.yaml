@@ -31,11 +31,10 @@ duplicate_iou: 0.3          # counted windows overlapping this much and never in
 piece_tolerance: 0.35       # pieces of one window only ever seen cut (the merge left them apart) are joined when their known edges lie within this x the typical window size
 # depth from parallax (src/mapping/parallax.py): tracks of boxes frame to frame, each frame's own error taken out
 parallax: true
-parallax_margin_m: 2.0      # a track this much farther or nearer than the facade is off the plane (its share goes in count.json) ...
-parallax_z: 3.0             # ... and this many standard errors off the facade's drift (tracks and windows)
-parallax_min_boxes: 4       # a track needs this many boxes ...
-parallax_min_span_m: 1.0    # ... over this much climb
-parallax_window_margin_m: 1.0   # a window (all its boxes) this much behind or in front of the facade, an outlier among its windows, is off_plane
+parallax_margin_m: 1.0      # a window this much behind or in front of the facade (an outlier among its windows) is off_plane ...
+parallax_z: 3.0             # ... and this many standard errors off the facade's drift
+parallax_min_boxes: 4       # a track (boxes linked frame to frame) needs this many boxes ...
+parallax_min_span_m: 1.0    # ... over this much climb to measure
 # facade verification (src/mapping/verification.py): the window lattice, doors
 verify: true
 lattice_column_tolerance: 0.5   # window centres closer than this x the median width share a column (a column: windows in 2 storeys)

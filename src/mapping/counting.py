@@ -47,13 +47,12 @@ class CountParams:
     low_support_below: float = FusionParams.low_support_below
     duplicate_iou: float = FusionParams.duplicate_iou
     piece_tolerance: float = 0.35  # cut pieces of one window: known edges within this x the typical window size
-    # depth from parallax (windowcount.mapping.parallax): boxes on tracks off the facade plane are not counted
+    # depth from parallax (windowcount.mapping.parallax): a window off the facade plane is not counted
     parallax: bool = True
     parallax_margin_m: float = ParallaxParams.margin_m
     parallax_z: float = ParallaxParams.z
     parallax_min_boxes: int = ParallaxParams.min_boxes
     parallax_min_span_m: float = ParallaxParams.min_span_m
-    parallax_window_margin_m: float = 1.0  # a window (all its boxes) this much farther or nearer is off the plane
     # facade verification (windowcount.mapping.verification): lattice columns and doors
     verify: bool = True
     lattice_column_tolerance: float = LatticeParams.column_tolerance
@@ -230,11 +229,11 @@ def count_from_boxes(
     merged_windows = int(old_keep.sum())  # today's merge: the attitude is chosen by it
     if params.fusion:  # pieces of one cut window, left apart by the merge, judged as one
         merged = join_cut_pieces(merged, plane, frame, scores, sides, params.piece_tolerance)
-    depth = ClusterDepths.none(len(merged.boxes), float(depth_m))
+    depth = ClusterDepths.none(len(merged.boxes))
     if params.fusion and params.parallax and len(plane):
         tracks = parallax_depths(plane, frame, sides, h, depth_m, params.parallax_params)
         depth = cluster_depths(tracks, plane, sides, h, frame, merged.labels, len(merged.boxes), src, depth_m,
-                               params.parallax_params, params.parallax_window_margin_m)
+                               params.parallax_params)
 
     def project(facade_boxes: np.ndarray) -> np.ndarray:  # (K, 4) -> (F, K, 4, 2) image quads in every frame
         fb = np.asarray(facade_boxes, dtype=np.float64)[None] - np.tile(shifts, 2)[:, None, :]
@@ -291,6 +290,8 @@ def count_from_boxes(
          **({"size_ratio": round(float(info["size_ratio"][j]), 3)} if np.isfinite(info["size_ratio"][j]) else {})}
         for j in np.flatnonzero(~keep)
     ]
+    for i, r in enumerate(rejected):  # an id a person can name (count.json's fusion.rejected / off_plane)
+        r["id"] = f"r{i}"
     st: Storeys = count_storeys(unique_boxes, params.storey_overlap)
     part = fused.partial[keep]
     storey_partial = [bool(part[st.labels == i].all()) for i in range(len(st.windows_per_storey))]

@@ -12,8 +12,9 @@ track's slope fitted by least squares over its frames (bottom and top edges with
 their own, a side cut by the image border left out).
 
 The facade's own drift (a depth or height error grows with height) is a robust line of the
-tracks' slopes against their height; a track off that line by more than ``margin_m`` in depth,
-and by more than ``z`` standard errors, is off the facade plane.
+tracks' slopes against their height. A window (all its boxes, with each frame's error taken out)
+off that line by more than ``margin_m`` in depth, ``z`` standard errors and ``outlier_mads``
+MADs of the facade's windows is off the facade plane (:func:`cluster_depths`).
 """
 from __future__ import annotations
 
@@ -30,8 +31,12 @@ __all__ = ["ClusterDepths", "cluster_depths", "Tracks", "ParallaxParams", "link_
 class ParallaxParams:
     """The off-plane rule by depth from parallax (keys of the ``mapping`` group, ``parallax_*``)."""
 
-    margin_m: float = 2.0  # a track this much farther or nearer than the facade is off the plane ...
-    z: float = 3.0  # ... and this many standard errors off the facade's drift
+    margin_m: float = 1.0  # a window this much farther or nearer than the facade is off the plane ...
+    z: float = 3.0  # ... and this many standard errors off the facade's drift (tracks: the same z)
+    outlier_mads: float = 3.5  # ... and this many MADs off the facade's windows' drifts
+    window_min_boxes: int = 6  # a window's depth needs this many boxes ...
+    window_min_span_m: float = 1.5  # ... over this much camera height
+    track_margin_m: float = 2.0  # a track this much off the facade is flagged (Tracks.off_plane, a diagnostic)
     min_boxes: int = 4  # a track needs this many boxes ...
     min_span_m: float = 1.0  # ... over this much camera height
     link_iou: float = 0.3  # boxes of frames 1-2 apart on the plane join one track above this IoU
@@ -234,7 +239,7 @@ def parallax_depths(plane: np.ndarray, frame: np.ndarray, cut: np.ndarray, camer
         facade_d = depth_m / (1.0 - trend)  # the facade's distance at each track's height
         depth = np.where(measured & (slope < 1.0), depth_m / (1.0 - slope), np.nan)
     offset = depth - facade_d
-    off = measured & (np.abs(resid) >= params.z * se) & (np.isnan(depth) | (np.abs(offset) >= params.margin_m))
+    off = measured & (np.abs(resid) >= params.z * se) & (np.isnan(depth) | (np.abs(offset) >= params.track_margin_m))
     off &= np.isfinite(resid)
     on_weight = np.where(measured & ~off, n, 0).astype(np.float64)
     facade_depth = float(np.sum(on_weight * facade_d) / on_weight.sum()) if on_weight.sum() > 0 else float(depth_m)
@@ -243,33 +248,31 @@ def parallax_depths(plane: np.ndarray, frame: np.ndarray, cut: np.ndarray, camer
 
 @dataclass
 class ClusterDepths:
-    """Per window (cluster of the merge) (K,): its depth from its boxes' tracks, its offset from
-    the facade plane (+: behind), the share of its measured boxes on off-plane tracks, how many
-    were measured, and whether it is off the plane; the facade plane's distance."""
+    """Per window (cluster of the merge) (K,): its depth from parallax, its offset from the facade
+    plane (+: behind), its boxes in the fit, whether it is off the plane; the facade plane's
+    distance (None: not measured)."""
 
     depth_m: np.ndarray
     offset_m: np.ndarray
-    off_share: np.ndarray
     measured: np.ndarray
     off_plane: np.ndarray
     facade_depth_m: float | None
 
     @staticmethod
-    def none(k: int, depth_m: float | None = None) -> "ClusterDepths":
+    def none(k: int) -> "ClusterDepths":
         nan = np.full(k, np.nan)
-        return ClusterDepths(nan, nan.copy(), np.zeros(k), np.zeros(k, np.int64), np.zeros(k, bool), None)
+        return ClusterDepths(nan, nan.copy(), np.zeros(k, np.int64), np.zeros(k, bool), None)
 
 
 def cluster_depths(tracks: Tracks, plane: np.ndarray, cut: np.ndarray, camera_h: np.ndarray, frame: np.ndarray,
-                   labels: np.ndarray, k: int, sources: np.ndarray, depth_m: float, params: ParallaxParams = ParallaxParams(),
-                   margin_m: float = 0.6, min_boxes: int = 6, min_span_m: float = 1.5, outlier_mads: float = 3.5
+                   labels: np.ndarray, k: int, sources: np.ndarray, depth_m: float, params: ParallaxParams = ParallaxParams()
                    ) -> ClusterDepths:
     """Each window's depth from all its boxes at once: the slope of their plane heights (less their
     frames' own errors, as the tracks measured them) against camera height, off the facade's
-    drift at its height. Off the plane when that is beyond ``params.z`` standard errors and the
-    depth it means is ``margin_m`` or more from the facade's (``min_boxes`` boxes over
-    ``min_span_m`` of climb needed). A window with a box a person added (source ``user``) is never
-    off the plane. ``off_share``: the share of its boxes on off-plane tracks."""
+    drift at its height. Off the plane when that is beyond ``params.z`` standard errors, the depth
+    it means is ``params.margin_m`` or more from the facade's and it is ``params.outlier_mads``
+    MADs off the facade's windows (``window_min_boxes`` boxes over ``window_min_span_m`` of climb
+    needed). A window with a box a person added (source ``user``) is never off the plane."""
     src = np.asarray(sources).astype(str)
     lab = np.asarray(labels, dtype=np.int64)
     if k == 0:
@@ -277,17 +280,14 @@ def cluster_depths(tracks: Tracks, plane: np.ndarray, cut: np.ndarray, camera_h:
     slope, se, n, span, mean_y, _ = track_slopes(plane, cut, camera_h, frame, np.where(lab >= 0, lab, -1), tracks.correction)
     pad = max(k - len(slope), 0)  # windows after the last labelled box: no boxes
     slope, se, n, span, mean_y = (np.r_[v, np.full(pad, np.nan if v.dtype.kind == "f" else 0)] for v in (slope, se, n, span, mean_y))
-    measured = (n >= min_boxes) & (span >= min_span_m) & np.isfinite(slope) & np.isfinite(se)
+    measured = ((n >= params.window_min_boxes) & (span >= params.window_min_span_m) & np.isfinite(slope)
+                & np.isfinite(se))
     trend = np.polyval(tracks.trend, mean_y)
     resid = np.where(measured, slope - trend, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
         facade_d = depth_m / (1.0 - trend)
         depth = np.where(measured & (slope < 1.0), depth_m / (1.0 - slope), np.nan)
     offset = depth - facade_d
-    ok = (lab >= 0) & (tracks.track_of >= 0)
-    off_t = np.zeros(len(lab))
-    off_t[ok] = tracks.off_plane[tracks.track_of[ok]]
-    share = np.bincount(lab[ok], off_t[ok], k) / np.maximum(np.bincount(lab[ok], minlength=k), 1)
     user = np.zeros(k, bool)
     u = (lab >= 0) & (src == "user")
     user[lab[u]] = True
@@ -298,7 +298,7 @@ def cluster_depths(tracks: Tracks, plane: np.ndarray, cut: np.ndarray, camera_h:
         r = resid[measured]
         spread = 1.4826 * float(np.median(np.abs(r - np.median(r))))
         centre = float(np.median(r))
-    outlier = np.abs(np.nan_to_num(resid) - centre) >= outlier_mads * spread
-    off = measured & (np.abs(resid) >= params.z * se) & (np.isnan(depth) | (np.abs(offset) >= margin_m)) & outlier & ~user
-    return ClusterDepths(np.where(measured, depth, np.nan), np.where(measured, offset, np.nan), share,
-                         n.astype(np.int64), off, float(tracks.facade_depth_m))
+    outlier = np.abs(np.nan_to_num(resid) - centre) >= params.outlier_mads * spread
+    off = measured & (np.abs(resid) >= params.z * se) & (np.isnan(depth) | (np.abs(offset) >= params.margin_m)) & outlier & ~user
+    return ClusterDepths(np.where(measured, depth, np.nan), np.where(measured, offset, np.nan), n.astype(np.int64), off,
+                         float(tracks.facade_depth_m))

@@ -11,7 +11,7 @@ import numpy as np
 from windowcount.flights.flight import Flight
 from windowcount.mapping.counting import FlightCount
 
-__all__ = ["count_summary", "fusion_warnings", "lattice_gaps", "UNIQUE_WINDOW_BOX_FORMAT"]
+__all__ = ["count_summary", "fusion_warnings", "UNIQUE_WINDOW_BOX_FORMAT"]
 
 UNIQUE_WINDOW_BOX_FORMAT = "[x_left, y_bottom, x_right, y_top] metres on the facade plane (X right, Y up from take-off)"
 
@@ -58,24 +58,9 @@ def _fusion_summary(res: FlightCount, names: Sequence[str], frame_of_box: np.nda
     }
 
 
-def lattice_gaps(res: FlightCount) -> list[tuple[int, int]]:
-    """(storey, column) cells of the facade's lattice with no counted window where one is likely
-    missed: the column has windows in storeys above and below it, or the storey is the top or
-    bottom one and was seen only cut (its windows partial). 0-based."""
-    if len(res.lattice_column) != res.windows or res.storeys < 2:
-        return []
-    cols = sorted({int(c) for c in res.lattice_column if c >= 0})
-    out = []
-    for c in cols:
-        have = {int(s_) for s_, cc in zip(res.storey_of, res.lattice_column) if cc == c}
-        lo, hi = min(have), max(have)
-        for s_ in range(res.storeys):
-            if s_ in have:
-                continue
-            cut_end = s_ in (0, res.storeys - 1) and bool(res.storey_partial[s_]) if len(res.storey_partial) > s_ else False
-            if lo < s_ < hi or cut_end:
-                out.append((s_, c))
-    return sorted(out)
+BORDERLINE_FRACTION = 0.55  # a counted cut window seen at most this much: the share is measured to about +-0.1
+MISSED_MIN_DETECTIONS = 4  # a rejected low-support candidate found this often ...
+MISSED_MIN_SUPPORT = 0.25  # ... in at least this share of its views is warned (chosen on seeds 0-49)
 
 
 def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -> list[str]:
@@ -91,11 +76,17 @@ def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -
         if weak:
             out.append(f"count: {len(weak)} of {res.windows} counted windows (ids {weak[:20]}) rest only on template "
                        "matching and re-detected low-score peaks, never a detection at the operating threshold")
-    if len(res.off_lattice) == res.windows:  # counted, but in no column of the facade's lattice
-        off = np.flatnonzero(res.off_lattice)
-        if len(off):
-            out.append(f"count: {len(off)} of {res.windows} counted windows (ids {off.tolist()[:20]}) are in no column "
-                       "of the facade's window lattice; check that they are windows of this facade")
+    if len(res.partial) == res.windows:  # counted from cut views only, near the rule's half in view
+        near = np.flatnonzero(res.partial & (res.visible_fraction < BORDERLINE_FRACTION))
+        if len(near):
+            out.append(f"count: {len(near)} of {res.windows} counted windows (ids {near.tolist()[:20]}) were seen only cut "
+                       f"by the frame border, at most {100 * float(res.visible_fraction[near].max()):.0f}% in view: "
+                       "near the rule's half (a window counts when half of it was seen); check them on panorama.png")
+    missed = [r["id"] for r in res.rejected if r["reason"] == "low_support" and not r["partial"]
+              and r["detections"] >= MISSED_MIN_DETECTIONS and r["visibility_support"] >= MISSED_MIN_SUPPORT]
+    if missed:
+        out.append(f"count: {len(missed)} candidate windows (fusion.rejected ids {missed[:20]}) were found in several frames "
+                   "but in too few of the frames where they were in view, and not counted; a window may be missed there")
     if res.storeys and len(res.low_support) == res.windows:  # a storey that rests only on weak windows
         weak = res.low_support | (res.partial & (res.visible_fraction < 0.5))
         for s_ in range(res.storeys):
@@ -103,11 +94,6 @@ def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -
             if len(ids) and weak[ids].all():
                 out.append(f"count: storey {s_ + 1} (from the lowest) rests only on weakly seen windows (ids "
                            f"{ids.tolist()[:20]}); check that it is a storey")
-    gaps = lattice_gaps(res)
-    if gaps:
-        where = ", ".join(f"storey {s_ + 1} column {c + 1}" for s_, c in gaps[:10])
-        out.append(f"count: the facade's window lattice has an empty cell where a window may have been missed ({where}: "
-                   "its column has windows above and below, or the storey was seen only cut); check panorama.png")
     part = [i for i, p in enumerate(res.storey_partial) if p]
     if part and res.storeys:
         ends = [name for i, name in ((0, "bottom"), (res.storeys - 1, "top")) if i in part]
