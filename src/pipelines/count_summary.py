@@ -85,7 +85,7 @@ def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -
     missed = [r["id"] for r in res.rejected if r["reason"] == "low_support" and not r["partial"]
               and r["detections"] >= MISSED_MIN_DETECTIONS and r["visibility_support"] >= MISSED_MIN_SUPPORT]
     if missed:
-        out.append(f"count: {len(missed)} candidate windows (fusion.rejected ids {missed[:20]}) were found in several frames "
+        out.append(f"count: {len(missed)} candidate windows (fusion.rejected ids {', '.join(missed[:20])}) were found in several frames "
                    "but in too few of the frames where they were in view, and not counted; a window may be missed there")
     if res.storeys and len(res.low_support) == res.windows:  # a storey that rests only on weak windows
         weak = res.low_support | (res.partial & (res.visible_fraction < 0.5))
