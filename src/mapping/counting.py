@@ -14,7 +14,7 @@ from windowcount.mapping.merge import MergeResult, join_cut_pieces, merge_window
 from windowcount.mapping.parallax import ClusterDepths, ParallaxParams, cluster_depths, parallax_depths
 from windowcount.mapping.plane import (METHODS, cut_sides, frame_footprints, map_boxes_paper,
                                        map_boxes_pinhole, plane_quads_in_frames)
-from windowcount.mapping.verification import LatticeParams, door_like, fit_lattice
+from windowcount.mapping.verification import LatticeParams, door_like, fill_empty_cells, fit_lattice
 from windowcount.mapping.storeys import Storeys, count_storeys, swept_extent, window_to_facade_ratio
 
 
@@ -51,24 +51,28 @@ class CountParams:
     parallax: bool = True
     parallax_margin_m: float = ParallaxParams.margin_m
     parallax_z: float = ParallaxParams.z
-    parallax_min_boxes: int = ParallaxParams.min_boxes
-    parallax_min_span_m: float = ParallaxParams.min_span_m
+    parallax_min_boxes: int = ParallaxParams.window_min_boxes  # a window's depth needs this many boxes ...
+    parallax_min_span_m: float = ParallaxParams.window_min_span_m  # ... over this much climb
     # facade verification (windowcount.mapping.verification): lattice columns and doors
     verify: bool = True
     lattice_column_tolerance: float = LatticeParams.column_tolerance
     lattice_size_tolerance: float = LatticeParams.size_tolerance
     door_height_ratio: float = LatticeParams.door_height_ratio
     door_drop: float = LatticeParams.door_drop
+    lattice_cell_min_support: float = LatticeParams.cell_min_support
+    lattice_cell_min_detections: int = LatticeParams.cell_min_detections
 
     @property
     def lattice_params(self) -> LatticeParams:
-        return LatticeParams(self.lattice_column_tolerance, self.lattice_size_tolerance, self.door_height_ratio,
-                             self.door_drop)
+        return LatticeParams(column_tolerance=self.lattice_column_tolerance, size_tolerance=self.lattice_size_tolerance,
+                             door_height_ratio=self.door_height_ratio, door_drop=self.door_drop,
+                             cell_min_support=self.lattice_cell_min_support,
+                             cell_min_detections=self.lattice_cell_min_detections)
 
     @property
     def parallax_params(self) -> ParallaxParams:
-        return ParallaxParams(margin_m=self.parallax_margin_m, z=self.parallax_z, min_boxes=self.parallax_min_boxes,
-                              min_span_m=self.parallax_min_span_m)
+        return ParallaxParams(margin_m=self.parallax_margin_m, z=self.parallax_z, window_min_boxes=self.parallax_min_boxes,
+                              window_min_span_m=self.parallax_min_span_m)
 
     @property
     def fusion_params(self) -> FusionParams:
@@ -112,13 +116,13 @@ class FlightCount:
     storey_partial: list = field(default_factory=list)  # (S,) every window of the storey partial
     rejected: list = field(default_factory=list)  # clusters not counted: box, reason, support, ...
     peak_labels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (P,) unique window re-detected, -1
-    slope: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (K,) plane drift per metre of camera motion (NaN: unmeasured)
     # facade verification, per unique window (K,): see windowcount.mapping.parallax / verification
     best_score: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the best score of its boxes
     depth_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # its distance from parallax (NaN: unmeasured)
     plane_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # ... less the facade plane's (+: behind)
     lattice_column: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # -1: in no column
     off_lattice: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # in no column of a found lattice
+    cell_filled: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # counted in an empty lattice cell from weak support
     size_ratio: np.ndarray = field(default_factory=lambda: np.zeros(0))  # its size against the facade's median window (>= 1)
     facade_depth_m: float | None = None  # the facade plane's distance from parallax (None: not measured)
 
@@ -254,7 +258,7 @@ def count_from_boxes(
     reason = fused.reason.copy()
     k_all = len(merged.boxes)
     info = {"lattice_column": np.full(k_all, -1, np.int64), "off_lattice": np.zeros(k_all, bool),
-            "size_ratio": np.full(k_all, np.nan)}
+            "size_ratio": np.full(k_all, np.nan), "cell_filled": np.zeros(k_all, bool)}
     if params.fusion:
         keep = fused.accepted & (merged.support >= params.min_frames)
         if params.verify:
@@ -335,12 +339,12 @@ def count_from_boxes(
         storey_partial=storey_partial,
         rejected=rejected,
         peak_labels=peak_labels,
-        slope=fused.slope[keep],
         best_score=best[keep],
         depth_m=depth.depth_m[keep],
         plane_offset_m=depth.offset_m[keep],
         lattice_column=info["lattice_column"][keep],
         off_lattice=info["off_lattice"][keep],
+        cell_filled=info["cell_filled"][keep],
         size_ratio=info["size_ratio"][keep],
         facade_depth_m=depth.facade_depth_m,
     )
@@ -350,10 +354,11 @@ def _verify(fused: FusedWindows, keep: np.ndarray, reason: np.ndarray, sources: 
             params: CountParams) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """The counted windows checked against the facade's lattice and for doors: ``keep`` (K,) less
     the doors and the weakly supported windows off the lattice and unlike the facade's (``reason``
-    filled in); a
-    window with a box a person added (source ``user``) stays. Returns the new ``keep`` and, per
-    cluster (K,), its lattice column (-1: none or not placed), whether it is off the lattice and
-    its size against the facade's median window (NaN where not placed)."""
+    filled in), plus the candidates left out for low support that fill an empty cell of the
+    lattice; a window with a box a person added (source ``user``) stays. Returns the new ``keep``
+    and, per cluster (K,), its lattice column (-1: none or not placed), whether it is off the
+    lattice, its size against the facade's median window (NaN where not placed) and whether it
+    was counted in an empty cell."""
     idx = np.flatnonzero(keep)
     user = np.zeros(len(keep), bool)
     u = (labels >= 0) & (sources == "user")
@@ -373,10 +378,24 @@ def _verify(fused: FusedWindows, keep: np.ndarray, reason: np.ndarray, sources: 
     out = keep.copy()
     out[idx[door | off]] = False
     k = len(keep)
-    info = {"lattice_column": np.full(k, -1, np.int64), "off_lattice": np.zeros(k, bool), "size_ratio": np.full(k, np.nan)}
+    info = {"lattice_column": np.full(k, -1, np.int64), "off_lattice": np.zeros(k, bool), "size_ratio": np.full(k, np.nan),
+            "cell_filled": np.zeros(k, bool)}
     info["lattice_column"][idx] = lat.column
     info["off_lattice"][idx] = lat.found & lat.off_lattice
     info["size_ratio"][idx] = lat.size_ratio
+    # an empty cell of the lattice where a candidate left out for low support lies: counted, flagged
+    storey_of = np.full(k, -1, np.int64)
+    storey_of[idx] = st
+    still = out.copy()
+    cand = (reason == "low_support") & ~fused.partial & (fused.duplicate_of < 0)
+    filled = fill_empty_cells(fused.boxes, still & (storey_of >= 0), storey_of, info["lattice_column"], lat, cand,
+                              fused.visibility_support, fused.detections, lp)
+    if filled.any():
+        out |= filled
+        reason[filled] = ""
+        info["cell_filled"] = filled
+        d = np.abs(0.5 * (fused.boxes[filled, 0] + fused.boxes[filled, 2])[:, None] - lat.column_x_m[None, :])
+        info["lattice_column"][filled] = d.argmin(1)
     return out, info
 
 

@@ -397,7 +397,9 @@ def fuse_windows(
     reliable = (det.sum(1) >= 5) & (full_support >= params.min_support) & np.isfinite(signed).any(1)
     slope = drift_beyond_trend(signed, boxes0, reliable, params.offplane_max_slope)
     off_plane = np.isfinite(slope) & (slope > params.offplane_max_slope)
-    if extra_off_plane is not None and len(extra_off_plane) == k:
+    if extra_off_plane is not None:
+        if len(extra_off_plane) != k:
+            raise ValueError(f"fuse_windows: extra_off_plane has {len(extra_off_plane)} entries for {k} clusters")
         off_plane = off_plane | np.asarray(extra_off_plane, bool)
 
     # whole windows first: their sizes are the reference the partial ones are checked against

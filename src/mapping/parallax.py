@@ -59,7 +59,7 @@ class Tracks:
     depth_m: np.ndarray  # (T,) distance from the camera (NaN where unmeasured or beyond the horizon)
     offset_m: np.ndarray  # (T,) depth_m - the facade plane's distance there (+: behind the facade)
     off_plane: np.ndarray  # (T,) bool
-    facade_depth_m: float  # the facade plane's distance from the camera path (the tracks' fit)
+    facade_depth_m: float  # the facade plane's distance from the camera path (the tracks' fit; NaN: none measured)
     correction: np.ndarray  # (M,) each box's share of its frame's own error, taken out of its plane height
     trend: np.ndarray  # (2,) the facade's drift against height (gradient, intercept)
 
@@ -154,32 +154,20 @@ def track_slopes(plane: np.ndarray, cut: np.ndarray, camera_h: np.ndarray, frame
     return slope, se, n_boxes, np.where(hi >= lo, hi - lo, 0.0), mean_y, box_res
 
 
-def frame_corrections(box_residual: np.ndarray, frame: np.ndarray, rel_height: np.ndarray, n_frames: int,
-                      usable: np.ndarray) -> np.ndarray:
-    """(M,) what each frame's own error adds to its boxes' plane heights: per frame, a line in
-    the box's height above the camera, ``a_f + b_f (y - H_f)``, fitted to the residuals of its
-    ``usable`` boxes off their tracks' lines (an attitude or height error shifts every window of
-    a frame alike, a distance error scales them about the camera); the median residual alone
-    where a frame has fewer than 3 boxes, 0 where it has none."""
+def frame_corrections(box_residual: np.ndarray, frame: np.ndarray, n_frames: int, usable: np.ndarray) -> np.ndarray:
+    """(M,) what each frame's own error adds to its boxes' plane heights: the median residual of
+    the frame's ``usable`` boxes off their tracks' lines (an attitude or height error shifts every
+    window of a frame alike); 0 where a frame has none."""
     m = len(frame)
     use = usable & np.isfinite(box_residual)
-    out = np.zeros(m)
+    med = np.zeros(n_frames)
     if not use.any():
-        return out
-    f, r, y = frame[use], box_residual[use], rel_height[use]
+        return np.zeros(m)
+    f, r = frame[use], box_residual[use]
     o = np.lexsort((r, f))
     keys, start, count = np.unique(f[o], return_index=True, return_counts=True)
-    med = np.zeros(n_frames)
     med[keys] = 0.5 * (r[o][start + (count - 1) // 2] + r[o][start + count // 2])
-    n = np.bincount(f, minlength=n_frames).astype(np.float64)
-    my = np.bincount(f, y, n_frames) / np.maximum(n, 1)
-    mr = np.bincount(f, r, n_frames) / np.maximum(n, 1)
-    syy = np.bincount(f, (y - my[f]) ** 2, n_frames)
-    syr = np.bincount(f, (y - my[f]) * (r - mr[f]), n_frames)
-    fit = (n >= 3) & (syy > 1e-6)
-    b_f = np.where(fit, syr / np.where(fit, syy, 1.0), 0.0)
-    a_f = np.where(fit, mr - b_f * my, med)
-    return a_f[frame] + b_f[frame] * rel_height
+    return med[frame]
 
 
 def facade_trend(slope: np.ndarray, height: np.ndarray, weight: np.ndarray, tolerance: float, max_gradient: float
@@ -220,10 +208,13 @@ def parallax_depths(plane: np.ndarray, frame: np.ndarray, cut: np.ndarray, camer
     cut = np.asarray(cut, bool).reshape(-1, 4)
     track = link_tracks(plane, frame, params.link_iou)
     corr = np.zeros(len(plane))
+    if len(track) == 0 or track.max() < 0:  # no finite box: nothing to measure
+        z = np.zeros(0)
+        return Tracks(track, z, z, z.astype(np.int64), z, z, z, z, z, np.zeros(0, bool), float("nan"), corr, np.zeros(2))
     for _ in range(10):  # fit the tracks, take out each frame's own error, fit again (alternating: converges slowly)
         slope, se, n, span, mean_y, box_res = track_slopes(plane, cut, camera_h, frame, track, corr)
         long_enough = (track >= 0) & (n[np.maximum(track, 0)] >= 3)
-        corr = corr + frame_corrections(box_res, frame, np.zeros(len(plane)), len(camera_h), long_enough)
+        corr = corr + frame_corrections(box_res, frame, len(camera_h), long_enough)
         # offsets growing with height are a drift of the facade as a whole, not a frame's own error
         # (free frame offsets would take any of it): the corrections keep no line in height
         hb = np.asarray(camera_h, dtype=np.float64)[frame]
@@ -236,25 +227,27 @@ def parallax_depths(plane: np.ndarray, frame: np.ndarray, cut: np.ndarray, camer
     trend = np.polyval(line, mean_y)
     resid = np.where(measured, slope - trend, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
-        facade_d = depth_m / (1.0 - trend)  # the facade's distance at each track's height
+        facade_d = np.where(trend < 1.0, depth_m / (1.0 - trend), np.nan)  # the facade's distance at each track's height
         depth = np.where(measured & (slope < 1.0), depth_m / (1.0 - slope), np.nan)
     offset = depth - facade_d
     off = measured & (np.abs(resid) >= params.z * se) & (np.isnan(depth) | (np.abs(offset) >= params.track_margin_m))
     off &= np.isfinite(resid)
-    on_weight = np.where(measured & ~off, n, 0).astype(np.float64)
-    facade_depth = float(np.sum(on_weight * facade_d) / on_weight.sum()) if on_weight.sum() > 0 else float(depth_m)
+    on_weight = np.where(measured & ~off & np.isfinite(facade_d), n, 0).astype(np.float64)
+    # not measured (no track on the facade): NaN, never the mapping's own distance passed back
+    facade_depth = (float(np.sum(on_weight * np.nan_to_num(facade_d)) / on_weight.sum()) if on_weight.sum() > 0
+                    else float("nan"))
     return Tracks(track, slope, se, n, span, mean_y, resid, depth, offset, off, facade_depth, corr, line)
 
 
 @dataclass
 class ClusterDepths:
     """Per window (cluster of the merge) (K,): its depth from parallax, its offset from the facade
-    plane (+: behind), its boxes in the fit, whether it is off the plane; the facade plane's
+    plane (+: behind), its boxes in the fit (``n_boxes``), whether it is off the plane; the facade plane's
     distance (None: not measured)."""
 
     depth_m: np.ndarray
     offset_m: np.ndarray
-    measured: np.ndarray
+    n_boxes: np.ndarray
     off_plane: np.ndarray
     facade_depth_m: float | None
 
@@ -285,7 +278,7 @@ def cluster_depths(tracks: Tracks, plane: np.ndarray, cut: np.ndarray, camera_h:
     trend = np.polyval(tracks.trend, mean_y)
     resid = np.where(measured, slope - trend, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
-        facade_d = depth_m / (1.0 - trend)
+        facade_d = np.where(trend < 1.0, depth_m / (1.0 - trend), np.nan)
         depth = np.where(measured & (slope < 1.0), depth_m / (1.0 - slope), np.nan)
     offset = depth - facade_d
     user = np.zeros(k, bool)
@@ -300,5 +293,6 @@ def cluster_depths(tracks: Tracks, plane: np.ndarray, cut: np.ndarray, camera_h:
         centre = float(np.median(r))
     outlier = np.abs(np.nan_to_num(resid) - centre) >= params.outlier_mads * spread
     off = measured & (np.abs(resid) >= params.z * se) & (np.isnan(depth) | (np.abs(offset) >= params.margin_m)) & outlier & ~user
+    fd = float(tracks.facade_depth_m)
     return ClusterDepths(np.where(measured, depth, np.nan), np.where(measured, offset, np.nan), n.astype(np.int64), off,
-                         float(tracks.facade_depth_m))
+                         fd if np.isfinite(fd) else None)

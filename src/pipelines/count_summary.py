@@ -40,6 +40,7 @@ def _window_evidence(res: FlightCount, i: int) -> dict[str, Any]:
             "plane_offset_m": _finite(res.plane_offset_m[i], 3), "lattice_row": int(res.storey_of[i]),
             "lattice_column": int(res.lattice_column[i]) if res.lattice_column[i] >= 0 else None,
             "off_lattice": bool(res.off_lattice[i]), "size_ratio": _finite(res.size_ratio[i], 3),
+            "cell_filled": bool(res.cell_filled[i]) if len(res.cell_filled) == len(res.unique) else False,
         })
     return out
 
@@ -82,6 +83,10 @@ def fusion_warnings(res: FlightCount, n_frames: int, frame_of_box: np.ndarray) -
             out.append(f"count: {len(near)} of {res.windows} counted windows (ids {near.tolist()[:20]}) were seen only cut "
                        f"by the frame border, at most {100 * float(res.visible_fraction[near].max()):.0f}% in view: "
                        "near the rule's half (a window counts when half of it was seen); check them on panorama.png")
+    if len(res.cell_filled) == res.windows and res.cell_filled.any():
+        ids = np.flatnonzero(res.cell_filled)
+        out.append(f"count: {len(ids)} of {res.windows} counted windows (ids {ids.tolist()[:20]}) fill an empty cell of the "
+                   "facade's window lattice on weak evidence (found in few of the frames where they were in view); check them")
     missed = [r["id"] for r in res.rejected if r["reason"] == "low_support" and not r["partial"]
               and r["detections"] >= MISSED_MIN_DETECTIONS and r["visibility_support"] >= MISSED_MIN_SUPPORT]
     if missed:

@@ -4,7 +4,7 @@ import numpy as np
 
 from windowcount.camera import CameraIntrinsics, CameraPose
 from windowcount.mapping.counting import CountParams, count_from_boxes, flatten
-from windowcount.mapping.parallax import (ParallaxParams, cluster_depths, frame_corrections, link_tracks,
+from windowcount.mapping.parallax import (cluster_depths, frame_corrections, link_tracks,
                                           parallax_depths, track_slopes)
 
 from windowcount.mapping.plane import cut_sides
@@ -62,7 +62,7 @@ def test_frame_corrections_take_out_an_error_every_window_of_a_frame_shares():
     err = np.array([0.0, 0.3, -0.2, 0.1])
     frame = np.repeat(np.arange(4), 3)
     res = err[frame] + np.tile([0.01, -0.01, 0.0], 4)
-    c = frame_corrections(res, frame, np.zeros(12), 4, np.ones(12, bool))
+    c = frame_corrections(res, frame, 4, np.ones(12, bool))
     assert np.allclose(c, err[frame], atol=0.011)
 
 
@@ -104,14 +104,18 @@ def test_a_window_a_person_added_is_never_put_off_the_plane():
     plane = INTR_plane(b, fr, hs, att)
     cut = cut_sides(b, INTR.width, INTR.height, 0.0)
     tr = parallax_depths(plane, fr, cut, hs, 7.5)
-    labels = kinds.astype(np.int64)  # two "windows": the facade's boxes and the opening's
     src = np.full(len(b), "model", "<U8")
     assert cluster_depths(tr, plane, cut, hs, fr, np.where(kinds == 1, 0, -1), 1, src, 7.5).off_plane[0]
     src[np.flatnonzero(kinds == 1)[0]] = "user"
     assert not cluster_depths(tr, plane, cut, hs, fr, np.where(kinds == 1, 0, -1), 1, src, 7.5).off_plane[0]
-    assert labels.max() == 1
 
 
-def test_parallax_params_defaults_are_the_yaml_keys():
-    p = CountParams()
-    assert p.parallax_params.margin_m == ParallaxParams().margin_m
+def test_nothing_measured_gives_no_facade_distance():
+    # one frame: no track, no depth; the facade's distance is not the mapping's passed back
+    b, fr, s, hs, att, kinds = _scene(None)
+    one = fr == 0
+    res = count_from_boxes(b[one], fr[one], s[one], hs[:1], att[:1], INTR, 7.5, CountParams(border_px=0.0),
+                           camera_x_m=np.zeros(1))
+    assert res.facade_depth_m is None and np.isnan(res.plane_offset_m).all()
+    empty = parallax_depths(np.full((3, 4), np.nan), np.zeros(3, np.int64), np.zeros((3, 4), bool), hs[:1], 7.5)
+    assert np.isnan(empty.facade_depth_m) and len(empty.slope) == 0

@@ -60,3 +60,24 @@ def test_join_cut_pieces_joins_one_windows_pieces_and_keeps_neighbours():
     far = plane.copy()
     far[2:4, 0] += 1.5
     assert len(join_cut_pieces(merged, far, frame, np.ones(8), cut).boxes) == 5
+
+
+def test_a_weak_candidate_fills_an_empty_lattice_cell_but_not_an_occupied_one():
+    from windowcount.mapping.verification import fill_empty_cells
+
+    win = facade_windows(storeys=3, per_storey=2, x0=-2.0)  # 6 windows, columns at -1.4 and 1.1
+    counted = np.ones(6, bool)
+    counted[3] = False  # storey 1, right column: missed in most frames
+    st = np.where(counted, np.repeat(np.arange(3), 2), -1)
+    lat = fit_lattice(win[counted], st[counted], np.ones(5, bool))
+    column = np.full(6, -1, np.int64)
+    column[counted] = lat.column
+    cand = ~counted
+    support, det = np.array([1, 1, 1, 0.35, 1, 1.0]), np.array([9, 9, 9, 6, 9, 9])
+    filled = fill_empty_cells(win, counted, st, column, lat, cand, support, det)
+    assert filled.tolist() == [False, False, False, True, False, False]
+    # too weak, or in a cell a counted window holds: not counted
+    assert not fill_empty_cells(win, counted, st, column, lat, cand, np.full(6, 0.1), det).any()
+    dup = np.vstack([win, win[2:3] + 0.05])  # a second candidate over a counted window
+    assert not fill_empty_cells(dup, np.r_[counted, False], np.r_[st, -1], np.r_[column, -1], lat,
+                                np.r_[np.zeros(6, bool), True], np.r_[support, 0.5], np.r_[det, 8]).any()
