@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 
 from windowcount.geometry import box_iou
+from windowcount.mapping.grouped import group_medians
 from windowcount.mapping.plane import in_image_fraction, quad_in_image_fraction
 
 REASONS = ("low_support", "off_plane", "partial_too_small", "partial_inconsistent", "duplicate")
@@ -179,14 +180,8 @@ def local_slopes(plane: np.ndarray, cut: np.ndarray, camera_xy: np.ndarray, labe
     sl = np.concatenate(pair_slope)
     if len(sl) == 0:
         return out
-    o = np.lexsort((sl, pl_lab))
-    pl_lab, sl = pl_lab[o], sl[o]
-    keys, start, count = np.unique(pl_lab, return_index=True, return_counts=True)
-    med = 0.5 * (sl[start + (count - 1) // 2] + sl[start + count // 2])  # the median of each sorted run
-    med = np.where(count >= min_pairs, med, np.nan)
-    per = np.full(2 * k, np.nan)
-    per[keys] = med
-    return per.reshape(k, 2)
+    med, count = group_medians(pl_lab, sl, 2 * k)
+    return np.where(count >= min_pairs, med, np.nan).reshape(k, 2)
 
 
 def drift_beyond_trend(signed: np.ndarray, boxes: np.ndarray, reliable: np.ndarray, tolerance: float,

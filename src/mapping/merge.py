@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from windowcount.geometry import box_area, box_iou
+from windowcount.mapping.grouped import group_medians
 
 
 @dataclass
@@ -176,12 +177,7 @@ def join_cut_pieces(merged: MergeResult, plane: np.ndarray, frame: np.ndarray, s
     edge = np.full((k, 4), np.nan)
     for side in range(4):  # four sides, each vectorised over members
         use = ok & ~cut[:, side]
-        if use.any():
-            lab, v = labels[use], plane[use, side]
-            o = np.lexsort((v, lab))
-            lab, v = lab[o], v[o]
-            keys, start, count = np.unique(lab, return_index=True, return_counts=True)
-            edge[keys, side] = 0.5 * (v[start + (count - 1) // 2] + v[start + count // 2])
+        edge[:, side] = group_medians(labels[use], plane[use, side], k)[0]
     p = piece
     u = unknown[p]
     same_sides = (u[:, None, :] == u[None, :, :]).all(-1)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from windowcount.geometry import box_iou
+from windowcount.mapping.grouped import group_medians
 
 __all__ = ["ClusterDepths", "cluster_depths", "Tracks", "ParallaxParams", "link_tracks", "track_slopes", "frame_corrections", "facade_trend", "parallax_depths"]
 
@@ -158,15 +159,8 @@ def frame_corrections(box_residual: np.ndarray, frame: np.ndarray, n_frames: int
     """(M,) what each frame's own error adds to its boxes' plane heights: the median residual of
     the frame's ``usable`` boxes off their tracks' lines (an attitude or height error shifts every
     window of a frame alike); 0 where a frame has none."""
-    m = len(frame)
     use = usable & np.isfinite(box_residual)
-    med = np.zeros(n_frames)
-    if not use.any():
-        return np.zeros(m)
-    f, r = frame[use], box_residual[use]
-    o = np.lexsort((r, f))
-    keys, start, count = np.unique(f[o], return_index=True, return_counts=True)
-    med[keys] = 0.5 * (r[o][start + (count - 1) // 2] + r[o][start + count // 2])
+    med = np.nan_to_num(group_medians(frame[use], box_residual[use], n_frames)[0])
     return med[frame]
 
 
