@@ -233,7 +233,5 @@ def join_cut_pieces(merged: MergeResult, plane: np.ndarray, frame: np.ndarray, s
     boxes = np.where((np.bincount(new, minlength=n) > 1)[:, None], np.c_[lo_xy, hi_xy], b[keep])
     support = frames_of[keep].sum(1).astype(np.int64)
     sc = np.bincount(lab[ok], np.asarray(scores, dtype=np.float64)[ok], n) / np.maximum(np.bincount(lab[ok], minlength=n), 1)
-    trunc_only = np.zeros(n, bool)
-    np.logical_or.at(trunc_only, new, merged.truncated_only)
-    trunc_only &= np.bincount(new, ~merged.truncated_only, n) == 0
+    trunc_only = np.bincount(new, ~merged.truncated_only, n) == 0  # every joined cluster seen only cut
     return MergeResult(boxes, support, sc, trunc_only, lab)
