@@ -9,6 +9,7 @@ import numpy as np
 
 from windowcount.geometry import box_area
 from windowcount.camera import CameraIntrinsics, distort_pixels, undistort_boxes
+from windowcount.mapping.corrections import match_boxes
 from windowcount.mapping.fusion import FusedWindows, FusionParams, fuse_windows
 from windowcount.mapping.merge import MergeResult, join_cut_pieces, merge_windows, register_frames
 from windowcount.mapping.parallax import ClusterDepths, ParallaxParams, cluster_depths, parallax_depths
@@ -193,6 +194,7 @@ def count_from_boxes(
     sources: np.ndarray | None = None,
     peaks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     distortion: np.ndarray | None = None,
+    removed_m: np.ndarray | None = None,
 ) -> FlightCount:
     """Map, merge and count the windows of one flight.
 
@@ -205,6 +207,9 @@ def count_from_boxes(
     lens's OpenCV coefficients (k1, k2, p1, p2, k3) when the boxes are as detected through it:
     the border test runs on them as given, the mapping on their undistorted corners, and the
     windows projected back into a frame are distorted again before the in-view test.
+    ``removed_m`` (R, 4): plane boxes of windows a person said are not windows (a corrections
+    file): the counted window each one is (``mapping.corrections.match_boxes``) is left out,
+    reason ``removed``. A window with a box of source ``user`` (a person's) is always counted.
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     frame = np.asarray(frame, dtype=np.int64).reshape(-1)
@@ -263,6 +268,7 @@ def count_from_boxes(
         keep = fused.accepted & (merged.support >= params.min_frames)
         if params.verify:
             keep, info = _verify(fused, keep, reason, src, merged.labels, params)
+        keep = _corrected(fused, keep, reason, src, merged.labels, removed_m)
         unique_boxes = fused.boxes[keep]
     else:  # today's merge: whole windows (or every cluster with count_truncated_only), as merged
         keep = old_keep
@@ -348,6 +354,25 @@ def count_from_boxes(
         size_ratio=info["size_ratio"][keep],
         facade_depth_m=depth.facade_depth_m,
     )
+
+
+def _corrected(fused: FusedWindows, keep: np.ndarray, reason: np.ndarray, sources: np.ndarray, labels: np.ndarray,
+               removed_m: np.ndarray | None) -> np.ndarray:
+    """``keep`` with a person's word over the rules: a cluster holding a ``user`` box is counted
+    (unless it is a piece of another window), the windows matching ``removed_m`` are not."""
+    out = keep.copy()
+    user = np.zeros(len(keep), bool)
+    u = (labels >= 0) & (sources == "user")
+    user[labels[u]] = True
+    forced = user & ~out & (fused.duplicate_of < 0)
+    out[forced] = True
+    reason[forced] = ""
+    if removed_m is not None and len(np.asarray(removed_m).reshape(-1, 4)):
+        idx = np.flatnonzero(out & ~user)
+        hit = idx[match_boxes(fused.boxes[idx], removed_m) >= 0]
+        out[hit] = False
+        reason[hit] = "removed"
+    return out
 
 
 def _verify(fused: FusedWindows, keep: np.ndarray, reason: np.ndarray, sources: np.ndarray, labels: np.ndarray,

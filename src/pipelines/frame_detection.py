@@ -25,7 +25,7 @@ from windowcount.pipelines.detector_loading import predict_options, takes_keywor
 from windowcount.pipelines.frame_pass import FramePass, FrameSource, scan_frames
 from windowcount.structures import Detections, Detector
 
-__all__ = ["CountedFrames", "frame_boxes", "DetectStep", "configured_detect_step", "split_peaks", "PEAK_SOURCES"]
+__all__ = ["CountedFrames", "frame_boxes", "DetectStep", "configured_detect_step", "split_peaks", "PEAK_SOURCES", "with_added"]
 
 
 def _flight_long_side(detector: Detector, frames: FrameSource, predict: dict) -> int | None:
@@ -137,10 +137,12 @@ class CountedFrames:
 
 
 def frame_boxes(cfg: DictConfig, setup: CountSetup, *, detector: Detector | None = None, model: str | Path | None = None,
-                detections: Mapping[str, Detections] | None = None) -> CountedFrames:
+                detections: Mapping[str, Detections] | None = None,
+                added: Mapping[str, Detections] | None = None) -> CountedFrames:
     """One pass over the frames of ``setup`` (of the flight's one size): the boxes given
     (``detections``, else ``cfg.detections``) or detected (``detector``, else the one count
-    loads), with the line segments and feature matches the camera stage needs."""
+    loads), with the line segments and feature matches the camera stage needs. ``added``: a
+    person's boxes (source ``user``) joined to their frames' (:func:`with_added`)."""
     timings: dict[str, float] = {}
     flight = setup.flight
     sized = np.flatnonzero(setup.one_size)
@@ -153,6 +155,7 @@ def frame_boxes(cfg: DictConfig, setup: CountSetup, *, detector: Detector | None
             label, inputs = str(cfg.detections), {"detections": Path(str(cfg.detections)).expanduser()}
             timings["read"] = perf_counter() - t0
         windows, peaks = split_peaks(detections)
+        windows = with_added(windows, added)
         # every frame decoded once (unreadable ones named); the per-frame geometry of the counted ones
         scan = scan_frames(frames, setup.camera, wanted=windows.__contains__, **setup.frame_pass)
         input_long_side = model = None
@@ -170,7 +173,7 @@ def frame_boxes(cfg: DictConfig, setup: CountSetup, *, detector: Detector | None
             timings["input_size"] = perf_counter() - t1
         scan = scan_frames(frames, setup.camera, detect=step, label="detecting", **setup.frame_pass)
         timings.update(step.seconds)
-        windows, peaks = step.out, step.peaks
+        windows, peaks = with_added(step.out, added), step.peaks
     timings["frames"] = scan.seconds.pop("pass")
     timings.update({k: v for k, v in scan.seconds.items() if v})
     idx, skipped = _counted(flight, setup.one_size, frames, windows, scan)
@@ -180,6 +183,21 @@ def frame_boxes(cfg: DictConfig, setup: CountSetup, *, detector: Detector | None
     sources = np.concatenate([windows[n].sources for n in names]) if len(names) else np.zeros(0, "<U8")
     return CountedFrames(sub, sized[idx], skipped, windows, peaks, scan, boxes, frame_of_box, scores, sources,
                          _flat(peaks, names), label, model, inputs, input_long_side, timings)
+
+
+def with_added(windows: Mapping[str, Detections], added: Mapping[str, Detections] | None) -> dict[str, Detections]:
+    """``windows`` with the boxes ``added`` (by image name) after each frame's own; an added box
+    already there as a ``user`` box (a corrected run's detections.csv counted again with the same
+    corrections) is not added twice."""
+    out = dict(windows)
+    for name, extra in (added or {}).items():
+        have = out.get(name, Detections())
+        mine = have.sources == "user"
+        if mine.any() and len(extra):
+            same = (np.abs(extra.boxes[:, None, :] - have.boxes[mine][None, :, :]).max(axis=2) < 0.5).any(axis=1)
+            extra = Detections(extra.quads[~same], extra.scores[~same], extra.sources[~same])
+        out[name] = Detections.concat([have, extra])
+    return out
 
 
 def _counted(flight: Flight, one_size: np.ndarray, frames: FrameSource, windows: Mapping[str, Detections],
