@@ -12,10 +12,12 @@ defaults:
 task_name: count
 sequence: ???               # flight folder (images/ + telemetry, see docs/counting.md)
 detections: null            # CSV of per-frame boxes: skips the detector
+corrections: null           # JSON {"remove": [ids], "add": [{"frame": NAME, "box": [x1, y1, x2, y2]}]} (report.html saves it):
+                            #   the flight counted again without those windows and with those boxes (docs/counting.md)
 ckpt: null                  # detector checkpoint; null: the shipped model in ${paths.checkpoint_dir}
 backend: onnxruntime        # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
                             #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
-output_dir: ${hydra:runtime.output_dir}   # checked writable first; a rerun removes the earlier count.json, unique_windows.csv, detections.csv, *.png
+output_dir: ${hydra:runtime.output_dir}   # checked writable first; a rerun removes the earlier count.json, CSVs, *.png, report.html (+ report/), exports
 
 method: null                # null: mapping.method
 pitch_source: null          # null: mapping.pitch_source
@@ -59,4 +61,12 @@ panorama:                   # OUT/panorama.png: built frame by frame, never all 
   enabled: true
   px_per_m: 40.0
   max_side: 6000            # longest side in pixels (px_per_m lowered to fit): bounds its memory
+report:                     # OUT/report.html: the page a person checks and corrects the count on (pictures under OUT/report/)
+  enabled: true
+  frame_side: 480           # px, long side of each frame on the page (drawn on by hand to add a window)
+  crop_side: 200            # px, long side of a window's crops (its three best views)
+exports:                    # beside count.json: facade.dxf (elevation, metres), facade.ifc (IFC4), building.csv (one row)
+  dxf: true
+  ifc: true
+  csv: true
 progress: true

@@ -283,14 +283,19 @@ def test_a_rerun_clears_the_previous_run_files_and_says_so(small_flight, tmp_pat
     det = _gt_csv(small_flight, tmp_path / "gt.csv")
     out = tmp_path / "out"
     out.mkdir()
-    for name in ("count.json", "panorama.png", "detections.png", "unique_windows.csv"):
+    for name in ("count.json", "panorama.png", "detections.png", "unique_windows.csv", "report.html", "facade.dxf",
+                 "facade.ifc", "building.csv", "report/frame_0099.jpg", "report/window_99_0.jpg"):
+        (out / name).parent.mkdir(exist_ok=True)
         (out / name).write_text("from an older run")
     (out / "mine.txt").write_text("not count.py's")
+    (out / "report" / "notes.txt").write_text("mine too")
     with warnings.catch_warnings(), caplog.at_level("INFO", logger="count"):
         warnings.simplefilter("ignore")
         run_count(_cfg(sequence=small_flight, detections=det, output_dir=out,
-                       **{"panorama.enabled": False, "detections_sheet.enabled": False}))
-    assert sorted(p.name for p in out.iterdir()) == ["count.json", "detections.csv", "mine.txt", "unique_windows.csv"]
+                       **{"panorama.enabled": False, "detections_sheet.enabled": False, "report.enabled": False,
+                          "exports.dxf": False, "exports.ifc": False, "exports.csv": False}))
+    assert sorted(p.name for p in out.iterdir()) == ["count.json", "detections.csv", "mine.txt", "report", "unique_windows.csv"]
+    assert sorted(p.name for p in (out / "report").iterdir()) == ["notes.txt"]  # only the page's own pictures went
     assert "removed" in caplog.text and "panorama.png" in caplog.text
     assert json.loads((out / "count.json").read_text())["windows"] > 0
     # a rerun that fails leaves no count.json that looks like its own

@@ -42,10 +42,12 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from windowcount.mapping.corrections import carry_ids, match_boxes
 from windowcount.mapping.counting import choose_attitude, count_from_boxes
 from windowcount.pipelines.camera_trajectory import track_camera
 from windowcount.pipelines.count_config import compose_count, read_count_setup
-from windowcount.pipelines.count_report import OUTPUT_FILES, CountReport, labelled_peaks, write_count_report
+from windowcount.pipelines.count_report import OUTPUT_FILES, OUTPUT_PATTERNS, CountReport, labelled_peaks, write_count_report
+from windowcount.pipelines.corrections_file import Corrections, check_added_frames, corrections_record, read_corrections
 from windowcount.pipelines.count_summary import count_summary
 from windowcount.pipelines.frame_detection import frame_boxes
 from windowcount.pipelines.output_folder import prepare_output_folder
@@ -67,20 +69,28 @@ def _provenance(cfg: DictConfig, model: str | Path | None, inputs: Mapping[str, 
 
 
 def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, model: str | Path | None = None,
-                       detections: Mapping[str, Detections] | None = None) -> CountReport:
+                       detections: Mapping[str, Detections] | None = None,
+                       corrections: Corrections | None = None) -> CountReport:
     """Count the windows and storeys of the flight folder ``cfg.sequence``; writes nothing.
 
     The boxes: ``detections`` (image name -> :class:`Detections`), else ``cfg.detections`` (a
     CSV), else ``detector`` (``.predict(image, **cfg.predict) -> Detections``; ``model``: the
     file it was loaded from, for the provenance), else the one ``cfg.detector`` / ``cfg.ckpt``
-    load. Bad input stops with ``SystemExit("count: ...")``.
+    load. ``corrections`` (else ``cfg.corrections``, read now): a person's removed windows and
+    added boxes (:mod:`windowcount.pipelines.corrections_file`). Bad input stops with
+    ``SystemExit("count: ...")``.
     """
     t0, timings = perf_counter(), {}
     # 1. the inputs, checked before any work: flight, choices, frame sizes and camera, parameters
     setup = read_count_setup(cfg)
+    if corrections is None and cfg.get("corrections"):
+        corrections = read_corrections(str(cfg.corrections))
+    if corrections is not None:
+        check_added_frames(corrections, setup.flight.images, (setup.camera.width, setup.camera.height))
     timings["read"] = perf_counter() - t0
     # 2. one pass over the frames: the boxes (given or detected), line segments, feature matches
-    counted = frame_boxes(cfg, setup, detector=detector, model=model, detections=detections)
+    counted = frame_boxes(cfg, setup, detector=detector, model=model, detections=detections,
+                          added=corrections.added_detections() if corrections is not None else None)
     for k, v in counted.seconds.items():  # its ``read`` (a detections file) adds to the inputs' read
         timings[k] = timings.get(k, 0.0) + v
     t1 = perf_counter()
@@ -93,14 +103,23 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     results = {c: count_from_boxes(counted.boxes, counted.frame_of_box, counted.scores, track.tracks[c][0],
                                    track.attitudes[c], setup.camera, depth, setup.params, setup.facade_size_m,
                                    track.tracks[c][1], sources=counted.sources, peaks=counted.peak_arrays,
-                                   distortion=used.distortion)
+                                   distortion=used.distortion,
+                                   removed_m=corrections.removed_m if corrections is not None else None)
                for c in setup.opts["candidates"]}
     chosen = choose_attitude(results)
+    if corrections is not None and corrections.previous and corrections.previous.get("pitch_source") in results:
+        chosen = corrections.previous["pitch_source"]  # the camera of the count corrected: the ids are its windows
     heights_m, camera_x_m = track.tracks[chosen]
+    ids = None  # a corrected count: each window keeps the id it had in the count.json corrected, where it can
+    if corrections is not None and corrections.previous is not None:
+        ids = carry_ids(results[chosen].unique, corrections.previous["boxes_m"], corrections.previous["ids"])
     # 5. the report: count.json's keys and warnings, where it came from
     summary = count_summary(results[chosen], results, chosen, setup.flight, used, counted.frame_of_box, heights_m,
                             camera_x_m, depth, track.depth_source, track.depth_info, setup.opts, counted.label,
-                            counted.input_long_side, counted.skipped)
+                            counted.input_long_side, counted.skipped, window_ids=ids,
+                            facade_given_m=setup.facade_size_m)
+    if corrections is not None:
+        summary["corrections"] = corrections_record(corrections, _removed_now(results[chosen], corrections), summary)
     timings["mapping"] = perf_counter() - t1
     timings["build"] = perf_counter() - t0
     summary["timings_s"] = {k: round(float(v), 4) for k, v in timings.items()}
@@ -109,8 +128,16 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
         candidates=results, params=setup.params, flight=used, frame_index=counted.index, camera=setup.camera,
         attitude=track.attitudes[chosen], centres=np.column_stack([camera_x_m, heights_m, np.full(len(used), depth)]),
         depth_m=float(depth), detections={n: counted.windows[n] for n in used.images},
-        peaks=labelled_peaks(counted.peaks, used.images, results[chosen].peak_labels),
+        peaks=labelled_peaks(counted.peaks, used.images, results[chosen].peak_labels), window_ids=ids,
     )
+
+
+def _removed_now(res, corrections: Corrections) -> list[int]:
+    """The ids of ``corrections.removed_ids`` whose window this count left out as ``removed``."""
+    gone = [r["box_m"] for r in res.rejected if r["reason"] == "removed"]
+    asked = corrections.removed_m[len(corrections.removed_m) - len(corrections.removed_ids):]
+    hit = match_boxes(asked, np.asarray(gone, np.float64).reshape(-1, 4)) >= 0
+    return [i for i, h in zip(corrections.removed_ids, hit) if h]
 
 
 def _prepared(cfg: DictConfig) -> Path:
@@ -119,15 +146,25 @@ def _prepared(cfg: DictConfig) -> Path:
     own detections file stays (``detections=OUT/detections.csv output_dir=OUT`` recounts in place)."""
     out_dir = Path(str(cfg.output_dir))
     keep = [Path(str(cfg.detections)).expanduser()] if cfg.detections else []
-    prepare_output_folder("count", out_dir, OUTPUT_FILES, keep=keep, log=log)
+    prepare_output_folder("count", out_dir, OUTPUT_FILES, OUTPUT_PATTERNS, folders=("report",), keep=keep, log=log)
     return out_dir
+
+
+def _corrections(cfg: DictConfig) -> Corrections | None:
+    """``cfg.corrections`` read before the output folder is cleared: its ids may be those of the
+    count.json there."""
+    if not cfg.get("corrections"):
+        return None
+    out = cfg.get("output_dir")
+    return read_corrections(str(cfg.corrections), output_dir=str(out) if out is not None else None)
 
 
 def _write(cfg: DictConfig, report: CountReport, out_dir: Path) -> None:
     """The report written as count.yaml's ``detections_sheet:`` / ``panorama:`` ask, and logged."""
     sheet = cfg.get("detections_sheet") or {}
     write_count_report(report, out_dir, detections_sheet=sheet if sheet.get("enabled", False) else None,
-                       panorama=cfg.panorama, progress=bool(cfg.progress))
+                       panorama=cfg.panorama, report_page=cfg.get("report"), exports=cfg.get("exports"),
+                       progress=bool(cfg.progress))
     s = report.summary
     log.info("%s: %s (%d frames, pitch source %s, D = %.2f m %s) -> %s", s["sequence"], report.text, s["frames"],
              s["pitch_source"], report.depth_m, s["depth_source"], out_dir)
@@ -156,8 +193,9 @@ def count_flight_folder(sequence: str | Path, *, detector: Detector | None = Non
     cfg = compose_count(args)
     if output_dir is None:
         return build_count_report(cfg, detector=detector, detections=given)
+    corrections = _corrections(cfg)
     out_dir = _prepared(cfg)
-    report = build_count_report(cfg, detector=detector, detections=given)
+    report = build_count_report(cfg, detector=detector, detections=given, corrections=corrections)
     _write(cfg, report, out_dir)
     return report
 
@@ -165,8 +203,9 @@ def count_flight_folder(sequence: str | Path, *, detector: Detector | None = Non
 def run_count(cfg: DictConfig) -> dict:
     """``count.py``: build the report of ``cfg.sequence``, write it to ``cfg.output_dir``, print
     ``W = .. S = ..``; returns the count.json document."""
+    corrections = _corrections(cfg)
     out_dir = _prepared(cfg)
-    report = build_count_report(cfg)
+    report = build_count_report(cfg, corrections=corrections)
     _write(cfg, report, out_dir)
     print(count_line(report, out_dir))
     for line in warning_lines(report.summary.get("warnings", [])):

@@ -61,9 +61,10 @@ def test_detections_csv_holds_every_box_of_the_run_with_its_source(report, tmp_p
     assert back[first].sources.tolist() == [*rep.detections[first].sources.tolist(), "peak"]  # counted, then candidates
     assert back[third].sources.tolist()[-2:] == ["redetect", "redetect"]
     assert sum(len(d) for d in back.values()) == sum(len(d) for d in rep.detections.values()) + 3
-    # the field is the last one, no candidates by default: reports built without it still work
-    last = dataclasses.fields(CountReport)[-1]
-    assert last.name == "peaks" and last.default_factory() == {}
+    # the fields last, with defaults (no candidates, ids 0..K-1): reports built without them still work
+    peaks, ids = dataclasses.fields(CountReport)[-2:]
+    assert peaks.name == "peaks" and peaks.default_factory() == {}
+    assert ids.name == "window_ids" and ids.default is None and rep.ids.tolist() == list(range(rep.windows))
 
 
 def test_counting_detections_csv_again_gives_the_same_count(report, tmp_path):

@@ -57,8 +57,12 @@ def test_the_writer_writes_count_json_csv_and_pictures(flight, tmp_path):
     out = tmp_path / "out"
     rep = _report(_gt_cfg(flight, out))
     written = write_count_report(rep, out, detections_sheet={"cols": 4, "cell": 100}, panorama={"px_per_m": 20.0, "max_side": 1500})
-    assert set(written) == {"count.json", "unique_windows.csv", "detections.csv", "detections.png", "panorama.png"}
+    assert set(written) == {"count.json", "unique_windows.csv", "detections.csv", "detections.png", "panorama.png",
+                            "report.html", "facade.dxf", "facade.ifc", "building.csv"}
     assert all(p.is_file() and p.parent == out for p in written.values())
+    pictures = sorted(p.name for p in (out / "report").iterdir())  # report.html's, beside it
+    assert pictures == sorted(["elevation.jpg", *(f"frame_{k:04d}.jpg" for k in range(len(rep.flight))),
+                               *(f"window_{i}_{j}.jpg" for i in range(rep.windows) for j in range(3))])
     doc = json.loads((out / "count.json").read_text())
     assert doc == json.loads(json.dumps(rep.to_json()))
     assert doc["schema_version"] == SCHEMA_VERSION and doc["provenance"]["schema_version"] == SCHEMA_VERSION
@@ -70,8 +74,13 @@ def test_the_writer_writes_count_json_csv_and_pictures(flight, tmp_path):
     assert not list(out.glob("*.tmp")) and not list(out.glob(".*"))
 
     only = tmp_path / "only"
-    assert set(write_count_report(rep, only, panorama={"enabled": False})) == {"count.json", "detections.csv", "unique_windows.csv"}
+    off = {"enabled": False}
+    assert set(write_count_report(rep, only, panorama=off, report_page=off, exports=off)) == {
+        "count.json", "detections.csv", "unique_windows.csv"}
     assert sorted(p.name for p in only.iterdir()) == ["count.json", "detections.csv", "unique_windows.csv"]
+    some = tmp_path / "some"  # each export has its own key
+    assert set(write_count_report(rep, some, panorama=off, report_page=off, exports={"ifc": False, "csv": False})) == {
+        "count.json", "detections.csv", "unique_windows.csv", "facade.dxf"}
 
 
 def test_run_count_is_build_plus_write(flight, tmp_path):
@@ -86,7 +95,8 @@ def test_run_count_is_build_plus_write(flight, tmp_path):
     run_only = ("provenance", "timings_s")  # how and how fast it ran, not what it found
     assert {k: v for k, v in doc.items() if k not in run_only} == {k: v for k, v in lib.items() if k not in run_only}
     assert doc["timings_s"]["frames"] >= 0 and "report_files" in doc["timings_s"]
-    assert sorted(p.name for p in out.iterdir()) == ["count.json", "detections.csv", "detections.png", "unique_windows.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["building.csv", "count.json", "detections.csv", "detections.png",
+                                                     "facade.dxf", "facade.ifc", "report", "report.html", "unique_windows.csv"]
 
 
 def test_given_detections_and_an_injected_detector(flight, tmp_path):
