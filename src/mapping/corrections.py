@@ -42,7 +42,8 @@ def match_boxes(boxes: np.ndarray, targets: np.ndarray, min_iou: float = SAME_WI
     if not len(boxes) or not len(np.asarray(targets).reshape(-1, 4)):
         return out
     iou = plane_iou(boxes, targets)
-    rows, cols = linear_sum_assignment(-iou)
+    # pairs under min_iou count as nothing: two of them must not outweigh one real match
+    rows, cols = linear_sum_assignment(-np.where(iou >= min_iou, iou, 0.0))
     ok = iou[rows, cols] >= min_iou
     out[rows[ok]] = cols[ok]
     return out

@@ -193,19 +193,32 @@ def _legend(text: str, counts: tuple[int, int, int], n_storeys: int, fs: float, 
     return panel
 
 
-def _legend_corner(shape: tuple[int, int], size: tuple[int, int], rects: np.ndarray) -> tuple[int, int]:
+def _legend_corner(shape: tuple[int, int], size: tuple[int, int], rects: np.ndarray) -> tuple[int, int, bool]:
     """Top-left (x, y) of the corner (top-left first) where a ``size`` (w, h) legend hides the
-    least window area."""
+    least window area, and whether it hides none."""
     h, w = shape
     pw, ph = min(size[0], w), min(size[1], h)
     spots = np.array([[0, 0], [w - pw, 0], [0, h - ph], [w - pw, h - ph]])
     if not len(rects):
-        return 0, 0
+        return 0, 0, True
     r = np.asarray(rects, np.float64)
     ox = np.clip(np.minimum(r[None, :, 2], spots[:, None, 0] + pw) - np.maximum(r[None, :, 0], spots[:, None, 0]), 0, None)
     oy = np.clip(np.minimum(r[None, :, 3], spots[:, None, 1] + ph) - np.maximum(r[None, :, 1], spots[:, None, 1]), 0, None)
-    best = int(np.argmin((ox * oy).sum(axis=1)))  # argmin keeps the first of equals: top-left
-    return int(spots[best, 0]), int(spots[best, 1])
+    hidden = (ox * oy).sum(axis=1)
+    best = int(np.argmin(hidden))  # argmin keeps the first of equals: top-left
+    return int(spots[best, 0]), int(spots[best, 1]), bool(hidden[best] <= 0)
+
+
+def _write_ids(img: np.ndarray, rects: np.ndarray, ids: np.ndarray, fs: float, th: int) -> None:
+    """Each window's id, centred in its rectangle, white on a dark outline (legible on any wall)."""
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for (a, b, c, d), i in zip(rects, ids):
+        label = str(int(i))
+        size = min(fs, max(0.3, 0.5 * (d - b) / 22.0))  # no bigger than half the window's height
+        (tw, tht), _ = cv2.getTextSize(label, font, size, th)
+        org = (int((a + c - tw) // 2), int((b + d + tht) // 2))
+        cv2.putText(img, label, org, font, size, (0, 0, 0), th + 2, cv2.LINE_AA)
+        cv2.putText(img, label, org, font, size, (255, 255, 255), th, cv2.LINE_AA)
 
 
 def draw_windows(
@@ -218,12 +231,15 @@ def draw_windows(
     *,
     partial: np.ndarray | None = None,
     low_support: np.ndarray | None = None,
+    ids: np.ndarray | None = None,
 ) -> np.ndarray:
     """Unique windows (K, 4) ``x_left, y_bottom, x_right, y_top`` drawn on a copy of the RGB
     ``mosaic`` in their storey's colour (``storey_of`` (K,)): solid when confident, dashed when
     ``partial`` (K,) bool, thin with a cross when ``low_support`` (K,) bool (None: none are);
-    a legend (``text``, the three styles with their counts, the storey colours) in the corner
-    that hides the fewest windows, its text sized to the mosaic."""
+    each window's id written in it (``ids`` (K,), count.json's; None: none written); a legend
+    (``text``, the three styles with their counts, the storey colours, numbered from 1 at the
+    lowest) in a corner that hides no window, else in a band added below the mosaic (a legend
+    never covers a counted window), its text sized to the mosaic."""
     img = np.ascontiguousarray(mosaic).copy()
     h, w = img.shape[:2]
     if h == 0 or w == 0:
@@ -248,12 +264,17 @@ def draw_windows(
                 _draw_style(img, rects[sel], colour, thin if lo else th, dashed=pa, cross=lo, dash=dash)
     fs = float(np.clip(min(h, w) / 700.0, 0.4, 1.6))  # ~10 px letters at the smallest: readable at 100 %
     t = 1 if fs < 0.8 else 2
+    if ids is not None and len(np.asarray(ids).reshape(-1)) == k:
+        _write_ids(img, rects[ok], np.asarray(ids).reshape(-1)[ok], fs, t)
     n_storeys = int(storey.max()) + 1 if k else 0
     panel = _legend(text, (int(k - (part | low).sum()), int(part.sum()), int(low.sum())), n_storeys, fs, t,
                     (max(2, t + 1), 1))
     if panel.shape[0] > 0.6 * h or panel.shape[1] > w:  # a mosaic too small for it: the counts alone
         panel = _text_panel(text, fs, t)
-    x, y = _legend_corner((h, w), (panel.shape[1], panel.shape[0]), rects[ok])
+    x, y, clear = _legend_corner((h, w), (panel.shape[1], panel.shape[0]), rects[ok])
+    if not clear and panel.shape[1] <= w:  # every corner hides a window: the legend goes below the mosaic
+        img = np.concatenate([img, np.zeros((panel.shape[0], w, 3), np.uint8) + np.uint8(LEGEND_BG)], axis=0)
+        x, y, h = 0, h, h + panel.shape[0]
     ph, pw = min(panel.shape[0], h - y), min(panel.shape[1], w - x)
     region = img[y: y + ph, x: x + pw].astype(np.float32)
     # a dark panel over the mosaic (a little of it shows through), the legend drawn on it

@@ -125,7 +125,10 @@ def _previous(path: Path, doc: Mapping[str, Any], output_dir: Path | None) -> tu
             raise SystemExit(f"count: corrections file {path}: the count.json it may be made on, {p}, cannot be read "
                              f"({e})") from None
         # the count.json named, or the count these same corrections already made from it (a rerun)
-        made_from = ((prev.get("corrections") or {}).get("count_json_sha256") if isinstance(prev, dict) else None)
+        if not isinstance(prev, dict):
+            raise SystemExit(f"count: corrections file {path}: {p}, the count.json it may be made on, is a JSON "
+                             f"{type(prev).__name__}, not count's document")
+        made_from = (prev.get("corrections") or {}).get("count_json_sha256")
         if not want or _sha256(p) == want or made_from == want:
             return p, prev
     if want:
@@ -155,7 +158,9 @@ def read_corrections(path: str | Path, *, output_dir: str | Path | None = None) 
             raise SystemExit(f"count: {prev_path} (the count.json of corrections file {path}) has no unique_windows "
                              "with id and box_m") from None
         first = carried.get("before") if carried else None  # a rerun: the counts before any correction
-        previous = {"count_json": str(prev_path), "sha256": _sha256(prev_path),
+        # the count the ids are from: this file, or (a rerun) the count it was made from, whose sha the file names
+        sha = doc.get("sha256") or _sha256(prev_path)
+        previous = {"count_json": str(prev_path), "sha256": sha,
                     **{k: (first or prev).get(k) for k in ("windows", "storeys", "windows_per_storey")},
                     "pitch_source": prev.get("pitch_source"), "ids": ids, "boxes_m": boxes}
         missing = [i for i in remove if i not in set(ids.tolist())]

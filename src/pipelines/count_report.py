@@ -29,7 +29,7 @@ from windowcount.progress import progress_bar
 from windowcount.provenance import SCHEMA_VERSION
 from windowcount.structures import Detections
 
-__all__ = ["CountReport", "OUTPUT_FILES", "OUTPUT_PATTERNS", "write_count_report", "unique_windows_csv", "labelled_peaks", "run_detections",
+__all__ = ["CountReport", "OUTPUT_FILES", "OUTPUT_PATTERNS", "preload_writers", "write_count_report", "unique_windows_csv", "labelled_peaks", "run_detections",
            "render_panorama"]
 
 # what a run owns in its folder (cleared before a rerun: windowcount.pipelines.output_folder)
@@ -160,7 +160,8 @@ def render_panorama(report: CountReport, images: Iterable[np.ndarray | None], px
         on_mosaic(pano, extent)
     # per-window flags of the multi-view fusion (absent before it: every window confident)
     return draw_windows(pano, res.unique, res.storey_of, extent, ppm, report.text,
-                        partial=getattr(res, "partial", None), low_support=getattr(res, "low_support", None))
+                        partial=getattr(res, "partial", None), low_support=getattr(res, "low_support", None),
+                        ids=report.ids)
 
 
 def _enabled(opts: Mapping[str, Any] | None) -> bool:
@@ -217,6 +218,27 @@ def write_count_report(report: CountReport, out_dir: str | Path,
 
         written["report.html"] = write_report_page(doc, out_dir, pictures)
     return {k: written[k] for k in OUTPUT_FILES if k in written}
+
+
+def preload_writers(exports: Mapping[str, Any] | None = None) -> None:
+    """Import the exports' libraries (ifcopenshell, ezdxf: about 0.5 s) in a background thread,
+    so that it overlaps the frame pass instead of adding to the writing; harmless if they are
+    imported meanwhile (the import lock makes the other wait)."""
+    import importlib
+    import threading
+
+    opts = {} if exports is None else exports
+    names = ["windowcount.report.page"] + [f"windowcount.exports.{k}" for k in ("dxf", "ifc") if
+                                          _enabled(opts) and opts.get(k, True)]
+
+    def run() -> None:
+        for n in names:
+            try:
+                importlib.import_module(n)
+            except Exception:  # an import that fails here fails again, with its message, where it is used
+                pass
+
+    threading.Thread(target=run, name="count-preload", daemon=True).start()
 
 
 def _write_exports(doc: Mapping[str, Any], out_dir: Path, opts: Mapping[str, Any]) -> dict[str, Path]:

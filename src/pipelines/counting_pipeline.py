@@ -46,7 +46,7 @@ from windowcount.mapping.corrections import carry_ids, match_boxes
 from windowcount.mapping.counting import choose_attitude, count_from_boxes
 from windowcount.pipelines.camera_trajectory import track_camera
 from windowcount.pipelines.count_config import compose_count, read_count_setup
-from windowcount.pipelines.count_report import OUTPUT_FILES, OUTPUT_PATTERNS, CountReport, labelled_peaks, write_count_report
+from windowcount.pipelines.count_report import OUTPUT_FILES, OUTPUT_PATTERNS, CountReport, preload_writers, labelled_peaks, write_count_report
 from windowcount.pipelines.corrections_file import Corrections, check_added_frames, corrections_record, read_corrections
 from windowcount.pipelines.count_summary import count_summary
 from windowcount.pipelines.frame_detection import frame_boxes
@@ -55,7 +55,7 @@ from windowcount.provenance import provenance
 from windowcount.structures import Detections, Detector
 
 # write_count_report and compose_count are re-exported: docs/counting.md promises them here
-__all__ = ["CountReport", "build_count_report", "count_flight_folder", "run_count", "count_line", "warning_lines", "write_count_report",
+__all__ = ["CountReport", "build_count_report", "count_flight_folder", "run_count", "count_line", "summary_lines", "warning_lines", "write_count_report",
            "compose_count"]
 
 log = logging.getLogger("count")
@@ -147,6 +147,7 @@ def _prepared(cfg: DictConfig) -> Path:
     out_dir = Path(str(cfg.output_dir))
     keep = [Path(str(cfg.detections)).expanduser()] if cfg.detections else []
     prepare_output_folder("count", out_dir, OUTPUT_FILES, OUTPUT_PATTERNS, folders=("report",), keep=keep, log=log)
+    preload_writers(cfg.get("exports"))  # the writers' imports overlap the count
     return out_dir
 
 
@@ -208,9 +209,34 @@ def run_count(cfg: DictConfig) -> dict:
     report = build_count_report(cfg, corrections=corrections)
     _write(cfg, report, out_dir)
     print(count_line(report, out_dir))
-    for line in warning_lines(report.summary.get("warnings", [])):
+    for line in summary_lines(report, out_dir):
         print(line)
     return report.to_json()
+
+
+def summary_lines(report: CountReport, out_dir: str | Path) -> list[str]:
+    """What ``count`` prints after :func:`count_line`, for a person: windows per storey numbered
+    from 1 at the lowest (as report.html and the panorama), how well the windows were seen, the
+    corrections applied, the warnings, and where report.html is."""
+    s, res = report.summary, report.result
+    out = []
+    if s["windows_per_storey"]:
+        out.append("storeys (1 = lowest): " + ", ".join(f"{k + 1}: {n} window{'s' if n != 1 else ''}"
+                                                       for k, n in enumerate(s["windows_per_storey"])))
+    if res.windows and len(res.low_support) == res.windows:
+        clear = int((~res.low_support & ~res.partial).sum())
+        out.append(f"confidence: {clear} of {res.windows} windows seen whole and in most frames where they were in view; "
+                   f"{len(s.get('warnings', []))} warning{'s' if len(s.get('warnings', [])) != 1 else ''}")
+    c = s.get("corrections")
+    if c:
+        before = c.get("before") or {}
+        out.append(f"corrected: removed {c['removed'] or 'none'}, added {len(c['added'])} box(es); "
+                   f"W {before.get('windows', '?')} -> {s['windows']}, S {before.get('storeys', '?')} -> {s['storeys']}")
+    out += warning_lines(s.get("warnings", []))
+    page = Path(out_dir) / "report.html"
+    if page.is_file():
+        out.append(f"report: {page} (check the windows there; mark or draw corrections and save them for corrections=FILE)")
+    return out
 
 
 def warning_lines(warnings: Sequence[str]) -> list[str]:

@@ -86,7 +86,7 @@ def _rejected(doc: Mapping[str, Any]) -> list[dict[str, Any]]:
 def report_html(doc: Mapping[str, Any], view: PageView) -> str:
     """The page of the count.json document ``doc`` (see the module docstring)."""
     files = resources.files("windowcount.report")
-    warnings = [{"text": t, "ids": (doc.get("warning_windows") or [])[k] if k < len(doc.get("warning_windows") or []) else []}
+    warnings = [{"text": t[len("count: "):] if t.startswith("count: ") else t, "ids": (doc.get("warning_windows") or [])[k] if k < len(doc.get("warning_windows") or []) else []}
                 for k, t in enumerate(doc.get("warnings", []))]
     per_storey = [{"n": k + 1, "windows": n} for k, n in enumerate(doc.get("windows_per_storey", []))]
     prov = doc.get("provenance") or {}

@@ -61,3 +61,30 @@ def test_panorama_reads_frames_one_at_a_time():
     assert most[0] == 1  # the last frame is dropped before the next is read
     assert np.array_equal(streamed, build_panorama(stored, intr, centres, att, extent, ppm))  # a list as before
     assert (streamed.sum(-1) > 0).mean() > 0.5
+
+
+def test_the_legend_never_covers_a_window_and_ids_are_written():
+    from windowcount.mapping.panorama import LEGEND_BG
+
+    extent = np.array([0.0, 0.0, 20.0, 15.0])
+    ppm = 20.0
+    # a window in each corner of a 400 x 300 mosaic: no corner is free for the legend
+    boxes = np.array([[0.2, 0.2, 2.5, 2.5], [17.5, 0.2, 19.8, 2.5], [0.2, 12.5, 2.5, 14.8], [17.5, 12.5, 19.8, 14.8]])
+    wall = np.full((300, 400, 3), 128, np.uint8)
+    img = draw_windows(wall, boxes, np.array([0, 0, 1, 1]), extent, ppm, "W = 4  S = 2", ids=np.array([3, 5, 8, 13]))
+    assert img.shape[0] > 300 and img.shape[1] == 400  # a band added below the mosaic
+    assert (img[300:] == np.uint8(LEGEND_BG)).all(axis=2).mean() > 0.5  # the legend's own background there
+    plain = draw_windows(wall, boxes, np.array([0, 0, 1, 1]), extent, ppm, "W = 4  S = 2")
+    assert plain.shape == img.shape
+    # the ids are drawn inside the windows (white text): only there do the two differ
+    diff = (img[:300] != plain[:300]).any(axis=2)
+    assert diff.any()
+    ys, xs = np.nonzero(diff)
+    px = np.c_[boxes[:, 0] * ppm, (15.0 - boxes[:, 3]) * ppm, boxes[:, 2] * ppm, (15.0 - boxes[:, 1]) * ppm]
+    inside = np.zeros(len(xs), bool)
+    for a, b, c, d in px:
+        inside |= (xs >= a) & (xs <= c) & (ys >= b) & (ys <= d)
+    assert inside.all()
+    # with a free corner the mosaic keeps its size
+    free = draw_windows(wall, boxes[:1] + [8.0, 6.0, 8.0, 6.0], np.array([0]), extent, ppm, "W = 1  S = 1")
+    assert free.shape == wall.shape

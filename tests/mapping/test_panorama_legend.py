@@ -73,11 +73,13 @@ def test_the_legend_lists_the_styles_and_the_counts():
     assert 60 < ys.max() < 200 and 100 < xs.max() < 300  # four lines of ~10 px letters, not a banner
     assert (bare[: ys.max(), : xs.max()].min(axis=2) > 200).any()  # white text on it
     assert (bare[ys.max() + 2:, :] == 90).all()  # the rest of the mosaic untouched
-    # the legend goes to the corner that hides the fewest windows
-    # (the top storey gone: both top corners free, the first taken; the top-right window gone: that corner)
-    for drop, corner in ((np.r_[0:9], (5, 5)), (np.r_[0:11], (5, 395))):
-        img = draw_windows(plain, wins[drop], st[drop], EXTENT, PPM, "W  S")
-        assert img[corner].max() < 60, corner
+    # the legend goes to a corner that hides no window (the top storey gone: both top corners
+    # free, the first taken); where every corner would hide one, to a band below the mosaic
+    img = draw_windows(plain, wins[np.r_[0:9]], st[np.r_[0:9]], EXTENT, PPM, "W  S")
+    assert img.shape == plain.shape and img[5, 5].max() < 60
+    img = draw_windows(plain, wins[np.r_[0:11]], st[np.r_[0:11]], EXTENT, PPM, "W  S")
+    assert img.shape[0] > plain.shape[0] and img[plain.shape[0] + 5, 5].max() < 60
+    assert not (img[:plain.shape[0]].max(axis=2) < 60).any()  # no panel over the mosaic
     img = draw_windows(plain, wins[np.r_[3:12]], st[np.r_[3:12]], EXTENT, PPM, "W  S")  # the bottom storey gone
     assert img[635, 5].max() < 60 and img[5, 5].max() == 90
     # a mosaic too small for the legend keeps the counts alone

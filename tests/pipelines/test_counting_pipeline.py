@@ -71,6 +71,11 @@ def test_the_writer_writes_count_json_csv_and_pictures(flight, tmp_path):
     assert doc["provenance"]["model"] is None  # boxes were given: no model
     rows = list(csv.DictReader((out / "unique_windows.csv").open()))
     assert len(rows) == doc["windows"] == len(doc["unique_windows"])
+    # storeys numbered from 0 (storey) and from 1 at the lowest (storey_number), the same in both files
+    assert [(int(r["id"]), int(r["storey"]), int(r["storey_number"])) for r in rows] == [
+        (w["id"], w["storey"], w["storey_number"]) for w in doc["unique_windows"]]
+    assert all(w["storey_number"] == w["storey"] + 1 for w in doc["unique_windows"])
+    assert sorted({w["storey_number"] for w in doc["unique_windows"]}) == list(range(1, doc["storeys"] + 1))
     assert not list(out.glob("*.tmp")) and not list(out.glob(".*"))
 
     only = tmp_path / "only"
