@@ -7,7 +7,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 FLOORS = {  # room -> floor; a room is a package (folder) or a bottom-floor module
     **dict.fromkeys(["structures", "geometry", "camera", "image_io", "atomic_io", "config", "drawing", "progress", "provenance", "detections_csv", "rows", "text_io", "hardware", "prefetch", "natural_sort", ""], 0),
     **dict.fromkeys(["codec", "eval", "mapping", "postproc", "flights"], 1),
-    "synthetic": 2,
+    **dict.fromkeys(["synthetic", "exports", "report"], 2),
     **dict.fromkeys(["datasets", "models"], 3),
     "pipelines": 4,
     "cli": 5,

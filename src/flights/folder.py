@@ -90,6 +90,7 @@ def read_flight(
         depth_m=depth, pitch_offset_deg=float(po),
         pitch_is_camera=log.pitch_is_camera, telemetry_path=log.path, telemetry_kind=log.kind,
         log_order=log.order, interpolated=poses.interpolated, facade_size_m=facade_size, warnings=notes, distortion=dist,
+        gps=log.gps,
     )
 
 
@@ -193,6 +194,7 @@ def _telemetry_of_frames(root: Path, image_dir: Path, files: list[str], name_hei
     jpgs = [n for n in files if n.lower().endswith((".jpg", ".jpeg"))]
     log_names, pose, dji_cam = read_dji(image_dir, jpgs) if jpgs else ([], {}, {})
     if log_names:
+        gps = dji_cam.pop("gps", None)
         for k, v in dji_cam.items():
             if not (camera or {}).get(k):
                 cam[k], cam_origin[k] = v, f"the DJI XMP tags of {image_dir}"
@@ -202,7 +204,7 @@ def _telemetry_of_frames(root: Path, image_dir: Path, files: list[str], name_hei
             cam_origin["width"] = cam_origin["height"] = f"the size of {image_dir / log_names[0]}"
             if "cx" not in dji_cam:
                 cam["cx"] = cam["cy"] = None
-        return TelemetryLog(None, "dji_xmp", [Path(n).name for n in log_names], pose, pitch_is_camera=True)
+        return TelemetryLog(None, "dji_xmp", [Path(n).name for n in log_names], pose, pitch_is_camera=True, gps=gps)
     if name_heights:
         pose = {k: np.full(len(files), np.nan) for k in POSE_FIELDS}
         pose["height_m"] = np.array([height_suffix(n) / 100.0 for n in files])

@@ -52,6 +52,7 @@ class Flight:
     facade_size_m: tuple[float, float] | None = None
     warnings: list[str] = field(default_factory=list)
     distortion: np.ndarray | None = None
+    gps: tuple[float, float] | None = None  # (latitude, longitude) degrees, the median fix, when the telemetry has one
 
     def __len__(self) -> int:
         return len(self.images)
@@ -68,5 +69,5 @@ class Flight:
             camera=self.camera, depth_m=self.depth_m, pitch_offset_deg=self.pitch_offset_deg,
             pitch_is_camera=self.pitch_is_camera, telemetry_path=self.telemetry_path,
             telemetry_kind=self.telemetry_kind, log_order=self.log_order,
-            facade_size_m=self.facade_size_m, warnings=list(self.warnings), distortion=self.distortion,
+            facade_size_m=self.facade_size_m, warnings=list(self.warnings), distortion=self.distortion, gps=self.gps,
         )

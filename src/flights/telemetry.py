@@ -47,6 +47,7 @@ class TelemetryLog:
     order: list[str]
     pose: dict[str, np.ndarray]
     pitch_is_camera: bool
+    gps: tuple[float, float] | None = None  # the median fix (latitude, longitude, degrees) when the source logs one
 
 
 def _float(value: str | None) -> float:
@@ -210,8 +211,9 @@ def parse_dji_xmp(data: bytes) -> dict[str, float]:
 
 def read_dji(image_dir: Path, names: list[str]) -> tuple[list[str], dict[str, np.ndarray], dict[str, float]]:
     """The frames among ``names`` whose XMP tags hold a height, their pose columns (the gimbal's
-    attitude), and the camera values the tags give (``fx``/``fy``, ``cx``/``cy``)."""
-    rows, kept, cam = [], [], {}
+    attitude), and the camera values the tags give (``fx``/``fy``, ``cx``/``cy``), with ``gps``:
+    the median (latitude, longitude) of the frames' fixes when they have one."""
+    rows, kept, cam, fixes = [], [], {}, []
     for n in names:
         with (image_dir / n).open("rb") as f:
             tags = parse_dji_xmp(f.read(1 << 20))  # XMP sits in the first APP segments
@@ -219,6 +221,9 @@ def read_dji(image_dir: Path, names: list[str]) -> tuple[list[str], dict[str, np
             continue
         kept.append(n)
         rows.append(tags)
+        lat, lon = tags.get("GpsLatitude"), tags.get("GpsLongitude", tags.get("GpsLongtitude"))  # both spellings DJI writes
+        if lat is not None and lon is not None and (lat, lon) != (0.0, 0.0) and abs(lat) <= 90 and abs(lon) <= 180:
+            fixes.append((lat, lon))
         if "CalibratedFocalLength" in tags and "fx" not in cam:
             cam["fx"] = cam["fy"] = tags["CalibratedFocalLength"]
             if "CalibratedOpticalCenterX" in tags and "CalibratedOpticalCenterY" in tags:
@@ -235,6 +240,8 @@ def read_dji(image_dir: Path, names: list[str]) -> tuple[list[str], dict[str, np
         "yaw_deg": col("GimbalYawDegree"),
         "tof_cm": np.full(len(rows), np.nan),
     }
+    if fixes:  # the median fix: the building's place (a fix of 0, 0 is a receiver without one)
+        cam["gps"] = tuple(float(v) for v in np.median(np.array(fixes), axis=0))
     return kept, pose, cam
 
 

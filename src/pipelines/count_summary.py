@@ -179,6 +179,9 @@ def count_summary(res: FlightCount, results: Mapping[str, FlightCount], chosen: 
         "per_frame_windows": {n: int((frame_of_box == k).sum()) for k, n in enumerate(names)},
         "sequence": str(flight.root),
         "telemetry": str(flight.telemetry_path) if flight.telemetry_path else flight.telemetry_kind,
+        # where the building is, when the telemetry logs GPS (building.csv's latitude / longitude)
+        "gps": ({"latitude": round(flight.gps[0], 7), "longitude": round(flight.gps[1], 7)}
+                if getattr(flight, "gps", None) else None),
         "warnings": list(flight.warnings) + [t for t, _ in records],
         # the windows each warning names (ids as unique_windows' or fusion.rejected's), in the order of warnings
         "warning_windows": [[] for _ in flight.warnings] + [w for _, w in records],

@@ -146,6 +146,25 @@ def test_dji_xmp(tmp_path):
     assert f.telemetry_kind == "dji_xmp" and f.pitch_is_camera
     np.testing.assert_allclose(f.height_m, [12.3, 9.1])
     assert f.camera.fx == 2950.5 and (f.camera.width, f.camera.height) == (40, 30)
+    assert f.gps is None  # no fix in these tags
+
+
+def test_dji_xmp_gps_is_the_median_fix_of_the_frames(tmp_path):
+    """building.csv's latitude / longitude: the frames' GpsLatitude / GpsLongitude (or DJI's
+    GpsLongtitude spelling), the median over frames, a 0, 0 fix (no receiver lock) left out."""
+    fixes = ((48.8401, 2.3501, "GpsLongitude"), (48.8403, 2.3505, "GpsLongtitude"), (0.0, 0.0, "GpsLongitude"),
+             (48.8402, 2.3502, "GpsLongitude"))
+    for i, (lat, lon, key) in enumerate(fixes):
+        xmp = (f'<x:xmpmeta><rdf:Description drone-dji:RelativeAltitude="+{3 + i}.0" drone-dji:GpsLatitude="{lat:+.4f}" '
+               f'drone-dji:{key}="{lon:+.4f}">').encode()
+        ok, buf = cv2.imencode(".jpg", np.zeros((30, 40, 3), np.uint8))
+        data = buf.tobytes()
+        payload = b"http://ns.adobe.com/xap/1.0/\x00" + xmp
+        app1 = b"\xff\xe1" + (len(payload) + 2).to_bytes(2, "big") + payload
+        (tmp_path / f"DJI_{i:04d}.JPG").write_bytes(data[:2] + app1 + data[2:])
+    f = read_flight(tmp_path)
+    assert f.gps == pytest.approx((48.8402, 2.3502))
+    assert f.select(np.array([0, 1])).gps == f.gps  # kept by a selection of frames
 
 
 def test_legacy_and_plain_detection_csvs(tmp_path):
