@@ -29,6 +29,10 @@ pitch_offset_deg: null      # camera pitch vs airframe; null: sequence.yaml, els
 facade: {width_m: null, height_m: null}   # facade size for the window-to-facade ratio (null: swept extent)
 heights: null               # null: mapping.heights (visual | telemetry)
 lateral: null               # null: mapping.lateral (visual | none)
+video:                      # sequence=VIDEO (DJI_0001.MP4 + DJI_0001.SRT beside it, or telemetry=FILE): frames written to OUT/video_frames/
+  step_m: 0.3               # a frame each time the SRT height has moved this much (the climb, evenly spaced) ...
+  search: 6                 # ... the sharpest of it and the next frames (variance of the Laplacian)
+  max_frames: 300           # at most this many (the step grows to fit)
 missing_telemetry: interpolate   # interpolate | skip frames without a telemetry line
 
 depth:                      # depth_m=auto

@@ -7,6 +7,7 @@ count.json id at its centre, "storey N" left of the outline, N = 1 for the lowes
 """
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import ezdxf
@@ -17,6 +18,9 @@ from ezdxf.enums import TextEntityAlignment
 
 from windowcount.atomic_io import atomic_write_with
 from windowcount.exports.elevation import FacadeElevation
+
+# ezdxf logs its own housekeeping at INFO ("creating ACAD_GROUP dictionary"): not for count's terminal
+logging.getLogger("ezdxf").setLevel(logging.WARNING)
 
 __all__ = ["LAYERS", "facade_dxf", "write_facade_dxf"]
 

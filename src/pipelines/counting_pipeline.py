@@ -39,9 +39,11 @@ from time import perf_counter
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
+from windowcount.flights.record import FlightError
+from windowcount.flights.video import VideoFlight, is_video, video_to_flight_folder
 from windowcount.mapping.corrections import carry_ids, match_boxes
 from windowcount.mapping.counting import choose_attitude, count_from_boxes
 from windowcount.pipelines.camera_trajectory import track_camera
@@ -146,9 +148,55 @@ def _prepared(cfg: DictConfig) -> Path:
     own detections file stays (``detections=OUT/detections.csv output_dir=OUT`` recounts in place)."""
     out_dir = Path(str(cfg.output_dir))
     keep = [Path(str(cfg.detections)).expanduser()] if cfg.detections else []
-    prepare_output_folder("count", out_dir, OUTPUT_FILES, OUTPUT_PATTERNS, folders=("report",), keep=keep, log=log)
+    video = [f"{VIDEO_FOLDER}/images/frame_*.jpg", f"{VIDEO_FOLDER}/telemetry.csv", f"{VIDEO_FOLDER}/sequence.yaml"]
+    prepare_output_folder("count", out_dir, OUTPUT_FILES, [*OUTPUT_PATTERNS, *video], folders=("report", VIDEO_FOLDER),
+                          keep=keep, log=log)
     preload_writers(cfg.get("exports"))  # the writers' imports overlap the count
     return out_dir
+
+
+VIDEO_FOLDER = "video_frames"  # OUT/video_frames/: the flight folder made of a video (count owns it)
+
+
+def _video_flight(cfg: DictConfig, out_dir: Path) -> tuple[DictConfig, VideoFlight | None]:
+    """``cfg.sequence`` a video (with its .SRT): the frames chosen written as a flight folder in
+    ``OUT/video_frames/`` (``windowcount.flights.video``), and ``cfg`` pointing at it (its camera
+    in the folder's sequence.yaml). The SRT logs no gimbal pitch, so pitch_source=auto tries the
+    image-based estimate and the camera pitch given (``fixed``: ``pitch_offset_deg``, level by
+    default), not the telemetry's.
+    Anything else: ``cfg`` as it is, None."""
+    if not is_video(str(cfg.sequence)):
+        return cfg, None
+    v = cfg.get("video") or {}
+    cam = OmegaConf.to_container(cfg.camera, resolve=True) if cfg.get("camera") is not None else None
+    try:
+        vf = video_to_flight_folder(str(cfg.sequence), out_dir / VIDEO_FOLDER, telemetry=cfg.telemetry, camera=cam,
+                                    step_m=float(v.get("step_m", 0.3)), search=int(v.get("search", 6)),
+                                    max_frames=int(v.get("max_frames", 300)),
+                                    camera_pitch_deg=float(cfg.pitch_offset_deg or 0.0))
+    except FlightError as e:
+        raise SystemExit(f"count: {e}") from None
+    cfg = cfg.copy()
+    with open_dict(cfg):
+        cfg.sequence, cfg.telemetry, cfg.pitch_offset_deg = str(vf.folder), None, None  # the pitch is in the folder
+        cfg.camera = {k: None for k in cfg.camera}  # the folder's sequence.yaml holds the camera chosen
+        if not cfg.pitch_source and cfg.mapping.get("pitch_source", "auto") == "auto":
+            # no gimbal pitch in the SRT: the telemetry candidate would be the fixed one again
+            cfg.mapping.auto_candidates = [c for c in cfg.mapping.auto_candidates if c != "telemetry"] or ["image"]
+    return cfg, vf
+
+
+def _with_video(report: CountReport, vf: VideoFlight | None) -> CountReport:
+    """count.json names the video, its camera (and where it came from) and its GPS fix."""
+    if vf is not None:
+        s = report.summary
+        s["sequence"], s["video"], s["camera"] = str(vf.video), vf.record(), vf.camera
+        if vf.gps and not s.get("gps"):
+            s["gps"] = {"latitude": round(vf.gps[0], 7), "longitude": round(vf.gps[1], 7)}
+        s["telemetry"] = str(vf.telemetry)
+        s["warnings"] = [*vf.notes, *s["warnings"]]
+        s["warning_windows"] = [*([] for _ in vf.notes), *s.get("warning_windows", [])]
+    return report
 
 
 def _corrections(cfg: DictConfig) -> Corrections | None:
@@ -193,10 +241,13 @@ def count_flight_folder(sequence: str | Path, *, detector: Detector | None = Non
         given = detections
     cfg = compose_count(args)
     if output_dir is None:
+        if is_video(str(sequence)):
+            raise SystemExit(f"count: {sequence} is a video: give output_dir=DIR, where its frames are written")
         return build_count_report(cfg, detector=detector, detections=given)
     corrections = _corrections(cfg)
     out_dir = _prepared(cfg)
-    report = build_count_report(cfg, detector=detector, detections=given, corrections=corrections)
+    cfg, vf = _video_flight(cfg, out_dir)
+    report = _with_video(build_count_report(cfg, detector=detector, detections=given, corrections=corrections), vf)
     _write(cfg, report, out_dir)
     return report
 
@@ -206,7 +257,8 @@ def run_count(cfg: DictConfig) -> dict:
     ``W = .. S = ..``; returns the count.json document."""
     corrections = _corrections(cfg)
     out_dir = _prepared(cfg)
-    report = build_count_report(cfg, corrections=corrections)
+    cfg, vf = _video_flight(cfg, out_dir)
+    report = _with_video(build_count_report(cfg, corrections=corrections), vf)
     _write(cfg, report, out_dir)
     print(count_line(report, out_dir))
     for line in summary_lines(report, out_dir):
