@@ -8,7 +8,9 @@ the task's input: ``windowcount count DIR`` is ``windowcount count sequence=DIR`
 """
 from __future__ import annotations
 
+import os
 import sys
+from pathlib import Path
 from collections.abc import Sequence
 
 # task -> one-line summary (the full help lives with each task's config)
@@ -44,17 +46,79 @@ _VALUE_FLAGS = {"--cfg", "-c", "--package", "-p", "--info", "-i", "--config-path
                 "--config-dir", "-cd", "--experimental-rerun"}
 
 
-def task_argv(task: str, args: Sequence[str]) -> list[str]:
-    """Hydra's argv for a task: a bare path becomes ``<input>=PATH``; overrides (``k=v``,
-    ``~k``, ``+k=v``), flags and flag values pass unchanged."""
-    out: list[str] = []
-    key = POSITIONAL.get(task)
-    for a in args:
-        after_flag = bool(out) and out[-1] in _VALUE_FLAGS
-        if key and not after_flag and "=" not in a and not a.startswith(("-", "~", "+")):
-            a = f"{key}={quote_value(a)}"
-        out.append(a)
+def bare_paths(args: Sequence[str]) -> list[int]:
+    """The positions in ``args`` of bare paths: not an override (``k=v``, ``~k``, ``+k=v``), a
+    flag, or a flag's value."""
+    out = []
+    for i, a in enumerate(args):
+        after_flag = i > 0 and args[i - 1] in _VALUE_FLAGS
+        if not after_flag and "=" not in a and not a.startswith(("-", "~", "+")):
+            out.append(i)
     return out
+
+
+def task_argv(task: str, args: Sequence[str]) -> list[str]:
+    """Hydra's argv for a task: a bare path becomes ``<input>=PATH`` (several, for predict, one
+    list ``source=[A, B, ...]``: every one is processed); overrides, flags and flag values pass
+    unchanged."""
+    key = POSITIONAL.get(task)
+    bare = bare_paths(args) if key else []
+    if task == "predict" and len(bare) > 1:
+        first = bare[0]
+        listed = f"{key}=[{','.join(quote_value(args[i]) for i in bare)}]"
+        return [listed if i == first else a for i, a in enumerate(args) if i == first or i not in bare]
+    return [f"{key}={quote_value(a)}" if i in bare else a for i, a in enumerate(args)]
+
+
+def flight_folder_names(paths: Sequence[str]) -> list[str]:
+    """A distinct output folder name per flight: its folder's or video's name, with its parent's
+    before it where two are alike (every card holds a DJI_0001.MP4), then a number."""
+    def stem(p: Path) -> str:
+        return p.stem if p.suffix.lower() in (".mp4", ".mov", ".m4v", ".avi", ".mkv") else p.name
+
+    ps = [Path(os.path.expanduser(p)).absolute() for p in paths]
+    plain = [stem(p) or "flight" for p in ps]
+    names = [f"{p.parent.name}_{n}" if plain.count(n) > 1 and p.parent.name else n for p, n in zip(ps, plain)]
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}-{seen[n]}")
+    return out
+
+
+def _count_each(args: Sequence[str], bare: list[int], prog: str | None) -> int:
+    """``windowcount count A B ...``: each flight counted into its own folder (``output_dir=X``:
+    X/NAME, else outputs/count/DATE_TIME/NAME), one failing does not stop the others, then one
+    table of the counts."""
+    import datetime
+    import json
+
+    paths = [args[i] for i in bare]
+    rest = [a for i, a in enumerate(args) if i not in bare]
+    given = [a for a in rest if a.startswith("output_dir=")]
+    rest = [a for a in rest if not a.startswith("output_dir=")]
+    base = Path(given[-1].split("=", 1)[1]) if given else \
+        Path("outputs") / "count" / datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+    rows, failed = [], 0
+    for path, name in zip(paths, flight_folder_names(paths)):
+        out = base / name
+        try:
+            run_task("count", [path, *rest, f"output_dir={quote_value(str(out))}"], prog)
+            doc = json.loads((out / "count.json").read_text())
+            rows.append((path, str(doc["windows"]), str(doc["storeys"]), str(doc["windows_per_storey"]),
+                         str(len(doc.get("warnings", []))), str(out)))
+        except SystemExit as e:  # that flight's own message; the others go on
+            if e.code not in (0, None):
+                failed += 1
+                sys.stderr.write(f"{e.code}\n" if isinstance(e.code, str) else "")
+                rows.append((path, "-", "-", "-", "-", f"failed: {str(e.code)[:80]}"))
+    head = ("flight", "W", "S", "per storey (1 = lowest first)", "warnings", "output")
+    widths = [max(len(r[k]) for r in [head, *rows]) for k in range(len(head))]
+    print()
+    for r in [head, *rows]:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+    return 1 if failed else 0
 
 
 # config options that were renamed, with the message that replaces Hydra's "could not find"
@@ -85,6 +149,9 @@ def run_task(task: str, args: Sequence[str], prog: str | None = None) -> int:
     if renamed:
         sys.stderr.write(f"{prog or f'windowcount {task}'}: {renamed}\n")
         return 2
+    bare = bare_paths(args)
+    if task == "count" and len(bare) > 1:
+        return _count_each(args, bare, prog)
     saved = sys.argv
     sys.argv = [prog or f"windowcount {task}", *task_argv(task, args)]
     try:

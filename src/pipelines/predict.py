@@ -36,7 +36,7 @@ from typing import Any, Callable, Iterator, Sequence
 
 import cv2
 import numpy as np
-from omegaconf import DictConfig
+from omegaconf import DictConfig, ListConfig
 
 from windowcount.atomic_io import atomic_write_text
 from windowcount.drawing import draw_detections
@@ -64,9 +64,20 @@ class InputFile:
     video: bool
 
 
-def list_inputs(source: str | Path) -> list[InputFile]:
+def list_inputs(source: str | Path | Sequence[str | Path]) -> list[InputFile]:
     """The files ``source`` stands for, sorted naturally: an image or video file, a folder's
-    images, or a glob pattern's images and videos. Raises FileNotFoundError naming the source."""
+    images, or a glob pattern's images and videos; a list of these (``windowcount predict a.jpg
+    b.jpg``): all of their files, once each. Raises FileNotFoundError naming the source."""
+    sources = [source] if isinstance(source, (str, Path)) else list(source)
+    if not sources:
+        raise FileNotFoundError("predict: source is an empty list; give an image, a folder, a glob pattern or a video")
+    files = list(dict.fromkeys(f.resolve() for s in sources for f in _files_of(s)))
+    root = Path(os.path.commonpath([str(f.parent) for f in files]))
+    items = [InputFile(f, f.relative_to(root).as_posix(), f.suffix.lower() in VIDEO_EXTS) for f in files]
+    return sorted(items, key=lambda it: natural_key(it.name))
+
+
+def _files_of(source: str | Path) -> list[Path]:
     text = os.path.expanduser(str(source))
     p = Path(text)
     if p.is_dir():
@@ -82,9 +93,14 @@ def list_inputs(source: str | Path) -> list[InputFile]:
             raise FileNotFoundError(f"predict: the pattern {text!r} matches no image or video ({', '.join(exts)})")
     else:
         raise FileNotFoundError(f"predict: source {text!r} is not an image, a video, a folder or a glob pattern")
-    root = Path(os.path.commonpath([str(f.parent.resolve()) for f in files]))
-    items = [InputFile(f, f.resolve().relative_to(root).as_posix(), f.suffix.lower() in VIDEO_EXTS) for f in files]
-    return sorted(items, key=lambda it: natural_key(it.name))
+    return files
+
+
+def _sources(value: Any) -> str | list[str]:
+    """predict.yaml's ``source``: one path, or a list of them (several bare paths)."""
+    if isinstance(value, (list, tuple, ListConfig)):
+        return [str(v) for v in value]
+    return str(value)
 
 
 def frame_name(video_name: str, index: int) -> str:
@@ -161,7 +177,7 @@ def earlier_images(out_dir: Path) -> list[str]:
         return []
 
 
-def predict_record(*, provenance: dict[str, Any], source: str, out_dir: Path, names: Sequence[str],
+def predict_record(*, provenance: dict[str, Any], source: str | list[str], out_dir: Path, names: Sequence[str],
                    shapes: Sequence[tuple[int, int]], detections: Sequence[Detections], skipped: Sequence[str],
                    images_saved: bool) -> dict:
     """``predict.json``: the run's record; its ``images`` carry the ids of predictions.json
@@ -236,7 +252,7 @@ def run_predict(cfg: DictConfig) -> dict:
 
     out_dir = Path(str(cfg.output_dir))
     try:
-        items = list_inputs(str(cfg.source))
+        items = list_inputs(_sources(cfg.source))
     except FileNotFoundError as e:
         raise SystemExit(str(e)) from None
     save = bool(cfg.save_images)
@@ -275,7 +291,7 @@ def run_predict(cfg: DictConfig) -> dict:
         if save:
             write_image_atomic(out_dir / "images" / annotated_name(name), draw_detections(img, d), order="bgr")
 
-    record = predict_record(provenance=provenance(config=cfg, models=ckpt), source=str(cfg.source), out_dir=out_dir, names=names,
+    record = predict_record(provenance=provenance(config=cfg, models=ckpt), source=_sources(cfg.source), out_dir=out_dir, names=names,
                             shapes=shapes, detections=dets, skipped=skipped, images_saved=save)
     atomic_write_text(out_dir / "predictions.json", coco_results_text(dets))
     write_detections_csv(out_dir / "detections.csv", dict(zip(names, dets)))

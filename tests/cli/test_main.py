@@ -149,3 +149,44 @@ def test_export_writes_codec_overrides_into_the_yaml_and_checks_them(tmp_path):
     assert r.returncode != 0 and "centre_threshold" in r.stderr and not (tmp_path / "n.yaml").exists()
     r = wc("export", f"ckpt={src}", f"out={tmp_path / 'o'}", "+codec.decoder=sideways", cwd=tmp_path)
     assert r.returncode != 0 and "decoder must be one of" in r.stderr
+
+
+def test_several_bare_paths_are_all_processed():
+    """`windowcount predict photos/*.jpg` unquoted (the shell expands it) and `windowcount count A B`:
+    every path, never only the last."""
+    from windowcount.cli.main import flight_folder_names
+
+    assert task_argv("predict", ["a.jpg", "score_threshold=0.3", "b.jpg", "c d.jpg"]) == [
+        "source=['a.jpg','b.jpg','c d.jpg']", "score_threshold=0.3"]
+    assert flight_folder_names(["card1/DJI_0001.MP4", "card2/DJI_0001.MP4", "flights/f1", "other/f1/", "x/f1"]) == [
+        "card1_DJI_0001", "card2_DJI_0001", "flights_f1", "other_f1", "x_f1"]
+    assert flight_folder_names(["a/f", "a/f"]) == ["a_f", "a_f-2"]
+
+
+def test_count_of_several_flights_gives_a_folder_each_and_one_table(tmp_path, capsys):
+    import json
+    import shutil
+    import warnings
+
+    from windowcount.cli.main import run_task
+    from windowcount.pipelines.ground_truth_boxes import gt_detections_csv
+
+    from tests.helpers.count_flights import write_small_flight
+
+    one = write_small_flight(tmp_path / "card1")
+    two = tmp_path / "card2" / one.name
+    shutil.copytree(one, two)  # the same flight on a second card: alike names, distinct folders
+    det = gt_detections_csv(one, tmp_path / "gt.csv")
+    out = tmp_path / "out"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = run_task("count", [str(one), str(two), str(tmp_path / "missing"), f"detections={det}", f"output_dir={out}",
+                                "progress=false", "panorama.enabled=false", "detections_sheet.enabled=false",
+                                "report.enabled=false", "mapping.border_px=0.0"])
+    assert rc == 1  # one flight failed; the others were counted
+    docs = [json.loads((out / f"card{k}_{one.name}" / "count.json").read_text()) for k in (1, 2)]
+    assert docs[0]["windows"] == docs[1]["windows"] > 0 and docs[0]["sequence"] != docs[1]["sequence"]
+    printed = capsys.readouterr().out.splitlines()
+    table = printed[printed.index(next(ln for ln in printed if ln.startswith("flight "))):]
+    assert len(table) == 4 and table[1].startswith(str(one)) and f" {docs[0]['windows']} " in table[1]
+    assert "failed: count: flight folder" in table[3]

@@ -306,3 +306,21 @@ def test_a_rerun_on_its_own_annotated_images_keeps_them(tmp_path, folder):
     images = tmp_path / "out" / "images"
     doc = run_predict(cfg_for(tmp_path, images, "postproc=off"))  # the inputs are the earlier run's outputs
     assert len(doc["images"]) == 3 and {p.name for p in images.iterdir()} >= {"frame_00090.png", "frame_00110.png"}
+
+
+def test_a_list_of_sources_gives_every_file_once(tmp_path):
+    """`windowcount predict a.jpg b/c.png a.jpg` (several bare paths: source=[...]): all of them."""
+    import cv2
+    import numpy as np
+    from windowcount.pipelines.predict import list_inputs
+
+    (tmp_path / "b").mkdir()
+    for p in (tmp_path / "a.jpg", tmp_path / "b" / "c.png", tmp_path / "b" / "d.png"):
+        cv2.imwrite(str(p), np.zeros((8, 8, 3), np.uint8))
+    items = list_inputs([str(tmp_path / "a.jpg"), str(tmp_path / "b"), str(tmp_path / "a.jpg")])
+    assert [i.name for i in items] == ["a.jpg", "b/c.png", "b/d.png"]
+    assert [i.name for i in list_inputs(str(tmp_path / "b"))] == ["c.png", "d.png"]  # one source as before
+    with pytest.raises(FileNotFoundError, match="empty list"):
+        list_inputs([])
+    with pytest.raises(FileNotFoundError, match="is not an image, a video"):
+        list_inputs([str(tmp_path / "a.jpg"), str(tmp_path / "nope.jpg")])
