@@ -18,6 +18,8 @@ def wheel(tmp_path_factory):
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(out), str(ROOT)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
+    # every folder of package data is listed as a package: no setuptools warning on install
+    assert "is absent from the `packages` configuration" not in r.stdout + r.stderr, (r.stdout + r.stderr)[-3000:]
     (whl,) = out.glob("windowcount-*.whl")
     return zipfile.ZipFile(whl)
 
@@ -31,6 +33,8 @@ def test_wheel_holds_every_module_config_and_model(wheel):
     for f in MODEL_FILES:
         info = wheel.getinfo(f"windowcount/checkpoints/{f}")
         assert info.file_size == (ROOT / "checkpoints" / f).stat().st_size
+    for f in ("report.html.j2", "report.css", "report.js"):  # report.html's template, style and script
+        assert f"windowcount/report/{f}" in names, f
     assert not any(n.startswith(("src/", "tests/", "conf/")) for n in names)  # nothing outside the package
 
 

@@ -149,6 +149,12 @@ def run_task(task: str, args: Sequence[str], prog: str | None = None) -> int:
     if renamed:
         sys.stderr.write(f"{prog or f'windowcount {task}'}: {renamed}\n")
         return 2
+    from windowcount.cli.overrides import check_overrides
+
+    wrong = check_overrides(task, args)
+    if wrong:
+        sys.stderr.write(f"{prog or f'windowcount {task}'}: {wrong}\n")
+        return 2
     bare = bare_paths(args)
     if task == "count" and len(bare) > 1:
         return _count_each(args, bare, prog)

@@ -12,6 +12,7 @@ from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -67,10 +68,28 @@ def number_array(value: object) -> np.ndarray | None:
         return None
 
 
+def instantiate_dataset(node: Any, task: str, **kwargs: Any) -> Any:
+    """``hydra.utils.instantiate(node, **kwargs)`` of a dataset config; a dataset that cannot be
+    read (missing folder, bad layout) stops with ``SystemExit("TASK: <the reader's message>")``
+    rather than Hydra's "Error in call to target" wrapped around it."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate
+
+    try:
+        return instantiate(node, **kwargs)
+    except InstantiationException as e:
+        cause = e.__cause__
+        if isinstance(cause, (FileNotFoundError, NotADirectoryError, ValueError)):
+            raise SystemExit(f"{task}: {cause.args[0] if cause.args else cause}") from None
+        raise
+
+
 def require_dir(path: str | Path, what: str) -> Path:
     p = Path(str(path)).expanduser()
     if not p.is_dir():
-        raise FileNotFoundError(f"{what}: root folder {str(p)!r} does not exist (set data.root=PATH)")
+        raise FileNotFoundError(f"{what}: root folder {str(p)!r} does not exist; set data.root=PATH, or "
+                                f"paths.data_dir=DIR (default: the FACADE_DATA_DIR environment variable) to the folder "
+                                f"that holds {p.name}/ (looked in {p.parent})")
     return p
 
 

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import hydra
 import lightning as L
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, Dataset, WeightedRandomSampler
 
+from windowcount.datasets.base import instantiate_dataset
 from windowcount.datasets.augment import AugmentConfig, TrainAugment
 from windowcount.codec.window_codec import CodecConfig, encode
 from windowcount.codec.letterbox import apply_letterbox, make_letterbox, to_rgb3
@@ -112,7 +112,7 @@ class FacadeDataModule(L.LightningDataModule):
         self.datasets: dict[str, Dataset] = {}
 
     def make_dataset(self, split: str) -> Dataset:
-        return hydra.utils.instantiate(self.data_cfg, split=split)
+        return instantiate_dataset(self.data_cfg, "train", split=split)
 
     def setup(self, stage: str | None = None) -> None:
         wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}.get(stage or "fit", ("train", "val"))

@@ -217,7 +217,9 @@ def _telemetry_of_frames(root: Path, image_dir: Path, files: list[str], name_hei
     raise FlightError(f"{root}: no height source for its {len(files)} frames ({why}, e.g. {files[0]!r}); "
                       "expected one of: DIR/telemetry.csv (image,time_s,height_m,pitch_deg,roll_deg,yaw_deg"
                       "[,tof_cm]), DIR/images/myfile.txt (the Tello log), telemetry: FILE in DIR/sequence.yaml, "
-                      "DJI XMP tags in the JPEGs, or heights in cm ending every file name (name_00090.png)")
+                      "DJI XMP tags in the JPEGs, or heights in cm ending every file name (name_00090.png). "
+                      f"Photos without heights cannot be counted as a flight: `windowcount predict {root}` finds "
+                      "their windows")
 
 
 # ----------------------------------------------------------------------------- the camera

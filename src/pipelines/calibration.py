@@ -18,6 +18,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from windowcount.datasets.base import instantiate_dataset
 from windowcount.eval.detection import average_precision, match_samples
 from windowcount.eval.thresholds import best_f1_from_match, prf_at_threshold
 from windowcount.structures import Detections, FacadeSample
@@ -121,7 +122,7 @@ def calibrate_from_config(cfg: DictConfig) -> dict:
     if decode_floor is not None and op < float(decode_floor):  # windows under the floor were never decoded
         raise ValueError(f"calibrate: score_threshold {op} is below predict.score_threshold {decode_floor}: "
                          "P / R there would miss the windows scoring in between; lower predict.score_threshold")
-    dataset = instantiate(cfg.data)
+    dataset = instantiate_dataset(cfg.data, "calibrate")
     detector = instantiate(cfg.detector)(path)
     from windowcount.pipelines.detector_loading import predict_options
 

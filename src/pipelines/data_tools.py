@@ -25,23 +25,21 @@ def run_synthesize(cfg: DictConfig) -> list[Path]:
 
 def run_stats(cfg: DictConfig, dataset_name: str | None) -> dict[str, Any]:
     """Print and return the statistics of ``cfg.data`` (annotations only, nothing written)."""
-    from hydra.utils import instantiate
-
+    from windowcount.datasets.base import instantiate_dataset
     from windowcount.datasets.dataset_stats import dataset_stats
 
-    stats = dataset_stats(instantiate(cfg.data), dataset_name)
+    stats = dataset_stats(instantiate_dataset(cfg.data, "stats"), dataset_name)
     print(json.dumps(stats), flush=True)
     return stats
 
 
 def run_show(cfg: DictConfig) -> Path:
     """A contact sheet of ``cfg.n`` images of ``cfg.data`` with their windows, written to ``cfg.out``."""
-    from hydra.utils import instantiate
-
+    from windowcount.datasets.base import instantiate_dataset
     from windowcount.datasets.contact_sheet import contact_sheet, pick_indices
     from windowcount.image_io import write_image_atomic
 
-    ds = instantiate(cfg.data)
+    ds = instantiate_dataset(cfg.data, "show")
     if len(ds) == 0:
         raise SystemExit(f"show: dataset {ds!r} has no images")
     idx = pick_indices(len(ds), int(cfg.n), bool(cfg.shuffle), int(cfg.seed))

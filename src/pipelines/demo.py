@@ -34,9 +34,11 @@ def main(argv: list[str] | None = None) -> dict:
     out = Path(a.out)
 
     gen = generator_config({"facade": {"storeys": list(a.storeys)}})
+    # each step's label before the step (a step takes seconds to a minute), its result after
+    print(f"[1/3] rendering a synthetic flight into {out / 'flights'} ...", flush=True)
     (flight,) = generate_flights(gen, out / "flights", sequences=1, seed=a.seed)
     truth = json.loads((flight / "truth.json").read_text())
-    print(f"[1/3] synthetic flight {flight}: {len(truth['poses'])} frames; truth W = {truth['windows']}, "
+    print(f"      {flight}: {len(truth['poses'])} frames; truth W = {truth['windows']}, "
           f"S = {truth['storeys']}, windows per storey {truth['windows_per_storey']}")
 
     results: dict[str, dict] = {}
@@ -46,10 +48,12 @@ def main(argv: list[str] | None = None) -> dict:
         if ckpt is None:
             print("[2/3] no shipped model in checkpoints/: skipping detection (see checkpoints/README.md)")
         else:
+            print(f"[2/3] counting with the detector {ckpt.name} + post-processing + mapping ...", flush=True)
             results["detector"] = count_for_metrics(flight, out / "count_detector", ckpt=str(ckpt))
-            print(f"[2/3] detector {ckpt.name} + post-processing + mapping -> {out / 'count_detector' / flight.name}")
+            print(f"      -> {out / 'count_detector' / flight.name} (report.html there)")
+        print("[3/3] counting from the ground-truth boxes + mapping ...", flush=True)
         results["ground_truth_boxes"] = count_for_metrics(flight, out / "count_ground_truth", detections="ground_truth")
-        print(f"[3/3] ground-truth boxes + mapping -> {out / 'count_ground_truth' / flight.name}")
+        print(f"      -> {out / 'count_ground_truth' / flight.name}")
 
     print(f"\n| input | windows | storeys | windows per storey | window/facade ratio |\n|---|---|---|---|---|")
     print(f"| truth | {truth['windows']} | {truth['storeys']} | {truth['windows_per_storey']} | "

@@ -13,6 +13,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+from windowcount.datasets.base import instantiate_dataset
 from windowcount.structures import Detections, Detector
 
 log = logging.getLogger(__name__)
@@ -154,7 +155,7 @@ def evaluate_from_config(cfg: DictConfig) -> dict:
         print(json.dumps(counting["all"], indent=2))
         return doc
 
-    dataset = instantiate(cfg.data)
+    dataset = instantiate_dataset(cfg.data, "evaluate")
     factory = detector_factory(cfg)  # with the task's backend / threads
     predict_kwargs = predict_options(cfg.predict)
     predictors = {}

@@ -190,3 +190,61 @@ def test_count_of_several_flights_gives_a_folder_each_and_one_table(tmp_path, ca
     table = printed[printed.index(next(ln for ln in printed if ln.startswith("flight "))):]
     assert len(table) == 4 and table[1].startswith(str(one)) and f" {docs[0]['windows']} " in table[1]
     assert "failed: count: flight folder" in table[3]
+
+
+def test_export_finds_a_shipped_model_by_name_and_says_where_it_looked(tmp_path):
+    from windowcount.config import CHECKPOINT_DIR
+    from windowcount.pipelines.export import resolve_checkpoint
+
+    assert resolve_checkpoint("window_detector.safetensors", CHECKPOINT_DIR) == CHECKPOINT_DIR / "window_detector.safetensors"
+    assert resolve_checkpoint("source_fpn.safetensors", CHECKPOINT_DIR) == CHECKPOINT_DIR / "pretrained" / "source_fpn.safetensors"
+    with pytest.raises(SystemExit, match=r"nope.safetensors not found \(looked for nope.safetensors, .*checkpoints/nope"):
+        resolve_checkpoint("nope.safetensors", CHECKPOINT_DIR)
+
+
+def test_missing_data_names_the_keys_and_the_folder(tmp_path):
+    from windowcount.datasets.base import instantiate_dataset
+
+    node = {"_target_": "windowcount.datasets.cmp.CmpFacade", "root": str(tmp_path / "cmp_facade")}
+    with pytest.raises(SystemExit, match=r"^stats: CmpFacade: root folder .* does not exist; set data.root=PATH, or "
+                                         r"paths.data_dir=DIR \(default: the FACADE_DATA_DIR environment variable\) "
+                                         rf"to the folder that holds cmp_facade/ \(looked in {tmp_path}\)"):
+        instantiate_dataset(node, "stats")
+
+
+def test_a_photo_folder_given_to_count_points_to_predict(tmp_path):
+    import cv2
+    import numpy as np
+    from windowcount.flights.folder import read_flight
+    from windowcount.flights.record import FlightError
+
+    for n in ("IMG_A.jpg", "IMG_B.jpg"):
+        cv2.imwrite(str(tmp_path / n), np.zeros((8, 8, 3), np.uint8))
+    with pytest.raises(FlightError, match=rf"no height source.*`windowcount predict {tmp_path}` finds their windows"):
+        read_flight(tmp_path)
+
+
+def test_the_demo_prints_each_step_label_before_its_step(monkeypatch, tmp_path, capsys):
+    import json
+
+    import windowcount.pipelines.demo as demo
+
+    def flights(gen, out, sequences, seed):
+        print("RENDERING")
+        (out / "f").mkdir(parents=True)
+        (out / "f" / "truth.json").write_text(json.dumps({"poses": [1], "windows": 1, "storeys": 1, "windows_per_storey": [1],
+                                                          "window_to_facade_ratio": 0.1}))
+        return [out / "f"]
+
+    def count(flight, out, **kw):
+        print("COUNTING")
+        return {"windows": 1, "storeys": 1, "windows_per_storey": [1], "window_to_facade_ratio": 0.1}
+
+    monkeypatch.setattr(demo, "generate_flights", flights)
+    monkeypatch.setattr(demo, "count_for_metrics", count)
+    demo.main(["--out", str(tmp_path)])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("[1/3]") and lines[1] == "RENDERING"
+    two = next(i for i, ln in enumerate(lines) if ln.startswith("[2/3]"))
+    three = next(i for i, ln in enumerate(lines) if ln.startswith("[3/3]"))
+    assert lines[two + 1] == "COUNTING" and lines[three + 1] == "COUNTING"
