@@ -104,3 +104,47 @@ def test_a_file_for_a_flight_needs_windows_of_its_frames(tmp_path):
     p.write_text("nan,nan,nan,nan\n\n")
     with pytest.raises(DetectionsCSVError, match="no window"):
         check_for_frames(parse_legacy(read_lines(p), p), frames)
+
+
+# The last row survives every way a file may end: no final newline, CRLF line ends (Excel,
+# Notepad), trailing blank or whitespace-only lines.
+_ROWS = ["a.png,1,2,3,4,0.5,model", "b.png,5,6,7,8,0.25,template", "a.png,10,20,30,40,0.75,given",
+         "c.png,11.5,12,13,14.25,0.125,model"]
+_TAILS = {"no_final_newline": lambda e: "", "final_newline": lambda e: e, "blank_lines": lambda e: e * 3,
+          "whitespace_lines": lambda e: e + "  " + e + "\t" + e}
+
+
+@pytest.mark.parametrize("header", [True, False])
+@pytest.mark.parametrize("tail", list(_TAILS))
+@pytest.mark.parametrize("eol", ["\n", "\r\n"])
+def test_every_row_is_kept_whatever_the_file_ends_with(tmp_path, eol, tail, header):
+    rows = (["image,x1,y1,x2,y2,score,source"] if header else []) + _ROWS
+    p = tmp_path / "d.csv"
+    p.write_bytes((eol.join(rows) + _TAILS[tail](eol)).encode())
+    lines = read_lines(p)
+    assert lines == rows  # no line end left, no blank line at the end
+    d = read_detections_csv(p)
+    assert list(d) == ["a.png", "b.png", "c.png"]
+    assert {k: len(v) for k, v in d.items()} == {"a.png": 2, "b.png": 1, "c.png": 1}
+    # the last row, field by field (a stray "\r" would have stuck to its source)
+    np.testing.assert_array_equal(d["c.png"].boxes, [[11.5, 12, 13, 14.25]])
+    assert d["c.png"].scores.tolist() == [0.125] and d["c.png"].sources.tolist() == ["model"]
+    np.testing.assert_array_equal(d["a.png"].boxes, [[1, 2, 3, 4], [10, 20, 30, 40]])
+    assert d["a.png"].sources.tolist() == ["model", "given"] and d["b.png"].sources.tolist() == ["template"]
+    from windowcount.detections_csv import parse_plain
+
+    parsed = parse_plain(lines, p)
+    assert parsed.line.tolist() == ([2, 3, 4, 5] if header else [1, 2, 3, 4]) and parsed.n_lines == len(rows)
+
+
+@pytest.mark.parametrize("tail", list(_TAILS))
+@pytest.mark.parametrize("eol", ["\n", "\r\n"])
+def test_legacy_rows_are_kept_whatever_the_file_ends_with(tmp_path, eol, tail):
+    rows = ["1,2,30,40,50,60,70,80", "nan,nan,nan,nan", "", "5,6,7,8,nan,nan,nan,nan"]  # a blank row: no window
+    p = tmp_path / "legacy.csv"
+    p.write_bytes((eol.join(rows) + _TAILS[tail](eol)).encode())
+    lines = read_lines(p)
+    assert lines == rows
+    parsed = parse_legacy(lines, p)
+    assert parsed.n_lines == 4 and parsed.line.tolist() == [1, 1, 4]
+    np.testing.assert_array_equal(parsed.boxes, [[1, 2, 30, 40], [50, 60, 70, 80], [5, 6, 7, 8]])

@@ -13,6 +13,7 @@ import random
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from windowcount.datasets.base import DatasetWarning
@@ -148,6 +149,7 @@ def test_fuzz_labelme(tmp_path):
                                          labelme_shape([[90, 70], [60, 50]], shape_type="rectangle")])
     valid = json.dumps(doc).encode()
     rng = random.Random(18)
+    results = 0
     for it in range(400):
         if it % 2:
             data = mutate(valid, rng)
@@ -157,7 +159,44 @@ def test_fuzz_labelme(tmp_path):
             container[key] = copy.deepcopy(rng.choice(WEIRD))
             data = json.dumps(d).encode()
         p.write_bytes(data)
-        run(lambda: read_labelme(p), p)
+        if run(lambda: read_labelme(p), p) is not None:
+            results += 1
+    assert 10 < results < 390  # both outcomes are exercised
+
+    # The fixture itself, and random valid files: they parse to the shapes written, window labels only.
+    p.write_bytes(valid)
+    lm = read_labelme(p)
+    assert (lm.image_path, lm.size, [s.shape_type for s in lm.shapes]) == ("a.jpg", (80, 100), ["polygon", "rectangle"])
+    assert [_box(s.points) for s in lm.shapes] == [[10, 10, 42, 40], [60, 50, 90, 70]]
+    for it in range(150):
+        w, h = rng.randint(1, 4000), rng.randint(1, 4000)
+        shapes, want = [], []
+        for k in range(rng.randint(0, 6)):
+            label = rng.choice(["window", "Window", " WINDOW ", "door", "balcony"])
+            kind = rng.choice(["polygon", "rectangle", None])
+            n = 2 if kind == "rectangle" else rng.randint(3, 8)
+            pts = [[round(rng.uniform(-5, w + 5), rng.choice([0, 1, 3])), round(rng.uniform(-5, h + 5), rng.choice([0, 1, 3]))]
+                   for _ in range(n)]
+            shapes.append(labelme_shape(pts, label, kind))
+            if label.strip().lower() == "window":
+                want.append((k, label, kind or "polygon", pts))
+        valid_doc = labelme_doc(f"img_{it}.jpg", w, h, shapes)
+        p.write_text(json.dumps(valid_doc, indent=rng.choice([None, 1])))
+        lm = read_labelme(p)  # a valid file: no error
+        assert lm.path == p and lm.image_path == f"img_{it}.jpg" and lm.size == (h, w)
+        assert [(s.index, s.label, s.shape_type) for s in lm.shapes] == [x[:3] for x in want]
+        for s, (_, _, _, pts) in zip(lm.shapes, want):
+            assert s.points.shape == (len(pts), 2) and s.points.dtype.name == "float32"
+            assert s.points.tolist() == [[float(np.float32(v)) for v in pt] for pt in pts]
+            assert _box(s.points) == _box(np.asarray(pts, np.float32))
+        assert len(read_labelme(p, labels=("window", "door")).shapes) == sum(
+            sh["label"].strip().lower() in ("window", "door") for sh in shapes)
+
+
+def _box(points) -> list[float]:
+    """The axis-aligned box [x1, y1, x2, y2] of a shape's points."""
+    pts = np.asarray(points, np.float64)
+    return [*pts.min(0).tolist(), *pts.max(0).tolist()]
 
 
 @pytest.mark.parametrize("data", [b"[" * 100000, b'{"images": ' + b"[" * 100000])

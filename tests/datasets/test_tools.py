@@ -136,3 +136,39 @@ def test_shared_stats_numbers(shared_data):
     parts = [instantiate(cfg_for("stats", ["data=spb", f"data.split={s}"]).data) for s in ("train", "val", "test")]
     assert sum(len(p) for p in parts) == 561
     assert not {r.image_path for r in parts[0].records} & {r.image_path for r in parts[2].records}
+
+
+# combined configs: part name -> (config of the part alone, fixture root)
+COMBINED_PARTS = {"rectified": {"cmp": "cmp", "spb": "spb"}, "combined": {"zju": "zju", "iiith": "iiith"}}
+
+
+@pytest.mark.parametrize("split", ["val", "test", "train", "all"])
+@pytest.mark.parametrize("name", list(COMBINED_PARTS))
+def test_every_part_of_a_combined_dataset_gets_the_split_asked_for(name, split, fixture_roots, tmp_path):
+    """data=rectified data.split=val: each part is its val split, as when used alone (not train)."""
+    root = fixture_roots / ROOTS[name]
+    parts = COMBINED_PARTS[name]
+    cfg = cfg_for("stats", [f"data={name}", f"data.root={root}", f"data.split={split}"])
+    ds = instantiate(cfg.data)
+    assert ds.split == split and ds.names == list(parts)
+    assert [p.split for p in ds.parts] == [split] * len(parts)
+    # train.py's datamodule builds its splits from the same node (split given at instantiation)
+    from windowcount.datasets.datamodule import FacadeDataModule
+
+    tcfg = cfg_for("train", [f"data={name}", f"data.root={root}", f"data.split={split}", f"output_dir={tmp_path}"])
+    dm_ds = FacadeDataModule(data=tcfg.data).make_dataset(split)
+    assert [p.split for p in dm_ds.parts] == [split] * len(parts)
+    if name == "rectified":  # the parts' own configs are used unchanged: the same images as alone
+        for k, part in enumerate(parts.values()):
+            alone = instantiate(cfg_for("stats", [f"data={part}", f"data.root={fixture_roots / ROOTS[part]}",
+                                                  f"data.split={split}"]).data)
+            want = [alone.annotations(i).path for i in range(len(alone))]
+            assert [ds.parts[k].annotations(i).path for i in range(len(ds.parts[k]))] == want, part
+            assert [dm_ds.parts[k].annotations(i).path for i in range(len(dm_ds.parts[k]))] == want, part
+        got = [ds.annotations(i).path for i in range(len(ds))]
+        assert len(got) == sum(len(p) for p in ds.parts) and len(set(got)) == len(got)
+    # the splits of a part do not overlap: val images are none of the train images
+    if split == "val":
+        train = instantiate(cfg_for("stats", [f"data={name}", f"data.root={root}", "data.split=train"]).data)
+        assert not {ds.annotations(i).path for i in range(len(ds))} & {train.annotations(i).path for i in range(len(train))}
+        assert len(ds) > 0

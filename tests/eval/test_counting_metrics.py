@@ -67,3 +67,27 @@ def test_load_counts_names_file_on_bad_json(tmp_path):
     p.write_text("{windows: 3}")
     with pytest.raises(ValueError, match="truth.json: not valid JSON"):
         load_counts(p)
+
+
+def test_mae_and_bias_with_errors_of_both_signs():
+    # storeys +1 and -1: they cancel in the bias, not in the MAE; windows +3 and -1 likewise
+    pred = [{"windows": 13, "storeys": 5}, {"windows": 9, "storeys": 3}]
+    truth = [{"windows": 10, "storeys": 4}, {"windows": 10, "storeys": 4}]
+    a = counting_metrics(pred, truth)["all"]
+    assert a["storey_mae"] == 1.0 and a["storey_bias"] == 0.0
+    assert a["window_mae"] == 2.0 and a["window_bias"] == 1.0
+    assert a["window_mare"] == pytest.approx((0.3 + 0.1) / 2)
+    assert a["storey_exact_rate"] == 0.0 and a["window_exact_rate"] == 0.0 and a["both_exact_rate"] == 0.0
+    # three flights, storey errors +2, -1, -1: bias 0, MAE 4/3; window errors -4, +1, +1: bias -2/3, MAE 2
+    pred = [{"windows": 6, "storeys": 6}, {"windows": 11, "storeys": 3}, {"windows": 11, "storeys": 3}]
+    truth = [{"windows": 10, "storeys": 4}] * 3
+    r = counting_metrics(pred, truth, ["x", "y", "z"])
+    assert [r["per_flight"][n]["storey_error"] for n in "xyz"] == [2, -1, -1]
+    assert [r["per_flight"][n]["window_error"] for n in "xyz"] == [-4, 1, 1]
+    a = r["all"]
+    assert a["storey_mae"] == pytest.approx(4 / 3) and a["storey_bias"] == pytest.approx(0.0, abs=1e-12)
+    assert a["window_mae"] == pytest.approx(2.0) and a["window_bias"] == pytest.approx(-2 / 3)
+    # the existing hand case's bias (errors 0, -1, 0)
+    r = counting_metrics([{"windows": 1, "storeys": 5}, {"windows": 1, "storeys": 4}, {"windows": 1, "storeys": 3}],
+                         [{"windows": 1, "storeys": 5}, {"windows": 1, "storeys": 5}, {"windows": 1, "storeys": 3}])
+    assert r["all"]["storey_bias"] == pytest.approx(-1 / 3) and r["all"]["storey_mae"] == pytest.approx(1 / 3)

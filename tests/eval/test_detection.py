@@ -274,3 +274,61 @@ def test_best_f1_picks_the_threshold_by_hand() -> None:
     f1, thr = best_f1(np.array([0.9, 0.8, 0.8]), np.array([0, 1, 0]), 1)
     assert thr == 0.8 and f1 == pytest.approx(2 * (1 / 3) * 1 / (1 / 3 + 1))
     assert all(math.isnan(v) for v in best_f1(np.zeros(0), np.zeros(0, int), 3))
+
+
+# A pair at exactly the IoU threshold is a match (>=), in both IoU modes. The values are exact in
+# floating point: [0, 0, 2, 1] vs [0, 0, 1, 1] is 1 / 2; the diamond (1,0) (2,1) (1,2) (0,1) inside
+# the square [0, 0, 2, 2] is 2 / 4 as quads (its box is the square: box IoU 1), and as boxes the
+# diamond vs [0, 0, 2, 1] is 2 / 4 (quad IoU 1 / 3).
+DIAMOND = np.array([[[1, 0], [2, 1], [1, 2], [0, 1]]], np.float32)
+
+
+def test_box_iou_exactly_at_the_threshold_matches():
+    from windowcount.eval.iou import box_overlaps
+    from windowcount.eval.matching import match_dataset
+
+    assert box_overlaps(np.array([[0, 0, 2, 1.0]]), np.array([[0, 0, 1, 1.0]]))[0, 0] == 0.5
+    g, d = gt([[0, 0, 1, 1]]), det([[0, 0, 2, 1]], [0.9])
+    for iou_type in ("box", "quad"):  # axis-aligned: both modes give 0.5
+        m = match_samples([d], [g], iou_thresholds=(0.5,), iou_type=iou_type)
+        assert m.det_label[0].tolist() == [1] and m.gt_matched[0].tolist() == [True], iou_type
+        assert m.det_iou[0, 0] == 0.5
+        r = evaluate_detections([d], [g], iou_threshold=0.5, iou_type=iou_type)
+        assert (r["tp"], r["fp"], r["ap"], r["recall"], r["accuracy"]) == (1, 0, 1.0, 1.0, 1.0), iou_type
+        # just above 0.5 it is no match: the threshold is what decides
+        r = evaluate_detections([d], [g], iou_threshold=0.5 + 1e-9, iou_type=iou_type)
+        assert (r["tp"], r["fp"], r["ap"]) == (0, 1, 0.0), iou_type
+    # box IoU exactly 0.5 where the quads overlap less (1/3): only iou_type="box" matches
+    g2, d2 = gt([[0, 0, 2, 1]]), Detections(DIAMOND, [0.9], "model")
+    rb = evaluate_detections([d2], [g2], iou_threshold=0.5, iou_type="box")
+    assert (rb["tp"], rb["fp"], rb["ap"]) == (1, 0, 1.0)
+    assert evaluate_detections([d2], [g2], iou_threshold=0.5, iou_type="quad")["tp"] == 0
+    # the low-level matcher on its own, and the pycocotools cross-check (bbox) at 0.5
+    m = match_dataset([boxes_to_quads(np.array([[0, 0, 2, 1.0]]))], [np.array([0.9])],
+                      [boxes_to_quads(np.array([[0, 0, 1, 1.0]]))], [np.array([False])], (0.5,), "box")
+    assert m.det_label.tolist() == [[1]] and m.gt_matched.tolist() == [[True]]
+    assert coco_ap([d], [g], 0.5) == pytest.approx(1.0)
+
+
+def test_quad_iou_exactly_at_the_threshold_matches():
+    from windowcount.eval.iou import quad_iou
+    from windowcount.eval.matching import match_dataset
+
+    square = boxes_to_quads(np.array([[0, 0, 2, 2]], np.float32))
+    assert quad_iou(DIAMOND, square)[0, 0] == 0.5
+    g, d = FacadeSample(EMPTY_IMG, square, "i", "t", "b"), Detections(DIAMOND, [0.9], "model")
+    m = match_samples([d], [g], iou_thresholds=(0.5,), iou_type="quad")
+    assert m.det_label[0].tolist() == [1] and m.gt_matched[0].tolist() == [True] and m.det_iou[0, 0] == 0.5
+    r = evaluate_detections([d], [g], iou_threshold=0.5)
+    assert (r["tp"], r["fp"], r["ap"], r["precision"], r["recall"], r["accuracy"]) == (1, 0, 1.0, 1.0, 1.0, 1.0)
+    assert evaluate_detections([d], [g], iou_threshold=0.5 + 1e-9)["tp"] == 0
+    # a second threshold list entry at exactly the IoU: ap@0.5 beside ap at 0.3
+    r = evaluate_detections([d], [g], iou_threshold=0.3, iou_thresholds=[0.5, 0.6])
+    assert (r["ap"], r["ap@0.5"], r["ap@0.6"]) == (1.0, 1.0, 0.0)
+    # two windows, two detections each exactly at 0.5, in one batched call with other images
+    shift = np.array([10, 0], np.float32)
+    preds = [np.concatenate([DIAMOND, DIAMOND + shift]), np.zeros((0, 4, 2)), DIAMOND]
+    gts = [np.concatenate([square, square + shift]), square, square]
+    m = match_dataset(preds, [np.array([0.9, 0.8]), np.zeros(0), np.array([0.7])], gts,
+                      [np.zeros(2, bool), np.zeros(1, bool), np.zeros(1, bool)], (0.5,), "quad")
+    assert m.det_label.tolist() == [[1, 1, 1]] and m.gt_matched.tolist() == [[True, True, False, True]]

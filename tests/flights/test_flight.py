@@ -425,3 +425,31 @@ def test_fuzz_telemetry_csv(tmp_path):
         except FlightError as e:  # the documented error, naming the file (or the flight folder)
             assert type(e) is FlightError and str(root) in str(e), e
     assert 10 < read < 240
+
+
+@pytest.mark.parametrize("tail", ["", "EOL", "EOLEOLEOL"])
+@pytest.mark.parametrize("eol", ["\n", "\r\n"])
+def test_detections_of_a_flight_keep_the_last_row_whatever_the_file_ends_with(tmp_path, eol, tail):
+    """count.py detections=FILE: no final newline, CRLF, trailing blank lines: every row is read."""
+    root = _bakul(tmp_path, heights=(130, 90, 100))  # log order: 130, 90, 100
+    f = read_flight(root)
+    end = tail.replace("EOL", eol)
+    plain = tmp_path / "plain.csv"
+    plain.write_bytes(eol.join(["image,x1,y1,x2,y2,score,source", "bakul3_002_00090.png,1,2,3,4,0.5,model",
+                                "bakul3_002_000130.png,5,6,7,8,0.25,model",
+                                "bakul3_002_00090.png,10,20,30,40,0.75,template"]).encode() + end.encode())
+    d = read_detections(plain, f)
+    assert {k: len(v) for k, v in d.items()} == {"bakul3_002_00090.png": 2, "bakul3_002_000100.png": 0,
+                                                  "bakul3_002_000130.png": 1}
+    np.testing.assert_array_equal(d["bakul3_002_00090.png"].boxes, [[1, 2, 3, 4], [10, 20, 30, 40]])
+    assert d["bakul3_002_00090.png"].scores.tolist() == [0.5, 0.75]
+    assert d["bakul3_002_00090.png"].sources.tolist() == ["model", "template"]
+    # the earlier system's form: one row per log line, the last one is frame 100's
+    legacy = tmp_path / "legacy.csv"
+    legacy.write_bytes(eol.join(["1,2,30,40,50,60,70,80", "nan,nan,nan,nan", "5,6,7,8,nan,nan,nan,nan"]).encode()
+                       + end.encode())
+    d = read_detections(legacy, f)
+    assert {k: len(v) for k, v in d.items()} == {"bakul3_002_00090.png": 0, "bakul3_002_000100.png": 1,
+                                                  "bakul3_002_000130.png": 2}
+    np.testing.assert_array_equal(d["bakul3_002_000100.png"].boxes, [[5, 6, 7, 8]])
+    assert f.warnings == []

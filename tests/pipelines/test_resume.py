@@ -166,3 +166,96 @@ def _fit(cfg):
     dm, model, trainer = build(cfg)
     trainer.fit(model, datamodule=dm, ckpt_path=cfg.get("ckpt_path"))
     return dm, model, trainer
+
+
+# ----------------------------------------------------------------------------- optimizer and schedule
+_PROBED: dict[str, dict] = {}  # tag -> the optimizer / scheduler state a run started training with
+
+
+class ProbeTrainingState(L.Callback):
+    """Records, as training starts (after Lightning restored ``ckpt_path``), the optimizer's and
+    the LR scheduler's state under ``tag`` in ``_PROBED``."""
+
+    def __init__(self, tag: str) -> None:
+        self.tag = tag
+
+    def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        import copy
+
+        _PROBED[self.tag] = {"optimizer": copy.deepcopy(trainer.optimizers[0].state_dict()),
+                             "scheduler": copy.deepcopy(trainer.lr_scheduler_configs[0].scheduler.state_dict()),
+                             "epoch": trainer.current_epoch, "step": trainer.global_step}
+
+
+class SameDataEachEpoch(L.Callback):
+    """Seeds the RNGs the training data is drawn with by the epoch (``seed + epoch``), just before
+    that epoch's batches are drawn, so that a resumed epoch sees the batches the uninterrupted
+    run saw (train.py does not restore the data order, by design: docs/detector.md). The first
+    epoch of a run draws its first batches when fit starts (before ``on_train_epoch_start``), so it
+    is seeded in ``setup``, by ``first_epoch`` (the epoch the run starts at)."""
+
+    def __init__(self, seed: int = 1234, first_epoch: int = 0) -> None:
+        self.seed, self.first_epoch, self._started = seed, first_epoch, False
+
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        L.seed_everything(self.seed + self.first_epoch, workers=True, verbose=False)
+
+    def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        assert self._started or trainer.current_epoch == self.first_epoch
+        if self._started:  # the loader's iterator for this epoch is made after this hook
+            L.seed_everything(self.seed + trainer.current_epoch, workers=True, verbose=False)
+        self._started = True
+
+
+def _assert_same_optimizer_state(got: dict, want: dict, atol: float = 0.0) -> None:
+    assert got["param_groups"] == want["param_groups"]  # lr, betas, initial_lr, params ...
+    assert sorted(got["state"]) == sorted(want["state"]) and len(want["state"]) > 0
+    for k, st in want["state"].items():
+        assert sorted(got["state"][k]) == sorted(st) == ["exp_avg", "exp_avg_sq", "step"], k
+        for name, v in st.items():
+            torch.testing.assert_close(got["state"][k][name], v, atol=atol, rtol=0 if atol == 0 else 1e-5,
+                                       msg=lambda m: f"param {k} {name}: {m}")
+
+
+def test_resume_restores_the_optimizer_and_schedule_and_continues_like_one_run(tmp_path: Path, one_thread) -> None:
+    """train(ckpt_path=last.ckpt) restores Adam's moments and step counts and the LR schedule as
+    saved (not a fresh Adam / schedule), and 1 epoch + 1 resumed epoch ends with the weights of 2
+    epochs straight. The schedule decays at epoch 1 (milestones [1]) so that it matters."""
+    common = TINY + ["trainer.limit_train_batches=2", "model.optim.milestones=[1]", "model.optim.gamma=0.1",
+                     f"+callbacks.same_data._target_={__name__}.SameDataEachEpoch"]
+
+    def probe(tag: str) -> list[str]:
+        return [f"+callbacks.probe._target_={__name__}.ProbeTrainingState", f"+callbacks.probe.tag={tag}"]
+
+    train(compose_train(tmp_path / "first", common + ["trainer.max_epochs=1"] + probe("first")))
+    last = tmp_path / "first" / "checkpoints" / "last.ckpt"
+    saved = _load(last)
+    assert saved["global_step"] == 2 and saved["epoch"] == 0
+    train(compose_train(tmp_path / "resumed", common + ["trainer.max_epochs=2", f"ckpt_path={last}",
+                                                        "+callbacks.same_data.first_epoch=1"] + probe("resumed")))
+    train(compose_train(tmp_path / "straight", common + ["trainer.max_epochs=2"] + probe("straight")))
+
+    # what the resumed run started its 2nd epoch with is what last.ckpt holds
+    got = _PROBED["resumed"]
+    assert (got["epoch"], got["step"]) == (1, 2)
+    fresh = _PROBED["first"]["optimizer"]  # a fresh Adam: no moments yet
+    assert fresh["state"] == {} and fresh["param_groups"][0]["lr"] == pytest.approx(1e-3)
+    _assert_same_optimizer_state(got["optimizer"], saved["optimizer_states"][0])
+    assert all(int(s["step"]) == 2 for s in got["optimizer"]["state"].values())
+    assert got["optimizer"]["param_groups"][0]["lr"] == pytest.approx(1e-4)  # decayed at the milestone
+    assert got["scheduler"] == saved["lr_schedulers"][0]
+    assert got["scheduler"]["last_epoch"] == 1 and got["scheduler"]["_last_lr"] == [pytest.approx(1e-4)]
+    assert _PROBED["first"]["scheduler"]["last_epoch"] == 0
+
+    # 1 + 1 epochs end where 2 epochs straight end: weights, Adam's state, the schedule
+    a = _load(tmp_path / "resumed" / "checkpoints" / "last.ckpt")
+    b = _load(tmp_path / "straight" / "checkpoints" / "last.ckpt")
+    assert (a["global_step"], a["epoch"]) == (b["global_step"], b["epoch"]) == (4, 1)
+    assert sorted(a["state_dict"]) == sorted(b["state_dict"])
+    moved = 0
+    for k, v in b["state_dict"].items():
+        torch.testing.assert_close(a["state_dict"][k], v, atol=1e-7, rtol=1e-5, msg=lambda m: f"{k}: {m}")
+        moved += k in saved["state_dict"] and v.is_floating_point() and not torch.equal(v, saved["state_dict"][k])
+    assert moved > 0  # the 2nd epoch changed the weights
+    _assert_same_optimizer_state(a["optimizer_states"][0], b["optimizer_states"][0], atol=1e-7)
+    assert a["lr_schedulers"] == b["lr_schedulers"] and b["lr_schedulers"][0]["last_epoch"] == 2
