@@ -36,3 +36,4 @@ batch_size: 4               # images per network call; with the default window_p
 video_stride: 1             # videos: every Nth frame
 save_images: true           # OUT/images/<name>: windows drawn, coloured by source
 progress: true
+verbose: false              # a line per image: its window count and time (ms)

@@ -279,7 +279,7 @@ def test_an_unwritable_output_dir_is_an_error_before_any_work(small_flight, tmp_
                        output_dir=blocker / "out"))
 
 
-def test_a_rerun_clears_the_previous_run_files_and_says_so(small_flight, tmp_path, caplog):
+def test_a_rerun_replaces_the_previous_run_files_and_says_so(small_flight, tmp_path, caplog):
     det = _gt_csv(small_flight, tmp_path / "gt.csv")
     out = tmp_path / "out"
     out.mkdir()
@@ -296,12 +296,16 @@ def test_a_rerun_clears_the_previous_run_files_and_says_so(small_flight, tmp_pat
                           "exports.dxf": False, "exports.ifc": False, "exports.csv": False}))
     assert sorted(p.name for p in out.iterdir()) == ["count.json", "detections.csv", "mine.txt", "report", "unique_windows.csv"]
     assert sorted(p.name for p in (out / "report").iterdir()) == ["notes.txt"]  # only the page's own pictures went
-    assert "removed" in caplog.text and "panorama.png" in caplog.text
-    assert json.loads((out / "count.json").read_text())["windows"] > 0
-    # a rerun that fails leaves no count.json that looks like its own
-    with pytest.raises(SystemExit, match="depth_m"):
-        run_count(_cfg(sequence=small_flight, detections=det, output_dir=out, depth_m=-1))
-    assert not (out / "count.json").exists() and (out / "mine.txt").exists()
+    assert "replaced" in caplog.text and "panorama.png" in caplog.text
+    good = (out / "count.json").read_bytes()
+    assert json.loads(good)["windows"] > 0
+    # a rerun that fails removes nothing: the earlier good count stays whole, nothing of the failed run is left
+    before = sorted(p.relative_to(out).as_posix() for p in out.rglob("*"))
+    for bad in ({"depth_m": -1}, {"detections": tmp_path / "missing.csv"}):
+        with pytest.raises(SystemExit):
+            run_count(_cfg(sequence=small_flight, output_dir=out, **{"detections": det, **bad}))
+        assert (out / "count.json").read_bytes() == good and (out / "mine.txt").exists()
+        assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == before
 
 
 def test_every_warning_is_printed_as_a_warning_line(small_flight, tmp_path, capsys):

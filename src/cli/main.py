@@ -164,6 +164,9 @@ def run_task(task: str, args: Sequence[str], prog: str | None = None) -> int:
         TASKS[task]()
     except BrokenPipeError:  # output piped into e.g. `head`, which stopped reading: not an error
         sys.stdout = None  # type: ignore[assignment]  (no flush of the closed pipe at exit)
+    except KeyboardInterrupt:  # Ctrl+C: a line, not a trace (count and predict leave their output folder as it was)
+        sys.stderr.write(f"\n{prog or f'windowcount {task}'}: interrupted\n")
+        return 130
     finally:
         sys.argv = saved
     return 0

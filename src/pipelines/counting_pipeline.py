@@ -33,10 +33,12 @@ length. count.json's ``timings_s``: seconds per stage (``frames``: the pass's wa
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
+from contextlib import contextmanager
 from pathlib import Path
 from time import perf_counter
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
@@ -52,7 +54,7 @@ from windowcount.pipelines.count_report import OUTPUT_FILES, OUTPUT_PATTERNS, Co
 from windowcount.pipelines.corrections_file import Corrections, check_added_frames, corrections_record, read_corrections
 from windowcount.pipelines.count_summary import count_summary
 from windowcount.pipelines.frame_detection import frame_boxes
-from windowcount.pipelines.output_folder import prepare_output_folder
+from windowcount.pipelines.output_folder import staged_output
 from windowcount.provenance import provenance
 from windowcount.structures import Detections, Detector
 
@@ -142,25 +144,28 @@ def _removed_now(res, corrections: Corrections) -> list[int]:
     return [i for i, h in zip(corrections.removed_ids, hit) if h]
 
 
-def _prepared(cfg: DictConfig) -> Path:
-    """``cfg.output_dir`` checked writable and cleared of an earlier run's files, before any work
-    (an unwritable folder is found now, and no older count.json outlives a failed run); this run's
-    own detections file stays (``detections=OUT/detections.csv output_dir=OUT`` recounts in place)."""
+@contextmanager
+def _staged(cfg: DictConfig) -> Iterator[tuple[Path, Path]]:
+    """``(OUT, STAGE)``: the run writes into ``STAGE`` (``OUT/.run-PID/``), and its files replace
+    the earlier run's in ``OUT`` only once it has succeeded (``output_folder.staged_output``): a
+    run that fails, is interrupted or killed leaves ``OUT`` as it was, and a second run into the
+    same folder is refused while the first lives. ``OUT`` is checked for writing before any work;
+    ``detections=OUT/detections.csv output_dir=OUT`` recounts in place (the file is replaced last)."""
     out_dir = Path(str(cfg.output_dir))
-    keep = [Path(str(cfg.detections)).expanduser()] if cfg.detections else []
     video = [f"{VIDEO_FOLDER}/images/frame_*.jpg", f"{VIDEO_FOLDER}/telemetry.csv", f"{VIDEO_FOLDER}/sequence.yaml"]
-    prepare_output_folder("count", out_dir, OUTPUT_FILES, [*OUTPUT_PATTERNS, *video], folders=("report", VIDEO_FOLDER),
-                          keep=keep, log=log)
-    preload_writers(cfg.get("exports"))  # the writers' imports overlap the count
-    return out_dir
+    with staged_output("count", out_dir, OUTPUT_FILES, [*OUTPUT_PATTERNS, *video], folders=("report", VIDEO_FOLDER),
+                       log=log) as stage:
+        preload_writers(cfg.get("exports"))  # the writers' imports overlap the count
+        yield out_dir, stage
 
 
 VIDEO_FOLDER = "video_frames"  # OUT/video_frames/: the flight folder made of a video (count owns it)
 
 
-def _video_flight(cfg: DictConfig, out_dir: Path) -> tuple[DictConfig, VideoFlight | None]:
+def _video_flight(cfg: DictConfig, out_dir: Path, final_dir: Path | None = None) -> tuple[DictConfig, VideoFlight | None]:
     """``cfg.sequence`` a video (with its .SRT): the frames chosen written as a flight folder in
-    ``OUT/video_frames/`` (``windowcount.flights.video``), and ``cfg`` pointing at it (its camera
+    ``OUT/video_frames/`` (``windowcount.flights.video``; ``out_dir`` the folder written now,
+    ``final_dir`` where it will be once the run is swapped in), and ``cfg`` pointing at it (its camera
     in the folder's sequence.yaml). The SRT logs no gimbal pitch, so pitch_source=auto tries the
     image-based estimate and the camera pitch given (``fixed``: ``pitch_offset_deg``, level by
     default), not the telemetry's.
@@ -176,9 +181,11 @@ def _video_flight(cfg: DictConfig, out_dir: Path) -> tuple[DictConfig, VideoFlig
                                     camera_pitch_deg=float(cfg.pitch_offset_deg or 0.0))
     except FlightError as e:
         raise SystemExit(f"count: {e}") from None
+    if final_dir is not None:
+        vf = dataclasses.replace(vf, folder=Path(final_dir) / VIDEO_FOLDER)  # what count.json names
     cfg = cfg.copy()
     with open_dict(cfg):
-        cfg.sequence, cfg.telemetry, cfg.pitch_offset_deg = str(vf.folder), None, None  # the pitch is in the folder
+        cfg.sequence, cfg.telemetry, cfg.pitch_offset_deg = str(out_dir / VIDEO_FOLDER), None, None  # pitch: in the folder
         cfg.camera = {k: None for k in cfg.camera}  # the folder's sequence.yaml holds the camera chosen
         if not cfg.pitch_source and cfg.mapping.get("pitch_source", "auto") == "auto":
             # no gimbal pitch in the SRT: the telemetry candidate would be the fixed one again
@@ -196,6 +203,8 @@ def _with_video(report: CountReport, vf: VideoFlight | None) -> CountReport:
         s["telemetry"] = str(vf.telemetry)
         s["warnings"] = [*vf.notes, *s["warnings"]]
         s["warning_windows"] = [*([] for _ in vf.notes), *s.get("warning_windows", [])]
+        if isinstance(report.provenance.get("config"), dict):  # the video given, not the folder made of it
+            report.provenance["config"]["sequence"] = str(vf.video)
     return report
 
 
@@ -208,7 +217,7 @@ def _corrections(cfg: DictConfig) -> Corrections | None:
     return read_corrections(str(cfg.corrections), output_dir=str(out) if out is not None else None)
 
 
-def _write(cfg: DictConfig, report: CountReport, out_dir: Path) -> None:
+def _write(cfg: DictConfig, report: CountReport, out_dir: Path, final_dir: Path | None = None) -> None:
     """The report written as count.yaml's ``detections_sheet:`` / ``panorama:`` ask, and logged."""
     sheet = cfg.get("detections_sheet") or {}
     write_count_report(report, out_dir, detections_sheet=sheet if sheet.get("enabled", False) else None,
@@ -216,7 +225,7 @@ def _write(cfg: DictConfig, report: CountReport, out_dir: Path) -> None:
                        progress=bool(cfg.progress))
     s = report.summary
     log.info("%s: %s (%d frames, pitch source %s, D = %.2f m %s) -> %s", s["sequence"], report.text, s["frames"],
-             s["pitch_source"], report.depth_m, s["depth_source"], out_dir)
+             s["pitch_source"], report.depth_m, s["depth_source"], final_dir or out_dir)
 
 
 def count_flight_folder(sequence: str | Path, *, detector: Detector | None = None,
@@ -244,22 +253,25 @@ def count_flight_folder(sequence: str | Path, *, detector: Detector | None = Non
         if is_video(str(sequence)):
             raise SystemExit(f"count: {sequence} is a video: give output_dir=DIR, where its frames are written")
         return build_count_report(cfg, detector=detector, detections=given)
+    return _count_and_write(cfg, detector=detector, detections=given)
+
+
+def _count_and_write(cfg: DictConfig, **kw: Any) -> CountReport:
+    """Build the report and write it, staged (:func:`_staged`): OUT holds the whole new run, or
+    the earlier one untouched."""
     corrections = _corrections(cfg)
-    out_dir = _prepared(cfg)
-    cfg, vf = _video_flight(cfg, out_dir)
-    report = _with_video(build_count_report(cfg, detector=detector, detections=given, corrections=corrections), vf)
-    _write(cfg, report, out_dir)
+    with _staged(cfg) as (out_dir, stage):
+        built, vf = _video_flight(cfg, stage, out_dir)
+        report = _with_video(build_count_report(built, corrections=corrections, **kw), vf)
+        _write(built, report, stage, out_dir)
     return report
 
 
 def run_count(cfg: DictConfig) -> dict:
     """``count.py``: build the report of ``cfg.sequence``, write it to ``cfg.output_dir``, print
     ``W = .. S = ..``; returns the count.json document."""
-    corrections = _corrections(cfg)
-    out_dir = _prepared(cfg)
-    cfg, vf = _video_flight(cfg, out_dir)
-    report = _with_video(build_count_report(cfg, corrections=corrections), vf)
-    _write(cfg, report, out_dir)
+    report = _count_and_write(cfg)
+    out_dir = Path(str(cfg.output_dir))
     print(count_line(report, out_dir))
     for line in summary_lines(report, out_dir):
         print(line)

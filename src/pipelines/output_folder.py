@@ -9,14 +9,15 @@ Only the files a task names as its own are removed; anything else in the folder 
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
 import os
 import tempfile
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Iterator
 
-__all__ = ["check_writable", "remove_owned", "describe_removed", "prepare_output_folder"]
+__all__ = ["check_writable", "remove_owned", "describe_removed", "prepare_output_folder", "staged_output", "LOCK_NAME"]
 
 
 def _not_a_folder(p: Path) -> NotADirectoryError:
@@ -132,3 +133,122 @@ def prepare_output_folder(task: str, out_dir: str | Path, names: Iterable[str] =
         (log or logging.getLogger(task)).info("%s: removed %s of an earlier run, so none passes for this run's",
                                               out_dir, describe_removed(removed))
     return removed
+
+
+# ----------------------------------------------------------------------------- a run staged, then swapped in
+LOCK_NAME = ".windowcount.lock"  # the run writing into the folder: "pid task start-time"
+_STAGING = ".run-"  # OUT/.run-PID/: a run's files until it has succeeded
+_ASIDE = ".previous-"  # OUT/.previous-PID/: the earlier run's files while the new ones move in
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def _take_lock(task: str, out_dir: Path) -> Path:
+    """``OUT/.windowcount.lock`` created for this run, or ``SystemExit`` naming the live run that
+    holds it (a lock whose process is gone is taken over)."""
+    import time
+
+    lock = out_dir / LOCK_NAME
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid_text, holder, *_ = (lock.read_text().split() + ["?", "?"])[:3]
+                pid = int(pid_text)
+            except (OSError, ValueError):
+                pid, holder = -1, "?"
+            if pid > 0 and pid != os.getpid() and _pid_alive(pid):
+                raise SystemExit(f"{task}: output_dir {out_dir} is in use by another run ({holder}, pid {pid}); wait for it "
+                                 f"to end or give another output_dir (two runs into one folder would mix their files)")
+            lock.unlink(missing_ok=True)  # a run that was killed: its lock is stale
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{os.getpid()} {task} {time.strftime('%Y-%m-%dT%H:%M:%S')}\n")
+        return lock
+    raise SystemExit(f"{task}: cannot take the lock {lock} of output_dir {out_dir}")
+
+
+def _owned(out_dir: Path, names: Iterable[str], patterns: Iterable[str]) -> list[Path]:
+    found = [out_dir / n for n in names if (out_dir / n).is_file() or (out_dir / n).is_symlink()]
+    for pat in patterns:
+        found += [p for p in sorted(out_dir.glob(pat)) if p.is_file() or p.is_symlink()]
+    return list(dict.fromkeys(found))
+
+
+def _move_tree(src: Path, dst: Path) -> list[Path]:
+    """Every file under ``src`` renamed to the same place under ``dst`` (folders made); returns
+    the destinations."""
+    moved = []
+    for p in sorted(q for q in src.rglob("*") if q.is_file() or q.is_symlink()):
+        target = dst / p.relative_to(src)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(p, target)
+        moved.append(target)
+    return moved
+
+
+@contextlib.contextmanager
+def staged_output(task: str, out_dir: str | Path, names: Iterable[str] = (), patterns: Iterable[str] = (), *,
+                  folders: Iterable[str] = (), keep: Iterable[str | Path] = (),
+                  log: logging.Logger | None = None) -> Iterator[Path]:
+    """A run's output folder kept whole: yields a staging folder (``OUT/.run-PID/``) the run
+    writes into; when the run ends well, the earlier run's files (``names`` and ``patterns``, as
+    :func:`remove_owned`) are replaced by the new ones, else ``OUT`` is left untouched (a failed,
+    interrupted or killed run never removes a good earlier result, and never leaves half of its
+    own). One run at a time: ``OUT/.windowcount.lock`` names the run; a second is refused while
+    the first lives. Staging folders of killed runs are removed at the next run; ``keep``: files
+    never set aside (this run's own inputs, when they sit in ``OUT`` under an owned name). The
+    folder is checked for writing first (``SystemExit`` as :func:`prepare_output_folder`)."""
+    import shutil
+
+    names, patterns = list(names), list(patterns)
+    out_dir = Path(out_dir)
+    try:
+        check_writable(out_dir, folders=folders, files=[n for n in names if "/" not in n])
+    except OSError as e:
+        raise SystemExit(f"{task}: output_dir {out_dir} is not writable ({e.strerror or e}); give output_dir=DIR "
+                         "a folder you can write") from None
+    lock = _take_lock(task, out_dir)
+    try:
+        for stray in [*out_dir.glob(_STAGING + "*"), *out_dir.glob(_ASIDE + "*")]:
+            pid = stray.name.rsplit("-", 1)[-1]
+            if stray.is_dir() and (not pid.isdigit() or not _pid_alive(int(pid)) or int(pid) == os.getpid()):
+                if stray.name.startswith(_ASIDE):  # a swap killed half-way: the earlier files go back first
+                    _move_tree(stray, out_dir)
+                shutil.rmtree(stray, ignore_errors=True)
+        stage = out_dir / f"{_STAGING}{os.getpid()}"
+        stage.mkdir()
+        try:
+            yield stage
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
+        aside = out_dir / f"{_ASIDE}{os.getpid()}"
+        kept = {Path(k).resolve() for k in keep}
+        old = [p for p in _owned(out_dir, names, patterns) if p.resolve() not in kept]
+        for p in old:  # the earlier run's files out of the way, then this run's in
+            target = aside / p.relative_to(out_dir)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(p, target)
+        _move_tree(stage, out_dir)
+        shutil.rmtree(stage, ignore_errors=True)
+        shutil.rmtree(aside, ignore_errors=True)
+        for d in sorted({p.parent for p in old if p.parent != out_dir}, key=lambda q: len(q.parts), reverse=True):
+            try:
+                d.rmdir()  # a folder only the earlier run's files were in (e.g. report/ of a run now without it)
+            except OSError:
+                pass
+        if old:
+            (log or logging.getLogger(task)).info("%s: replaced %s of an earlier run", out_dir,
+                                                  describe_removed(p.relative_to(out_dir).as_posix() for p in old))
+    finally:
+        lock.unlink(missing_ok=True)

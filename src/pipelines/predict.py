@@ -30,6 +30,7 @@ import json
 import logging
 import os
 import warnings
+from time import perf_counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
@@ -242,23 +243,34 @@ def _with_detections(batch: list[tuple[str, np.ndarray]], run_network: Callable[
 
 def run_predict(cfg: DictConfig) -> dict:
     """Detect windows in ``cfg.source`` and write the files above; returns predict.json's dict."""
-    import hydra
-
-    from windowcount.detections_csv import write_detections_csv
-    from windowcount.eval.coco_metrics import coco_results_text
-    from windowcount.pipelines.detector_loading import load_detector, predict_options
-    from windowcount.pipelines.output_folder import prepare_output_folder
-    from windowcount.provenance import provenance
+    from windowcount.pipelines.output_folder import staged_output
 
     out_dir = Path(str(cfg.output_dir))
     try:
         items = list_inputs(_sources(cfg.source))
     except FileNotFoundError as e:
         raise SystemExit(str(e)) from None
+    # before the model loads: a folder in the way is found now; the run is staged, so a failed or
+    # interrupted one leaves the earlier run's files whole, and they are replaced when it succeeds
+    with staged_output("predict", out_dir, [*OUTPUT_FILES, *earlier_images(out_dir)],
+                       folders=["images"] if cfg.save_images else [], keep=[it.path for it in items], log=log) as stage:
+        record = _predict_into(cfg, items, stage, out_dir)
+    n_windows, by_source = record["windows"]["total"], record["windows"]["by_source"]
+    log.info("%s: %d images, %d windows, %d skipped -> %s", cfg.source, len(record["images"]), n_windows,
+             len(record.get("skipped", [])), out_dir)
+    return record
+
+
+def _predict_into(cfg: DictConfig, items: list[InputFile], stage: Path, out_dir: Path) -> dict:
+    """The detections of ``items`` written into ``stage`` (to be ``out_dir``); predict.json's dict."""
+    import hydra
+
+    from windowcount.detections_csv import write_detections_csv
+    from windowcount.eval.coco_metrics import coco_results_text
+    from windowcount.pipelines.detector_loading import load_detector, predict_options
+    from windowcount.provenance import provenance
+
     save = bool(cfg.save_images)
-    # before the model loads: a folder in the way is found now, and no earlier run's files pass for this one's
-    prepare_output_folder("predict", out_dir, [*OUTPUT_FILES, *earlier_images(out_dir)],
-                          folders=["images"] if save else [], keep=[it.path for it in items], log=log)
     detector, ckpt = load_detector(cfg, "predict")
     post = hydra.utils.instantiate(cfg.postproc) if cfg.get("postproc") is not None else None
     if post is not None and getattr(post, "enabled", True) is False:
@@ -272,6 +284,8 @@ def run_predict(cfg: DictConfig) -> dict:
     dets: list[Detections] = []
     skipped: list[str] = []
     stride = int(cfg.video_stride)
+    verbose = bool(cfg.get("verbose", False))
+    t0 = last = perf_counter()
     total = _count_frames(items, stride) if cfg.progress else None
     results = batched_detections(iter_frames(items, stride), lambda ims: _run_network(detector, ims, kwargs),
                                  batch_size)
@@ -289,15 +303,20 @@ def run_predict(cfg: DictConfig) -> dict:
         shapes.append(img.shape[:2])
         dets.append(d)
         if save:
-            write_image_atomic(out_dir / "images" / annotated_name(name), draw_detections(img, d), order="bgr")
+            write_image_atomic(stage / "images" / annotated_name(name), draw_detections(img, d), order="bgr")
+        if verbose:
+            now = perf_counter()
+            print(f"{name}: {len(d)} window{'s' if len(d) != 1 else ''} ({1000 * (now - last):.0f} ms)", flush=True)
+            last = now
 
-    record = predict_record(provenance=provenance(config=cfg, models=ckpt), source=_sources(cfg.source), out_dir=out_dir, names=names,
-                            shapes=shapes, detections=dets, skipped=skipped, images_saved=save)
-    atomic_write_text(out_dir / "predictions.json", coco_results_text(dets))
-    write_detections_csv(out_dir / "detections.csv", dict(zip(names, dets)))
-    atomic_write_text(out_dir / "predict.json", json.dumps(record, indent=1) + "\n")
+    seconds = perf_counter() - t0
+    record = predict_record(provenance=provenance(config=cfg, models=ckpt), source=_sources(cfg.source), out_dir=out_dir,
+                            names=names, shapes=shapes, detections=dets, skipped=skipped, images_saved=save)
+    atomic_write_text(stage / "predictions.json", coco_results_text(dets))
+    write_detections_csv(stage / "detections.csv", dict(zip(names, dets)))
+    atomic_write_text(stage / "predict.json", json.dumps(record, indent=1) + "\n")
     n_windows, by_source = record["windows"]["total"], record["windows"]["by_source"]
-    log.info("%s: %d images, %d windows, %d skipped -> %s", cfg.source, len(names), n_windows, len(skipped), out_dir)
     extra = f", {len(skipped)} skipped" if skipped else ""
-    print(f"predict: {len(names)} images, {n_windows} windows {by_source}{extra} -> {out_dir}")
+    per = f", {1000 * seconds / len(names):.0f} ms per image" if names else ""
+    print(f"predict: {len(names)} images, {n_windows} windows {by_source}{extra}{per} -> {out_dir}")
     return record

@@ -248,3 +248,15 @@ def test_the_demo_prints_each_step_label_before_its_step(monkeypatch, tmp_path, 
     two = next(i for i, ln in enumerate(lines) if ln.startswith("[2/3]"))
     three = next(i for i, ln in enumerate(lines) if ln.startswith("[3/3]"))
     assert lines[two + 1] == "COUNTING" and lines[three + 1] == "COUNTING"
+
+
+def test_ctrl_c_ends_with_a_line(monkeypatch, capsys):
+    import windowcount.cli.tasks as tasks
+    from windowcount.cli.main import run_task
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setitem(tasks.TASKS, "stats", interrupted)
+    assert run_task("stats", []) == 130
+    assert capsys.readouterr().err.strip() == "windowcount stats: interrupted"

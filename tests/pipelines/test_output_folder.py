@@ -94,3 +94,71 @@ def test_prepare_output_folder_stops_naming_the_folder_and_logs_what_it_removed(
     with caplog.at_level(logging.INFO, logger="evaluate"):
         assert prepare_output_folder("evaluate", tmp_path / "o", ["metrics.json", "table1.md"]) == ["metrics.json"]
     assert "removed metrics.json of an earlier run" in caplog.text
+
+
+def test_a_staged_run_replaces_the_earlier_files_only_when_it_succeeds(tmp_path):
+    """No lost results: a rerun that fails (or is interrupted) leaves the earlier good run as it was,
+    a run that succeeds replaces exactly the files a run owns; the user's own files stay."""
+    from windowcount.pipelines.output_folder import LOCK_NAME, staged_output
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "count.json").write_text("good")
+    (out / "report").mkdir()
+    (out / "report" / "frame_0001.jpg").write_text("old picture")
+    (out / "mine.txt").write_text("not the task's")
+    names, patterns = ("count.json", "unique_windows.csv"), ("report/frame_*.jpg",)
+    for fail in (ValueError("bad input"), KeyboardInterrupt(), SystemExit("count: bad depth_m")):
+        with pytest.raises(type(fail)):
+            with staged_output("count", out, names, patterns) as stage:
+                (stage / "unique_windows.csv").write_text("half of a new run")
+                raise fail
+        assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == [
+            "count.json", "mine.txt", "report", "report/frame_0001.jpg"]  # untouched: no staging, no lock left
+        assert (out / "count.json").read_text() == "good"
+    with staged_output("count", out, names, patterns) as stage:
+        assert stage.parent == out and stage.name.startswith(".run-") and (out / LOCK_NAME).is_file()
+        (stage / "count.json").write_text("new")
+        (stage / "report").mkdir()
+        (stage / "report" / "frame_0002.jpg").write_text("new picture")
+        assert (out / "count.json").read_text() == "good"  # the earlier result stays until this one is whole
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == [
+        "count.json", "mine.txt", "report", "report/frame_0002.jpg"]
+    assert (out / "count.json").read_text() == "new"
+
+
+def test_two_runs_into_one_folder_the_second_is_refused(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from windowcount.pipelines.output_folder import LOCK_NAME, staged_output
+
+    out = tmp_path / "out"
+    with staged_output("count", out, ("count.json",)):
+        with pytest.raises(SystemExit, match=rf"output_dir {out} is in use by another run \(count, pid {os.getpid()}\)"):
+            # the same lock seen from a second process: a live pid holds it
+            code = (f"from windowcount.pipelines.output_folder import staged_output\n"
+                    f"with staged_output('predict', {str(out)!r}, ('x',)): pass\n")
+            r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+            raise SystemExit(r.stderr.strip().splitlines()[-1])
+    # a lock left by a killed run (its pid is gone) is taken over, its staging folder removed
+    (out / LOCK_NAME).write_text("999999999 count 2026-01-01T00:00:00\n")
+    (out / ".run-999999999").mkdir()
+    (out / ".run-999999999" / "count.json").write_text("half")
+    with staged_output("count", out, ("count.json",)) as stage:
+        (stage / "count.json").write_text("whole")
+    assert sorted(p.name for p in out.iterdir()) == ["count.json"] and (out / "count.json").read_text() == "whole"
+
+
+def test_a_swap_killed_half_way_is_put_back_at_the_next_run(tmp_path):
+    from windowcount.pipelines.output_folder import staged_output
+
+    out = tmp_path / "out"
+    (out / ".previous-999999999").mkdir(parents=True)
+    (out / ".previous-999999999" / "count.json").write_text("the earlier good run")
+    with pytest.raises(RuntimeError):
+        with staged_output("count", out, ("count.json",)):
+            raise RuntimeError("this run fails too")
+    assert (out / "count.json").read_text() == "the earlier good run"
+    assert sorted(p.name for p in out.iterdir()) == ["count.json"]

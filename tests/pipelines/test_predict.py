@@ -278,7 +278,10 @@ def test_an_output_folder_in_the_way_stops_before_the_detector_loads(tmp_path, f
     assert FakeBatchDetector.loaded == [] and FakeBatchDetector.batches == []
 
 
-def test_a_rerun_removes_the_earlier_runs_files_first_and_keeps_the_rest(tmp_path, folder, caplog):
+def test_a_failed_rerun_keeps_the_earlier_run_whole_and_a_good_one_replaces_it(tmp_path, folder, caplog):
+    """No lost results (issue 33): a rerun that fails (a missing checkpoint, a detector that runs
+    out of memory) leaves the earlier run's files as they were; one that succeeds replaces exactly
+    the files predict owns (its record names its images), the rest stays."""
     with pytest.warns(PredictWarning):
         run_predict(cfg_for(tmp_path, folder, "postproc=off"))
     out = tmp_path / "out"
@@ -287,17 +290,21 @@ def test_a_rerun_removes_the_earlier_runs_files_first_and_keeps_the_rest(tmp_pat
     (out / "notes.txt").write_text("mine")
     (out / "images" / "mine.png").write_bytes(b"not predict's")
     (out / "images" / "frame_00111.png").write_bytes(b"no record names it")
+    before = {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     other = tmp_path / "other"
     other.mkdir()
     write_rgb(other / "b.png", facade(2))
-    cfg = cfg_for(tmp_path, other, "postproc=off", "detector._target_=tests.pipelines.test_predict.BrokenDetector")
-    with caplog.at_level("INFO", logger="predict"), pytest.raises(RuntimeError, match="out of memory"):
-        run_predict(cfg)
-    # the failed rerun left none of the earlier results to pass for its own
+    for bad in ("detector._target_=tests.pipelines.test_predict.BrokenDetector", f"ckpt={tmp_path / 'missing.safetensors'}"):
+        with pytest.raises((RuntimeError, SystemExit)):
+            run_predict(cfg_for(tmp_path, other, "postproc=off", bad))
+        assert {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    with caplog.at_level("INFO", logger="predict"):
+        run_predict(cfg_for(tmp_path, other, "postproc=off"))
     assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == [
-        "images/frame_00111.png", "images/mine.png", "notes.txt"]
+        "detections.csv", "images/b.png", "images/frame_00111.png", "images/mine.png", "notes.txt", "predict.json",
+        "predictions.json"]
     msg = " ".join(r.getMessage() for r in caplog.records)
-    assert "removed predictions.json, predict.json, detections.csv and 3 files under images/ of an earlier run" in msg
+    assert "replaced predictions.json, predict.json, detections.csv and 3 files under images/ of an earlier run" in msg
 
 
 def test_a_rerun_on_its_own_annotated_images_keeps_them(tmp_path, folder):
