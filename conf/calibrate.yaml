@@ -15,6 +15,8 @@ ckpt: null            # one model file; null: default_ckpt
 default_ckpt: auto    # auto = the shipped model in ${paths.checkpoint_dir} (as evaluate), a path, or null
 backend: onnxruntime  # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
                       #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
+device: cpu                 # where the network runs: cpu | cuda | auto (cuda when the backend has it: torch's GPU,
+                            #   onnxruntime's CUDA provider from onnxruntime-gpu); cuda without one: an error saying so
 
 data:
   split: val          # a threshold is chosen on a validation split

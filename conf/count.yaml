@@ -17,6 +17,8 @@ corrections: null           # JSON {"remove": [ids], "add": [{"frame": NAME, "bo
 ckpt: null                  # detector checkpoint; null: the shipped model in ${paths.checkpoint_dir}
 backend: onnxruntime        # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
                             #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
+device: cpu                 # where the network runs: cpu | cuda | auto (cuda when the backend has it: torch's GPU,
+                            #   onnxruntime's CUDA provider from onnxruntime-gpu); cuda without one: an error saying so
 output_dir: ${hydra:runtime.output_dir}   # checked writable first; a rerun removes the earlier count.json, CSVs, *.png, report.html (+ report/), exports
 
 method: null                # null: mapping.method

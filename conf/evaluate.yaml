@@ -20,6 +20,8 @@ default_ckpt: auto    # when neither ckpt nor ckpts is given: auto = ${paths.def
                       # (a folder without it: its first *.safetensors|*.ckpt|*.pt|*.pth, sorted; as count.py), a path, or null
 backend: onnxruntime  # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
                       #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
+device: cpu                 # where the network runs: cpu | cuda | auto (cuda when the backend has it: torch's GPU,
+                            #   onnxruntime's CUDA provider from onnxruntime-gpu); cuda without one: an error saying so
 
 data:
   split: test         # evaluation split by default; data.split=val|train|all to change

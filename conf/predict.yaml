@@ -16,6 +16,8 @@ source: ???                 # image file, folder, glob pattern or video file
 ckpt: null                  # detector model file; null: the shipped model in ${paths.checkpoint_dir}
 backend: onnxruntime        # the detector's network runtime: torch | onnxruntime | openvino (optional: pip install openvino==2026.5.0);
                             #   the last two run NAME.onnx beside the model file (exported once when missing, needs torch + onnx)
+device: cpu                 # where the network runs: cpu | cuda | auto (cuda when the backend has it: torch's GPU,
+                            #   onnxruntime's CUDA provider from onnxruntime-gpu); cuda without one: an error saying so
 output_dir: ${hydra:runtime.output_dir}
 
 detector:
@@ -34,6 +36,7 @@ batch_size: 4               # images per network call; with the default window_p
                             # image, so images go one at a time: batching applies with predict.long_side=N
                             # or predict.window_px=null
 video_stride: 1             # videos: every Nth frame
+video_output: mp4           # videos (with save_images): mp4, one annotated OUT/<name>_windows.mp4 each; png, a PNG per frame under images/
 save_images: true           # OUT/images/<name>: windows drawn, coloured by source
 progress: true
 verbose: false              # a line per image: its window count and time (ms)

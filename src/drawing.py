@@ -40,14 +40,30 @@ def _polylines_by_source(img: np.ndarray, quads: np.ndarray, sources: np.ndarray
         cv2.polylines(img, polys, True, source_colour(src), thickness, cv2.LINE_AA)
 
 
-def draw_detections(image_rgb: np.ndarray, det: Detections) -> np.ndarray:
-    """BGR copy of the image, same size, with the windows' quads as polygons coloured by source
-    and a legend (source: count, model and template always listed) on a light panel in the
-    top-left corner; line and text sizes scale with the image."""
+def _write_scores(img: np.ndarray, det: Detections, sources: np.ndarray) -> None:
+    """Each window's score just above its box's top-left corner, in its source's colour on a dark
+    outline (legible on light and dark walls)."""
+    h, w = img.shape[:2]
+    font, fs = cv2.FONT_HERSHEY_SIMPLEX, max(0.3, max(h, w) / 2000)
+    th = max(1, int(round(fs * 2)))
+    for box, sc, src in zip(det.boxes, det.scores, sources):
+        x, y = int(np.clip(box[0], 0, w - 1)), int(np.clip(box[1] - 3, 10, h - 1))
+        text = f"{float(sc):.2f}"
+        cv2.putText(img, text, (x, y), font, fs, (0, 0, 0), th + 2, cv2.LINE_AA)
+        cv2.putText(img, text, (x, y), font, fs, source_colour(src), th, cv2.LINE_AA)
+
+
+def draw_detections(image_rgb: np.ndarray, det: Detections, *, scores: bool = True) -> np.ndarray:
+    """BGR copy of the image, same size, with the windows' quads as polygons coloured by source,
+    each window's score written at its top-left corner (``scores``), and a legend (source:
+    count, model and template always listed) on a light panel in the top-left corner; line and
+    text sizes scale with the image."""
     img = _rgb_to_bgr(image_rgb)
     h, w = img.shape[:2]
     sources = det.sources.astype(str)
     _polylines_by_source(img, det.quads, sources, max(1, int(round(max(h, w) / 600))))
+    if scores and len(det):
+        _write_scores(img, det, sources)
     names = ["model", "template"] + sorted(set(sources.tolist()) - {"model", "template"})
     items = [(f"{s}: {int(np.sum(sources == s))}", source_colour(s)) for s in names]
     font, fs = cv2.FONT_HERSHEY_SIMPLEX, max(0.35, max(h, w) / 1600)

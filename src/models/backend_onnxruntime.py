@@ -14,7 +14,7 @@ class OnnxRuntimeBackend:
 
     name = "onnxruntime"
 
-    def __init__(self, onnx_path: str | Path, checkpoint: str | Path, threads: int | None = None) -> None:
+    def __init__(self, onnx_path: str | Path, checkpoint: str | Path, threads: int | None = None, cuda: bool = False) -> None:
         try:
             import onnxruntime as ort
         except ImportError as e:
@@ -30,7 +30,8 @@ class OnnxRuntimeBackend:
         opts.log_severity_level = 3  # warnings about unused initializers of the float16 casts are noise
         onnx_path = Path(onnx_path)
         try:
-            self.session = ort.InferenceSession(str(onnx_path), opts, providers=["CPUExecutionProvider"])
+            providers = (["CUDAExecutionProvider"] if cuda else []) + ["CPUExecutionProvider"]
+            self.session = ort.InferenceSession(str(onnx_path), opts, providers=providers)
         except Exception as e:  # InvalidProtobuf, Fail, ...: a cut-off or foreign file
             raise ValueError(f"{onnx_path}: onnxruntime cannot load it ({type(e).__name__}: {e}); "
                              f"re-export it with `windowcount export ckpt={checkpoint} out={onnx_path} format=onnx`") from None

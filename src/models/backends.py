@@ -15,6 +15,7 @@ from typing import Protocol
 import numpy as np
 
 BACKENDS = ("torch", "onnxruntime", "openvino")
+DEVICES = ("cpu", "cuda", "auto")
 
 
 class MapsBackend(Protocol):
@@ -33,7 +34,39 @@ def check_backend(backend: str) -> str:
     return backend
 
 
-def onnx_backend(backend: str, checkpoint: str | Path, threads: int | None = None, long_side: int = 384) -> MapsBackend:
+def resolve_device(device: str, backend: str) -> str:
+    """``device`` (cpu | cuda | auto) as the ``backend`` can run it: ``cpu`` or ``cuda`` (auto:
+    cuda where the backend has it, else cpu); ``cuda`` where it has none is a ValueError saying
+    what would give it."""
+    device = str(device)
+    if device not in DEVICES:
+        raise ValueError(f"device: unknown device {device!r}; expected one of {'|'.join(DEVICES)}")
+    if device == "cpu":
+        return "cpu"
+    if backend == "torch":
+        import torch
+
+        if torch.cuda.is_available():
+            return "cuda"
+        if device == "cuda":
+            raise ValueError("device=cuda: torch sees no CUDA GPU here; give device=cpu (or device=auto)")
+        return "cpu"
+    if backend == "onnxruntime":
+        import onnxruntime as ort
+
+        if "CUDAExecutionProvider" in ort.get_available_providers():
+            return "cuda"
+        if device == "cuda":
+            raise ValueError("device=cuda: this onnxruntime has no CUDA provider (the onnxruntime-gpu package gives it, "
+                             "with a CUDA GPU); give device=cpu, or backend=torch on a CUDA machine")
+        return "cpu"
+    if device == "cuda":
+        raise ValueError(f"device=cuda: backend={backend} runs on the CPU here; give device=cpu, or backend=torch")
+    return "cpu"
+
+
+def onnx_backend(backend: str, checkpoint: str | Path, threads: int | None = None, long_side: int = 384,
+                 device: str = "cpu") -> MapsBackend:
     """The ``onnxruntime`` or ``openvino`` backend on the ``.onnx`` of ``checkpoint`` (exported
     once when missing, :func:`~windowcount.models.onnx_file.onnx_for_checkpoint`), checked to
     belong to it."""
@@ -44,9 +77,10 @@ def onnx_backend(backend: str, checkpoint: str | Path, threads: int | None = Non
     if backend == "onnxruntime":
         from windowcount.models.backend_onnxruntime import OnnxRuntimeBackend
 
-        return OnnxRuntimeBackend(path, Path(checkpoint), threads)
+        return OnnxRuntimeBackend(path, Path(checkpoint), threads, cuda=resolve_device(device, backend) == "cuda")
     if backend == "openvino":
         from windowcount.models.backend_openvino import OpenVinoBackend
 
+        resolve_device(device, backend)  # the CPU only: device=cuda is refused with a word
         return OpenVinoBackend(path, Path(checkpoint), threads)
     raise ValueError(f"detector.backend: {backend!r} does not run an .onnx; expected onnxruntime|openvino")

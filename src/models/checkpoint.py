@@ -144,14 +144,22 @@ DEFAULT_MODEL_NAME = "window_detector.safetensors"
 
 def resolve_checkpoint(ckpt: str | Path | None, checkpoint_dir: str | Path | None, hint: str = "pass ckpt=PATH",
                        default_model: str | None = DEFAULT_MODEL_NAME) -> Path:
-    """The model file a task uses: ``ckpt`` when given (it must exist), else the default model of
-    ``checkpoint_dir`` (:func:`find_shipped_checkpoint` with ``default_model``); FileNotFoundError
-    naming the file or the folder otherwise (``hint``: what the user can do instead, ending the
-    folder's message)."""
+    """The model file a task uses: ``ckpt`` when given (a path, else the name of a shipped model
+    file in ``checkpoint_dir`` or its ``pretrained/``: ``ckpt=paper_shufflenet.safetensors`` works
+    from any folder), else the default model of ``checkpoint_dir`` (:func:`find_shipped_checkpoint`
+    with ``default_model``); FileNotFoundError naming every place looked in otherwise (``hint``:
+    what the user can do instead, ending the folder's message)."""
     if ckpt:
         p = Path(str(ckpt)).expanduser()
+        looked = [p]
+        if not p.is_file() and checkpoint_dir is not None and not p.is_absolute():
+            for folder in (Path(str(checkpoint_dir)), Path(str(checkpoint_dir)) / "pretrained"):
+                looked.append(folder / p)
+                if (folder / p).is_file():
+                    return folder / p
         if not p.is_file():
-            raise FileNotFoundError(f"checkpoint {p} not found (ckpt=PATH)")
+            raise FileNotFoundError(f"checkpoint {p} not found (looked for {', '.join(str(q) for q in looked)}); "
+                                    "give ckpt=PATH, or the name of a shipped model file")
         return p
     found = find_shipped_checkpoint(checkpoint_dir, default_model)
     if found is None:  # (the shipped model is NAME.safetensors + NAME.yaml; it wins over training checkpoints)

@@ -23,7 +23,7 @@ import numpy as np
 from windowcount.codec.letterbox import Letterbox, apply_letterbox, make_letterbox, to_rgb3
 from windowcount.codec.window_codec import CodecConfig, decode, flip_merge, flip_merge_offsets
 from windowcount.geometry import nms
-from windowcount.models.backends import MapsBackend, check_backend, onnx_backend
+from windowcount.models.backends import MapsBackend, check_backend, onnx_backend, resolve_device
 from windowcount.models.checkpoint import read_model_config, read_model_file
 from windowcount.postproc.nms import suppress_candidates
 from windowcount.structures import Detections
@@ -193,14 +193,16 @@ class WindowDetector:
         """Load a ``.ckpt`` or ``.safetensors`` (+ its yaml); ``codec`` overrides decoding keys.
         ``backend``: torch | onnxruntime | openvino (the last two run ``NAME.onnx`` beside the
         model file, exported once when missing); ``threads``: the backend's CPU threads (None:
-        its default). ``device`` applies to torch."""
+        its default). ``device``: cpu | cuda | auto (``models.backends.resolve_device``: onnxruntime's
+        CUDA provider when installed; cuda where the backend has none is an error saying so)."""
         check_backend(str(backend))
         if backend == "torch":
             cfg, sd = read_model_file(path)
-            return cls.from_config(cfg, sd, device, codec, threads)
+            return cls.from_config(cfg, sd, resolve_device(str(device), "torch"), codec, threads)
         cfg = read_model_config(path)
         codec_cfg = cls._codec(cfg, codec)
-        return cls(onnx_backend(str(backend), path, threads, int(codec_cfg.input_long_side)), codec_cfg, name=str(cfg.get("name", "")))
+        return cls(onnx_backend(str(backend), path, threads, int(codec_cfg.input_long_side), device=str(device)), codec_cfg,
+                   name=str(cfg.get("name", "")))
 
     @property
     def config(self) -> dict:

@@ -91,8 +91,6 @@ def check_calibration_data(data: Mapping, allowed_splits: Sequence[str]) -> None
 
 def calibrate_from_config(cfg: DictConfig) -> dict:
     """Run the calibration described by ``conf/calibrate.yaml``; returns the calibration.json object."""
-    from hydra.utils import instantiate
-
     from windowcount.atomic_io import atomic_write_text
     from windowcount.pipelines.eval_run import json_safe, run_evaluation
     from windowcount.pipelines.evaluation import find_default_checkpoint, resolve_checkpoints
@@ -123,8 +121,9 @@ def calibrate_from_config(cfg: DictConfig) -> dict:
         raise ValueError(f"calibrate: score_threshold {op} is below predict.score_threshold {decode_floor}: "
                          "P / R there would miss the windows scoring in between; lower predict.score_threshold")
     dataset = instantiate_dataset(cfg.data, "calibrate")
-    detector = instantiate(cfg.detector)(path)
-    from windowcount.pipelines.detector_loading import predict_options
+    from windowcount.pipelines.detector_loading import detector_factory, predict_options
+
+    detector = detector_factory(cfg)(path)  # with the task's backend, threads and device
 
     predict_kwargs = predict_options(cfg.predict)
     result = run_evaluation({name: lambda image: detector.predict(image, **predict_kwargs)}, None, dataset,

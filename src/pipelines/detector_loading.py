@@ -13,7 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from windowcount.models.checkpoint import DEFAULT_MODEL_NAME, resolve_checkpoint
 from windowcount.structures import Detector
 
-TASK_KEYS = ("backend", "threads")  # top-level task keys handed to a detector factory that takes them
+TASK_KEYS = ("backend", "threads", "device")  # top-level task keys handed to a detector factory that takes them
 
 
 def takes_keyword(fn: Callable[..., Any], name: str) -> bool:
@@ -35,7 +35,7 @@ def predict_options(predict: Any) -> dict[str, Any]:
 
 def detector_factory(cfg: DictConfig) -> Callable[[str], Detector]:
     """``cfg.detector`` (a ``_partial_`` factory PATH -> detector), with the task's top-level
-    ``backend`` (torch | onnxruntime | openvino) and ``threads`` bound when the factory takes them
+    ``backend`` (torch | onnxruntime | openvino), ``threads`` and ``device`` bound when the factory takes them
     and the ``detector:`` node does not set them itself (another factory, e.g. a test's, is left
     as it is)."""
     factory = hydra.utils.instantiate(cfg.detector)

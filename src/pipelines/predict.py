@@ -164,23 +164,69 @@ def annotated_name(name: str) -> str:
     return name if Path(name).suffix.lower() in _WRITABLE else f"{name}.png"
 
 
+def annotated_video_name(video_name: str) -> str:
+    """``sub/clip.mp4`` -> ``sub/clip_windows.mp4``: the annotated video, beside predict.json."""
+    return f"{video_name.rsplit('.', 1)[0]}_windows.mp4"
+
+
+class AnnotatedVideos:
+    """The annotated frames of each input video written as one MP4 (mp4v) per video under
+    ``folder``, at the video's frame rate over ``stride``; a writer is opened at a video's first
+    frame and closed at the end (:meth:`close`: the files written, relative to ``folder``)."""
+
+    def __init__(self, folder: Path, items: Sequence[InputFile], stride: int) -> None:
+        self.folder, self.stride = folder, max(1, int(stride))
+        # a video frame's name is frame_name(video, i): "<video stem>_<6 digits>.png"
+        self.of_frame = {frame_name(it.name, 0)[: -len("000000.png")]: it for it in items if it.video}
+        self.writers: dict[str, Any] = {}
+        self.frames: dict[str, int] = {}
+
+    def video_of(self, frame: str) -> InputFile | None:
+        return self.of_frame.get(frame[: -len("000000.png")]) if frame.endswith(".png") else None
+
+    def add(self, item: InputFile, frame_bgr: np.ndarray) -> None:
+        wr = self.writers.get(item.name)
+        if wr is None:
+            cap = cv2.VideoCapture(str(item.path))
+            fps = (cap.get(cv2.CAP_PROP_FPS) or 30.0) / self.stride
+            cap.release()
+            out = self.folder / annotated_video_name(item.name)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            h, w = frame_bgr.shape[:2]
+            wr = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*"mp4v"), max(fps, 1.0), (w, h))
+            if not wr.isOpened():
+                raise SystemExit(f"predict: OpenCV cannot write the MP4 {out} here; give video_output=png "
+                                 "(a PNG per frame)")
+            self.writers[item.name] = wr
+        wr.write(frame_bgr)
+        self.frames[item.name] = self.frames.get(item.name, 0) + 1
+
+    def close(self) -> list[dict[str, Any]]:
+        for wr in self.writers.values():
+            wr.release()
+        return [{"source": n, "file": annotated_video_name(n), "frames": self.frames[n]} for n in self.writers]
+
+
 def earlier_images(out_dir: Path) -> list[str]:
     """The images/ files an earlier run wrote into ``out_dir``, as its predict.json lists them
     (relative to ``out_dir``); none when there is no readable record of saved images, so that
     images/ files no record names are never taken for predict's."""
     try:
         record = json.loads((out_dir / "predict.json").read_text(encoding="utf-8"))
-        if (record.get("files") or {}).get("images") != "images/":
-            return []
-        return [f"images/{annotated_name(im['file_name'])}" for im in record["images"]
-                if isinstance(im, dict) and isinstance(im.get("file_name"), str)]
+        files = record.get("files") or {}
+        videos = [v["file"] for v in files.get("videos") or [] if isinstance(v, dict) and isinstance(v.get("file"), str)
+                  and ".." not in Path(v["file"]).parts]
+        if files.get("images") != "images/":
+            return videos
+        return [*videos, *(f"images/{annotated_name(im['file_name'])}" for im in record["images"]
+                           if isinstance(im, dict) and isinstance(im.get("file_name"), str))]
     except (OSError, ValueError, AttributeError, KeyError, TypeError):  # no or another file: nothing known
         return []
 
 
 def predict_record(*, provenance: dict[str, Any], source: str | list[str], out_dir: Path, names: Sequence[str],
                    shapes: Sequence[tuple[int, int]], detections: Sequence[Detections], skipped: Sequence[str],
-                   images_saved: bool) -> dict:
+                   images_saved: bool, videos: Sequence[dict[str, Any]] = ()) -> dict:
     """``predict.json``: the run's record; its ``images`` carry the ids of predictions.json
     (1, 2, ... in the order of ``names``, as :func:`windowcount.eval.coco_metrics.coco_results_text`)."""
     from windowcount.eval.coco_metrics import CATEGORIES, coco_images
@@ -200,7 +246,8 @@ def predict_record(*, provenance: dict[str, Any], source: str | list[str], out_d
         "skipped": list(skipped),
         "windows": {"total": int(sum(len(d) for d in detections)), "by_source": by_source},
         "files": {"predictions": "predictions.json", "detections": "detections.csv",
-                  "images": "images/" if images_saved else None},
+                  "images": "images/" if images_saved else None,
+                  "videos": list(videos)},  # each input video's annotated MP4 (video_output=mp4)
     }
 
 
@@ -285,6 +332,10 @@ def _predict_into(cfg: DictConfig, items: list[InputFile], stage: Path, out_dir:
     skipped: list[str] = []
     stride = int(cfg.video_stride)
     verbose = bool(cfg.get("verbose", False))
+    as_mp4 = str(cfg.get("video_output", "mp4")) == "mp4"
+    if str(cfg.get("video_output", "mp4")) not in ("mp4", "png"):
+        raise SystemExit(f"predict: video_output must be mp4 or png, got {cfg.video_output!r}")
+    sink = AnnotatedVideos(stage, items, stride)
     t0 = last = perf_counter()
     total = _count_frames(items, stride) if cfg.progress else None
     results = batched_detections(iter_frames(items, stride), lambda ims: _run_network(detector, ims, kwargs),
@@ -303,15 +354,22 @@ def _predict_into(cfg: DictConfig, items: list[InputFile], stage: Path, out_dir:
         shapes.append(img.shape[:2])
         dets.append(d)
         if save:
-            write_image_atomic(stage / "images" / annotated_name(name), draw_detections(img, d), order="bgr")
+            video = sink.video_of(name) if as_mp4 else None
+            if video is not None:
+                sink.add(video, draw_detections(img, d))
+            else:
+                write_image_atomic(stage / "images" / annotated_name(name), draw_detections(img, d), order="bgr")
         if verbose:
             now = perf_counter()
             print(f"{name}: {len(d)} window{'s' if len(d) != 1 else ''} ({1000 * (now - last):.0f} ms)", flush=True)
             last = now
 
     seconds = perf_counter() - t0
+    videos = sink.close()
+    pngs = any(sink.video_of(n) is None or not as_mp4 for n in names)  # a PNG was written under images/
     record = predict_record(provenance=provenance(config=cfg, models=ckpt), source=_sources(cfg.source), out_dir=out_dir,
-                            names=names, shapes=shapes, detections=dets, skipped=skipped, images_saved=save)
+                            names=names, shapes=shapes, detections=dets, skipped=skipped, images_saved=save and pngs,
+                            videos=videos)
     atomic_write_text(stage / "predictions.json", coco_results_text(dets))
     write_detections_csv(stage / "detections.csv", dict(zip(names, dets)))
     atomic_write_text(stage / "predict.json", json.dumps(record, indent=1) + "\n")

@@ -194,12 +194,20 @@ def test_count_of_several_flights_gives_a_folder_each_and_one_table(tmp_path, ca
 
 def test_export_finds_a_shipped_model_by_name_and_says_where_it_looked(tmp_path):
     from windowcount.config import CHECKPOINT_DIR
-    from windowcount.pipelines.export import resolve_checkpoint
+    from windowcount.models.checkpoint import resolve_checkpoint
+    from windowcount.pipelines.export import export_from_config
+    from omegaconf import OmegaConf
 
     assert resolve_checkpoint("window_detector.safetensors", CHECKPOINT_DIR) == CHECKPOINT_DIR / "window_detector.safetensors"
     assert resolve_checkpoint("source_fpn.safetensors", CHECKPOINT_DIR) == CHECKPOINT_DIR / "pretrained" / "source_fpn.safetensors"
-    with pytest.raises(SystemExit, match=r"nope.safetensors not found \(looked for nope.safetensors, .*checkpoints/nope"):
+    with pytest.raises(FileNotFoundError, match=r"nope.safetensors not found \(looked for nope.safetensors, .*checkpoints/nope"):
         resolve_checkpoint("nope.safetensors", CHECKPOINT_DIR)
+    cfg = OmegaConf.create({"ckpt": "window_detector.safetensors", "out": str(tmp_path / "copy.safetensors"),
+                            "format": "safetensors", "codec": {}, "paths": {"checkpoint_dir": str(CHECKPOINT_DIR)}})
+    assert export_from_config(cfg) == tmp_path / "copy.safetensors" and (tmp_path / "copy.yaml").is_file()
+    cfg.ckpt = "nope.safetensors"
+    with pytest.raises(SystemExit, match=r"^export: checkpoint nope.safetensors not found \(looked for"):
+        export_from_config(cfg)
 
 
 def test_missing_data_names_the_keys_and_the_folder(tmp_path):

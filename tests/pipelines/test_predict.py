@@ -109,7 +109,8 @@ def test_folder_writes_images_json_and_csv(tmp_path, folder, capsys):
     assert record["categories"] == [{"id": 1, "name": "window"}]
     assert record["skipped"] == ["frame_00120.png"]
     assert record["windows"] == {"total": 9, "by_source": {"model": 9}}
-    assert record["files"] == {"predictions": "predictions.json", "detections": "detections.csv", "images": "images/"}
+    assert record["files"] == {"predictions": "predictions.json", "detections": "detections.csv", "images": "images/",
+                               "videos": []}  # no input video: no annotated MP4
     # predictions.json: a bare COCO results list, one window each
     anns = json.loads((out / "predictions.json").read_text())
     assert isinstance(anns, list) and len(anns) == 2 + 3 + 4  # one window of each image missed, 0.2 one dropped
@@ -209,11 +210,26 @@ def test_video_frames_with_stride(tmp_path):
             break
     if clip is None:
         pytest.skip("no video codec available to OpenCV")
-    doc = run_predict(cfg_for(tmp_path, clip, "video_stride=2", "postproc=off"))
+    doc = run_predict(cfg_for(tmp_path, clip, "video_stride=2", "postproc=off", "video_output=png"))
     names = [im["file_name"] for im in doc["images"]]
     assert names == ["clip_000000.png", "clip_000002.png", "clip_000004.png"]
     assert sorted(p.name for p in (tmp_path / "out" / "images").iterdir()) == names
     assert [len(d) for d in read_detections_csv(tmp_path / "out" / "detections.csv").values()] == [1, 3, 2]
+    # by default: one annotated video beside the JSON and CSV, no PNG per frame
+    doc = run_predict(cfg_for(tmp_path, clip, "video_stride=2", "postproc=off"))
+    out = tmp_path / "out"
+    assert doc["files"]["videos"] == [{"source": clip.name, "file": f"{clip.stem}_windows.mp4", "frames": 3}]
+    assert doc["files"]["images"] is None and not (out / "images").exists()  # the PNG run's images replaced
+    cap = cv2.VideoCapture(str(out / f"{clip.stem}_windows.mp4"))
+    frames = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(f)
+    assert len(frames) == 3 and frames[0].shape[:2] == (H, W)
+    assert abs(cap.get(cv2.CAP_PROP_FPS) - 5.0) < 0.01  # 10 fps over a stride of 2
+    assert [len(d) for d in read_detections_csv(out / "detections.csv").values()] == [1, 3, 2]
 
 
 def test_bad_source_and_inputs(tmp_path, folder):
@@ -331,3 +347,36 @@ def test_a_list_of_sources_gives_every_file_once(tmp_path):
         list_inputs([])
     with pytest.raises(FileNotFoundError, match="is not an image, a video"):
         list_inputs([str(tmp_path / "a.jpg"), str(tmp_path / "nope.jpg")])
+
+
+def test_device_is_checked_and_says_what_would_give_a_gpu(monkeypatch):
+    """device=cpu|cuda|auto for every task that runs the network: auto falls back to the CPU,
+    cuda where the backend has none is an error naming what would give it."""
+    import onnxruntime as ort
+    import torch
+    from windowcount.models.backends import resolve_device
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    monkeypatch.setattr(ort, "get_available_providers", lambda: ["CPUExecutionProvider"])
+    for backend in ("torch", "onnxruntime", "openvino"):
+        assert resolve_device("cpu", backend) == "cpu" and resolve_device("auto", backend) == "cpu"
+    with pytest.raises(ValueError, match="torch sees no CUDA GPU"):
+        resolve_device("cuda", "torch")
+    with pytest.raises(ValueError, match="no CUDA provider \\(the onnxruntime-gpu package gives it"):
+        resolve_device("cuda", "onnxruntime")
+    with pytest.raises(ValueError, match="backend=openvino runs on the CPU here"):
+        resolve_device("cuda", "openvino")
+    with pytest.raises(ValueError, match="unknown device 'gpu'; expected one of cpu|cuda|auto"):
+        resolve_device("gpu", "torch")
+    monkeypatch.setattr(ort, "get_available_providers", lambda: ["CUDAExecutionProvider", "CPUExecutionProvider"])
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert resolve_device("auto", "onnxruntime") == resolve_device("cuda", "torch") == "cuda"
+
+
+def test_verbose_prints_a_line_per_image_and_the_last_line_the_time(tmp_path, folder, capsys):
+    with pytest.warns(PredictWarning):
+        doc = run_predict(cfg_for(tmp_path, folder, "postproc=off", "verbose=true"))
+    lines = capsys.readouterr().out.splitlines()
+    per = [ln for ln in lines if re.match(r"^\S+\.png: \d+ windows? \(\d+ ms\)$", ln)]
+    assert len(per) == len(doc["images"])
+    assert re.match(rf"^predict: {len(doc['images'])} images, \d+ windows .* ms per image -> ", lines[-1])
