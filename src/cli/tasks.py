@@ -17,10 +17,16 @@ CONFIG_PATH = "pkg://windowcount.conf"
 
 
 def require(cfg: DictConfig, task: str, *keys: str) -> None:
-    """A clear message (not a traceback) for a required key left out."""
+    """A clear message (not a traceback) for a required key left out, and for a value that is no
+    number, out of its range or too large (``pipelines.task_values``), before any work."""
     for key in keys:
         if OmegaConf.is_missing(cfg, key):
             raise SystemExit(f"{task}: give {key}=... (windowcount {task} --help lists the keys)")
+    from windowcount.pipelines.task_values import check_values
+
+    wrong = check_values(task, cfg)
+    if wrong:
+        raise SystemExit(wrong)
 
 
 @hydra.main(config_path=CONFIG_PATH, config_name="train", version_base="1.3")
@@ -34,6 +40,7 @@ def train(cfg: DictConfig) -> float | None:
 
 @hydra.main(config_path=CONFIG_PATH, config_name="evaluate", version_base="1.3")
 def evaluate(cfg: DictConfig) -> None:
+    require(cfg, "evaluate")
     from windowcount.pipelines.evaluation import evaluate_from_config
 
     evaluate_from_config(cfg)
@@ -41,6 +48,7 @@ def evaluate(cfg: DictConfig) -> None:
 
 @hydra.main(config_path=CONFIG_PATH, config_name="calibrate", version_base="1.3")
 def calibrate(cfg: DictConfig) -> None:
+    require(cfg, "calibrate")
     from windowcount.pipelines.calibration import calibrate_from_config
 
     calibrate_from_config(cfg)
@@ -64,6 +72,7 @@ def predict(cfg: DictConfig) -> None:
 
 @hydra.main(config_path=CONFIG_PATH, config_name="synthetic", version_base="1.3")
 def synthesize(cfg: DictConfig) -> None:
+    require(cfg, "synthesize")
     from windowcount.pipelines.data_tools import run_synthesize
 
     run_synthesize(cfg)
@@ -88,6 +97,7 @@ def stats(cfg: DictConfig) -> None:
 
 @hydra.main(config_path=CONFIG_PATH, config_name="show", version_base="1.3")
 def show(cfg: DictConfig) -> None:
+    require(cfg, "show")
     from windowcount.pipelines.data_tools import run_show
 
     run_show(cfg)
