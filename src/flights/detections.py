@@ -6,16 +6,42 @@ flight's telemetry log, so only a flight can map it.
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
+import numpy as np
+
 from windowcount.detections_csv import (
-    DetectionsCSVError, check_for_frames, is_legacy, parse_legacy, parse_plain, read_lines, to_detections,
+    CsvBoxes, DetectionsCSVError, check_for_frames, is_legacy, parse_legacy, parse_plain, read_lines, to_detections,
 )
 from windowcount.flights.record import Flight, FlightError
 from windowcount.flights.warnings_log import record_warning
 from windowcount.structures import Detections
 
 __all__ = ["read_detections"]
+
+
+def _without_repeats(keys: list[str], parsed: CsvBoxes, path: Path, flight: Flight) -> tuple[list[str], CsvBoxes]:
+    """Rows that repeat an earlier row exactly (same image, box and score: a concatenated or
+    re-exported file) kept once, with a recorded warning; a window is never two of itself (every
+    row given twice turned 8 windows into 13)."""
+    if not len(parsed.boxes):
+        return keys, parsed
+    codes = np.unique(np.asarray(keys, dtype=object).astype(str), return_inverse=True)[1]
+    rows = np.column_stack([codes, np.round(parsed.boxes, 3), np.round(parsed.scores.astype(np.float64), 4)])
+    _, first = np.unique(rows, axis=0, return_index=True)
+    keep = np.zeros(len(rows), bool)
+    keep[first] = True
+    if keep.all():
+        return keys, parsed
+    dup = np.flatnonzero(~keep)
+    record_warning(flight.warnings, f"{path}: {len(dup)} rows repeat an earlier row exactly (same image, box and score; "
+                                    f"lines {parsed.line[dup][:10].tolist()}): each window counted once (a file "
+                                    "concatenated or exported twice?)")
+    kept = dataclasses.replace(parsed, images=[n for n, k in zip(parsed.images, keep) if k] if parsed.images else [],
+                               line=parsed.line[keep], boxes=parsed.boxes[keep], scores=parsed.scores[keep],
+                               sources=np.asarray(parsed.sources)[keep])
+    return [k for k, ok in zip(keys, keep) if ok], kept
 
 
 def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
@@ -51,6 +77,7 @@ def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
         keys = [Path(n).name for n in parsed.images]
     for msg in notes:
         record_warning(flight.warnings, msg)
+    keys, parsed = _without_repeats(keys, parsed, path, flight)
     if parsed.non_finite_lines:
         record_warning(flight.warnings, f"{path}: {len(parsed.non_finite_lines)} rows with non-finite boxes ignored "
                                         f"(lines {parsed.non_finite_lines[:10]})")

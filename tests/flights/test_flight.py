@@ -453,3 +453,20 @@ def test_detections_of_a_flight_keep_the_last_row_whatever_the_file_ends_with(tm
                                                   "bakul3_002_000130.png": 2}
     np.testing.assert_array_equal(d["bakul3_002_000100.png"].boxes, [[5, 6, 7, 8]])
     assert f.warnings == []
+
+
+def test_rows_given_twice_count_once_with_a_warning(tmp_path):
+    """Every detection row twice (a concatenated or re-exported CSV): each window once, and said."""
+    root = _bakul(tmp_path, heights=(130, 90, 100))
+    f = read_flight(root)
+    rows = ["bakul3_002_00090.png,1,2,30,40,0.9,model", "bakul3_002_00090.png,50,2,80,40,0.8,model",
+            "bakul3_002_000130.png,5,6,37,48,0.7,model"]
+    plain = tmp_path / "twice.csv"
+    plain.write_text("image,x1,y1,x2,y2,score,source\n" + "\n".join(rows + rows) + "\n")
+    with pytest.warns(FlightWarning, match="3 rows repeat an earlier row exactly"):
+        d = read_detections(plain, f)
+    assert len(d["bakul3_002_00090.png"]) == 2 and len(d["bakul3_002_000130.png"]) == 1
+    assert any("lines [5, 6, 7]" in w for w in f.warnings)
+    once = tmp_path / "once.csv"  # two windows of one frame with the same box but other scores: both kept
+    once.write_text("image,x1,y1,x2,y2,score\nbakul3_002_00090.png,1,2,30,40,0.9\nbakul3_002_00090.png,1,2,30,40,0.5\n")
+    assert len(read_detections(once, read_flight(root))["bakul3_002_00090.png"]) == 2
