@@ -116,6 +116,29 @@ def _list_images(image_dir: Path) -> list[str]:
     return sorted((p.name for p in image_dir.iterdir() if p.suffix.lower() in IMAGE_EXTS and p.is_file()), key=natural_key)
 
 
+SEQUENCE_KEYS = {"camera": ("width", "height", "fx", "fy", "cx", "cy"), "distortion": None, "depth_m": None,
+                 "pitch_offset_deg": None, "telemetry": None, "frame_times": None, "facade": ("width_m", "height_m")}
+
+
+def _check_keys(path: Path, data: dict) -> None:
+    """An unknown key of sequence.yaml (``depht_m: 3.0``) is an error naming the closest ones: a
+    typo would otherwise be ignored and the flight counted with the default."""
+    import difflib
+
+    for key, value in data.items():
+        if key not in SEQUENCE_KEYS:
+            close = difflib.get_close_matches(str(key), list(SEQUENCE_KEYS), n=2, cutoff=0.6)
+            hint = f"; did you mean {' or '.join(close)}?" if close else ""
+            raise FlightError(f"{path}: unknown key {key!r}{hint} (the keys: {', '.join(SEQUENCE_KEYS)})")
+        sub = SEQUENCE_KEYS[key]
+        if sub and isinstance(value, dict):
+            for k in value:
+                if k not in sub:
+                    close = difflib.get_close_matches(str(k), list(sub), n=2, cutoff=0.6)
+                    hint = f"; did you mean {key}.{' or '.join(close)}?" if close else ""
+                    raise FlightError(f"{path}: unknown key {key}.{k}{hint} ({key} takes {', '.join(sub)})")
+
+
 def _read_sequence_yaml(root: Path) -> dict:
     for p in (root / "sequence.yaml", root / "images" / "sequence.yaml"):
         if p.is_file():
@@ -134,6 +157,7 @@ def _read_sequence_yaml(root: Path) -> dict:
                 raise FlightError(f"{p}: YAML nested too deeply; expected {expected}") from None
             if not isinstance(data, dict):
                 raise FlightError(f"{p}: expected a mapping with camera, depth_m, pitch_offset_deg, telemetry")
+            _check_keys(p, data)
             return data
     return {}
 

@@ -29,6 +29,7 @@ __all__ = [
 ]
 
 MAX_DEPTH_M = 100.0  # facade distance: beyond it the windows are a few pixels; 750 is cm
+MIN_DEPTH_M = 0.5  # nearer, no window fits a frame: 0.007 is a distance in km
 MAX_HEIGHT_M = 100.0  # heights of a facade flight; a median above it is cm
 MAX_STEP_M = 5.0  # median climb between consecutive frames; frames that far apart barely overlap
 HEIGHT_NOISE_M = 0.5  # barometer / ToF noise below take-off that is no reason to warn
@@ -47,6 +48,9 @@ def check_depth(value: Any, where: str, key: str = "depth_m") -> float:
     if not math.isfinite(d) or d <= 0:
         raise ValueError(f"{key}={value!r} (from {where}) must be a positive number of metres "
                          "(the camera's distance to the facade, e.g. 7.5), or auto to estimate it")
+    if d < MIN_DEPTH_M:
+        raise ValueError(f"{key}={value!r} (from {where}) is under {MIN_DEPTH_M:g} m from the facade: a distance in "
+                         f"kilometres? give metres ({d * 1000:g}), or auto to estimate it")
     if d > MAX_DEPTH_M:
         raise ValueError(f"{key}={value!r} (from {where}) is over {MAX_DEPTH_M:g} m from the facade: a distance in "
                          f"centimetres? give metres ({d / 100:g}), or auto to estimate it")
@@ -68,6 +72,12 @@ def check_camera(cam: Mapping[str, Any], origin: Mapping[str, str] | str) -> Non
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"camera.{k}={cam.get(k)!r} (from {src(k)}) must be a positive focal length in pixels "
                              "(the Tello's is 920 at 960x720)")
+    for k in ("fx", "fy"):  # under a tenth of the width is a field of view over 157 degrees: millimetres
+        v, w = _number(cam.get(k)), _number(cam.get("width"))
+        if v < 0.1 * w:
+            raise ValueError(f"camera.{k}={cam.get(k)!r} (from {src(k)}) is under a tenth of the {int(w)} px width: a "
+                             "focal length in millimetres? fx and fy are pixels (f_mm x width_px / sensor width_mm; "
+                             "the Tello's is 920 at 960x720)")
     for k, size in (("cx", "width"), ("cy", "height")):
         if cam.get(k) is None:
             continue

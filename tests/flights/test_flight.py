@@ -470,3 +470,19 @@ def test_rows_given_twice_count_once_with_a_warning(tmp_path):
     once = tmp_path / "once.csv"  # two windows of one frame with the same box but other scores: both kept
     once.write_text("image,x1,y1,x2,y2,score\nbakul3_002_00090.png,1,2,30,40,0.9\nbakul3_002_00090.png,1,2,30,40,0.5\n")
     assert len(read_detections(once, read_flight(root))["bakul3_002_00090.png"]) == 2
+
+
+def test_confident_nonsense_in_sequence_yaml_is_a_named_error(tmp_path):
+    """A typo in sequence.yaml (depht_m), fx in millimetres, depth in kilometres: named errors, not a
+    flight counted with a default or a camera 200 times too wide."""
+    root = _bakul(tmp_path, heights=(130, 90, 100))
+    cases = [("depht_m: 3.0\n", r"unknown key 'depht_m'; did you mean depth_m\?"),
+             ("camera: {width: 960, height: 720, fx: 4.6, fy: 4.6}\n", r"camera.fx=4.6 .* a focal length in millimetres\?"),
+             ("camera: {widht: 960}\n", r"unknown key camera.widht; did you mean camera.width\?"),
+             ("depth_m: 0.007\n", r"depth_m=0.007 .* under 0.5 m from the facade: a distance in kilometres\? give metres \(7\)")]
+    for text, said in cases:
+        (root / "sequence.yaml").write_text(text)
+        with pytest.raises(FlightError, match=said):
+            read_flight(root)
+    (root / "sequence.yaml").write_text("depth_m: 7.0\ncamera: {fx: 920.0}\nfacade: {width_m: 10, height_m: 12}\n")
+    assert read_flight(root).depth_m == 7.0
