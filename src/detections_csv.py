@@ -142,6 +142,11 @@ def parse_plain(lines: Sequence[str], path: str | Path = "<detections>") -> CsvB
         more = f" (and {len(bad) - 1} more rows)" if len(bad) > 1 else ""
         raise DetectionsCSVError(f"{path}:{line_no[bad[0]]}: score {sc[bad[0]]:g} is not in [0, 1]{more}; the score "
                                  f"is the detection's confidence, expected {FORM}")
+    raw = np.asarray(vals, np.float64).reshape(-1, 4)
+    flipped = np.flatnonzero((raw[:, 2] < raw[:, 0]) | (raw[:, 3] < raw[:, 1]))
+    if len(raw) >= 3 and len(flipped) > len(raw) / 2:  # corners given the wrong way round are one row's slip, not most
+        raise DetectionsCSVError(f"{path}: {len(flipped)} of {len(raw)} rows have x2 < x1 or y2 < y1 (e.g. line "
+                                 f"{line_no[flipped[0]]}): boxes written as x, y, width, height? expected {FORM}")
     return CsvBoxes(path, False, images, np.asarray(line_no, np.int64), _ordered(vals), sc,
                     np.asarray(sources), len(lines), non_finite)
 

@@ -44,6 +44,32 @@ def _without_repeats(keys: list[str], parsed: CsvBoxes, path: Path, flight: Flig
     return [k for k, ok in zip(keys, keep) if ok], kept
 
 
+def _inside_the_frame(keys: list[str], parsed: CsvBoxes, path: Path, flight: Flight) -> tuple[list[str], CsvBoxes]:
+    """Boxes wholly outside the flight's frames are dropped, and boxes mostly outside them noted
+    (boxes of another image size?); both recorded warnings."""
+    if not len(parsed.boxes):
+        return keys, parsed
+    w, h = float(flight.camera.width), float(flight.camera.height)
+    b = parsed.boxes
+    outside = (b[:, 2] <= 0) | (b[:, 3] <= 0) | (b[:, 0] >= w) | (b[:, 1] >= h)
+    area = np.maximum((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]), 1e-9)
+    inside = (np.clip(b[:, 2], 0, w) - np.clip(b[:, 0], 0, w)) * (np.clip(b[:, 3], 0, h) - np.clip(b[:, 1], 0, h))
+    beyond = ~outside & (inside < 0.5 * area)  # a detector's boxes stay in the frame: mostly outside is another size
+    if beyond.any():
+        record_warning(flight.warnings, f"{path}: {int(beyond.sum())} boxes reach beyond the {int(w)}x{int(h)} frames, "
+                                        f"most of each outside (lines {parsed.line[beyond][:10].tolist()}): boxes of "
+                                        "another image size? they are counted as given")
+    if not outside.any():
+        return keys, parsed
+    record_warning(flight.warnings, f"{path}: {int(outside.sum())} boxes lie wholly outside the {int(w)}x{int(h)} frames "
+                                    f"(lines {parsed.line[outside][:10].tolist()}); not counted")
+    keep = ~outside
+    kept = dataclasses.replace(parsed, images=[n for n, k in zip(parsed.images, keep) if k] if parsed.images else [],
+                               line=parsed.line[keep], boxes=parsed.boxes[keep], scores=parsed.scores[keep],
+                               sources=np.asarray(parsed.sources)[keep])
+    return [k for k, ok in zip(keys, keep) if ok], kept
+
+
 def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
     """Per-frame windows from a CSV, keyed by image name (parsed by :mod:`windowcount.detections_csv`).
 
@@ -78,6 +104,7 @@ def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:
     for msg in notes:
         record_warning(flight.warnings, msg)
     keys, parsed = _without_repeats(keys, parsed, path, flight)
+    keys, parsed = _inside_the_frame(keys, parsed, path, flight)
     if parsed.non_finite_lines:
         record_warning(flight.warnings, f"{path}: {len(parsed.non_finite_lines)} rows with non-finite boxes ignored "
                                         f"(lines {parsed.non_finite_lines[:10]})")

@@ -486,3 +486,23 @@ def test_confident_nonsense_in_sequence_yaml_is_a_named_error(tmp_path):
             read_flight(root)
     (root / "sequence.yaml").write_text("depth_m: 7.0\ncamera: {fx: 920.0}\nfacade: {width_m: 10, height_m: 12}\n")
     assert read_flight(root).depth_m == 7.0
+
+
+def test_boxes_as_xywh_and_boxes_outside_the_frame_are_said(tmp_path):
+    from windowcount.detections_csv import DetectionsCSVError
+
+    root = _bakul(tmp_path, heights=(130, 90, 100))
+    f = read_flight(root)  # 960 x 720 frames
+    xywh = tmp_path / "xywh.csv"  # x, y, w, h under a corners header: x2 < x1 in most rows
+    xywh.write_text("image,x1,y1,x2,y2\n" + "".join(f"bakul3_002_00090.png,{x},{300},{60},{80}\n" for x in (200, 400, 600)))
+    with pytest.raises(FlightError, match=r"3 of 3 rows have x2 < x1 or y2 < y1 \(e.g. line 2\): boxes written as x, y, width"):
+        read_detections(xywh, f)
+    mixed = tmp_path / "mixed.csv"
+    mixed.write_text("image,x1,y1,x2,y2\nbakul3_002_00090.png,10,20,40,60\nbakul3_002_00090.png,5000,20,5040,60\n"
+                     "bakul3_002_00090.png,900,20,2000,60\nbakul3_002_000130.png,80,20,50,60\n")
+    with pytest.warns(FlightWarning):
+        d = read_detections(mixed, f)
+    assert len(d["bakul3_002_00090.png"]) == 2 and len(d["bakul3_002_000130.png"]) == 1  # one slipped row reordered
+    assert any("1 boxes lie wholly outside the 960x720 frames (lines [3])" in w for w in f.warnings)
+    assert any("1 boxes reach beyond the 960x720 frames" in w and "lines [4]" in w for w in f.warnings)
+    assert DetectionsCSVError
