@@ -97,6 +97,12 @@ class WindowDetectorModule(L.LightningModule):
             losses["distill"] = distill_heatmap_loss(out.heatmaps, t_prob, batch["tag_mask"].any(-1).sum())
             losses["loss"] = losses["loss"] + self.distill_cfg["weight"] * losses["distill"]
         bs = batch["image"].shape[0]
+        if not bool(torch.isfinite(losses["loss"].detach())):  # training on would only spread NaN through the weights
+            lr = ", ".join(f"{g['lr']:g}" for g in self.optimizers().optimizer.param_groups) if self._trainer else "?"
+            raise FloatingPointError(f"the loss is {float(losses['loss']):g} at epoch {self.current_epoch}, global step "
+                                     f"{self.global_step} (batch {batch_idx}, learning rate {lr}): a learning rate too "
+                                     "high for this model? lower model.optim.lr, or resume from an earlier "
+                                     "checkpoint")
         self.log("train/loss", losses["loss"], prog_bar=True, batch_size=bs)
         # spared_negatives comes only with model.loss.incomplete_negative_weight != 1 (incomplete labels)
         for k in ("heatmap", "pull", "push", "offset", "spared_negatives", "distill"):

@@ -30,7 +30,13 @@ def _instantiate_group(node: DictConfig | None) -> list[Any]:
     return [hydra.utils.instantiate(c) for c in node.values() if isinstance(c, DictConfig) and "_target_" in c]
 
 
-def load_network_weights(model: L.LightningModule, path: str, strict: bool = True) -> None:
+def _network_name(config: dict) -> str:
+    """``lite0_fpn (efficientnet_lite0 backbone)``: a model config's name and backbone, as said in errors."""
+    backbone = (config.get("backbone") or {}).get("name") if isinstance(config.get("backbone"), dict) else None
+    return f"{config.get('name') or 'unnamed'}" + (f" ({backbone} backbone)" if backbone else "")
+
+
+def load_network_weights(model: L.LightningModule, path: str, strict: bool = True, into: str = "") -> None:
     """Initialise ``model.net`` from a checkpoint (.ckpt or .safetensors): fine-tuning from a
     pre-trained model, as the paper trains on zju first and then on zju + UAV images. Unlike
     ``ckpt_path`` (exact resume) the optimizer, schedule and counters start afresh.
@@ -45,20 +51,28 @@ def load_network_weights(model: L.LightningModule, path: str, strict: bool = Tru
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"init_from: {p} does not exist")
-    _, state = read_model_file(p)
+    source, state = read_model_file(p)
+    both = f"its network is {_network_name(source)}, this run's {into or 'model'}"  # named both ways in every mismatch
     if not strict:
         own = model.net.state_dict()
         matching = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
         left = sorted(k for k in own if k not in matching and k.startswith("backbone."))
         if left:
-            raise ValueError(f"init_from {p}: the backbone does not match (e.g. {left[:5]}); init_strict=false only skips non-backbone layers")
+            raise ValueError(f"init_from {p}: the backbone does not match ({both}; e.g. {left[:5]}); init_strict=false "
+                             "only skips non-backbone layers")
         model.net.load_state_dict(matching, strict=False)
         log.info("initialised %d of %d network tensors from %s (%d skipped there, %d new here)",
                  len(matching), len(own), p, len(state) - len(matching), len(own) - len(matching))
         return
-    missing, unexpected = model.net.load_state_dict(state, strict=False)
-    if missing or unexpected:
-        raise ValueError(f"init_from {p}: network mismatch (missing {missing[:5]}, unexpected {unexpected[:5]}); init_strict=false loads what matches")
+    own = model.net.state_dict()
+    missing = [k for k in own if k not in state]
+    unexpected = [k for k in state if k not in own]
+    shapes = [f"{k} {tuple(state[k].shape)} vs {tuple(own[k].shape)}" for k in state if k in own and state[k].shape != own[k].shape]
+    if missing or unexpected or shapes:
+        raise ValueError(f"init_from {p}: network mismatch ({both}; {len(shapes)} tensors of another shape, e.g. "
+                         f"{shapes[:2]}; missing {missing[:5]}, unexpected {unexpected[:5]}); init_strict=false loads "
+                         "what matches")
+    model.net.load_state_dict(state, strict=True)
     log.info("initialised the network from %s", p)
 
 
@@ -73,7 +87,8 @@ def build(cfg: DictConfig) -> tuple[FacadeDataModule, L.LightningModule, L.Train
     if cfg.get("require_init_from") and not cfg.get("init_from"):
         raise ValueError("this experiment fine-tunes a trained model: give init_from=PATH (.ckpt or .safetensors)")
     if cfg.get("init_from"):
-        load_network_weights(model, cfg.init_from, bool(cfg.get("init_strict", True)))
+        into = _network_name(OmegaConf.to_container(cfg.model, resolve=True)) if cfg.get("model") is not None else ""
+        load_network_weights(model, cfg.init_from, bool(cfg.get("init_strict", True)), into=into)
     callbacks = _instantiate_group(cfg.get("callbacks"))
     loggers = _instantiate_group(cfg.get("logger"))
     extra: dict[str, Any] = {}
@@ -102,6 +117,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
         trainer.fit(model, datamodule=datamodule, ckpt_path=ckpt_path)
     except SIGTERMException:  # Lightning's exit code would be 0, as if the run had finished
         raise SystemExit(f"train: {_stopped_message(trainer)}") from None
+    except FloatingPointError as e:  # the loss went to NaN / inf (LitWindowModule.training_step): not exit 0
+        raise SystemExit(f"train: {e}") from None
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     ckpt = find_callback(trainer, ModelCheckpoint)
     if ckpt is not None and ckpt.best_model_path:

@@ -259,3 +259,20 @@ def test_resume_restores_the_optimizer_and_schedule_and_continues_like_one_run(t
     assert moved > 0  # the 2nd epoch changed the weights
     _assert_same_optimizer_state(a["optimizer_states"][0], b["optimizer_states"][0], atol=1e-7)
     assert a["lr_schedulers"] == b["lr_schedulers"] and b["lr_schedulers"][0]["last_epoch"] == 2
+
+
+def test_a_loss_driven_to_nan_stops_with_the_step_not_exit_0(tmp_path: Path, one_thread) -> None:
+    """A learning rate that drives the loss to NaN ends with an error naming the step (issue 33)."""
+    cfg = compose_train(tmp_path, [*TINY, "trainer.max_epochs=3", "model.optim.lr=1e12"])
+    with pytest.raises(SystemExit, match=r"^train: the loss is (nan|inf) at epoch \d+, global step \d+ \(batch \d+, "
+                                         r"learning rate .*\): a learning rate too high"):
+        train(cfg)
+
+
+def test_init_from_another_network_names_both(tmp_path: Path) -> None:
+    from windowcount.config import CHECKPOINT_DIR
+
+    cfg = compose_train(tmp_path, [*TINY, f"+init_from={CHECKPOINT_DIR / 'paper_shufflenet.safetensors'}"])
+    with pytest.raises(ValueError, match=r"init_from .*paper_shufflenet.safetensors: network mismatch \(its network is paper \(shufflenet_v2 backbone\), "
+                                         r"this run's \S+ .*tensors of another shape"):
+        build(cfg)
