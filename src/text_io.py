@@ -6,6 +6,8 @@ otherwise be read until memory runs out: at most ``max_bytes + 1`` bytes are eve
 """
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 # Telemetry of a 2,000-frame flight is well under 1 MB; 64 MB leaves room for long raw logs.
@@ -29,6 +31,16 @@ def read_text(path: str | Path, *, expected: str, max_bytes: int | None = _DEFAU
     path = Path(path)
     if max_bytes == _DEFAULT_CAP:
         max_bytes = MAX_TEXT_BYTES
+    try:  # a FIFO or a device would be waited on or read forever: only regular files
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: file not found; expected {expected}") from None
+    except OSError as e:  # a symlink loop, no permission on a folder above it
+        raise error(f"{path}: cannot be read ({e.strerror or e}); expected a file with {expected}") from None
+    if stat.S_ISDIR(mode):
+        raise error(f"{path}: is a folder; expected a file with {expected}")
+    if not stat.S_ISREG(mode):
+        raise error(f"{path}: is not a regular file (a FIFO, socket or device); expected a file with {expected}")
     try:
         with open(path, "rb") as f:
             data = f.read() if max_bytes is None else f.read(max_bytes + 1)
@@ -36,6 +48,8 @@ def read_text(path: str | Path, *, expected: str, max_bytes: int | None = _DEFAU
         raise FileNotFoundError(f"{path}: file not found; expected {expected}") from None
     except IsADirectoryError:
         raise error(f"{path}: is a folder; expected a file with {expected}") from None
+    except PermissionError:
+        raise error(f"{path}: no permission to read it; expected a file with {expected}") from None
     if max_bytes is not None and len(data) > max_bytes:
         size = f"{max_bytes // (1024 * 1024)} MB" if max_bytes >= 1024 * 1024 else f"{max_bytes} bytes"
         raise error(f"{path}: larger than {size} (read stopped there); expected a text file with {expected}")

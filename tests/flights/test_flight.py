@@ -299,7 +299,7 @@ def test_telemetry_bad_number_names_line_and_column(tmp_path):
 def test_endless_telemetry_is_refused_not_read_forever(tmp_path):
     for n in ("f_000100.png", "f_000150.png"):
         _png(tmp_path / "images" / n)
-    with pytest.raises(FlightError, match=r"/dev/zero: larger than 64 MB"):
+    with pytest.raises(FlightError, match=r"/dev/zero: is not a regular file \(a FIFO, socket or device\)"):
         read_flight(tmp_path, telemetry="/dev/zero")
 
 

@@ -72,7 +72,7 @@ def test_log_with_bom_reads_and_bad_bytes_name_the_line(tmp_path):
 
 
 def test_endless_log_is_refused():
-    with pytest.raises(TelloLogError, match=r"/dev/zero: larger than 64 MB"):
+    with pytest.raises(TelloLogError, match=r"/dev/zero: is not a regular file \(a FIFO, socket or device\)"):
         read_tello_log("/dev/zero")
 
 
