@@ -35,6 +35,7 @@ video:                      # sequence=VIDEO (DJI_0001.MP4 + DJI_0001.SRT beside
   step_m: 0.3               # a frame each time the SRT height has moved this much (the climb, evenly spaced) ...
   search: 6                 # ... the sharpest of it and the next frames (variance of the Laplacian)
   max_frames: 300           # at most this many (the step grows to fit)
+max_frames: 600             # a flight of more frames is counted on this many, evenly spaced (a warning says so); null: all
 missing_telemetry: interpolate   # interpolate | skip frames without a telemetry line
 
 depth:                      # depth_m=auto

@@ -49,12 +49,26 @@ def read_count_setup(cfg: DictConfig) -> CountSetup:
     """count.yaml's checked inputs for ``cfg.sequence``; ``SystemExit("count: ...")`` naming the
     key or file at the first mistake."""
     opts = count_options(cfg)
-    flight = read_count_flight(cfg)
+    flight = at_most(read_count_flight(cfg), cfg.get("max_frames"))
     one_size, cam = fit_camera(flight, frame_sizes(flight))
     estimate = cfg.depth_m == "auto" or flight.depth_m is None
     params = count_params(cfg.mapping, opts["method"])
     return CountSetup({**opts, "fusion": params.fusion}, flight, one_size, cam, estimate, cfg.depth_m not in (None, "auto"),
                       frame_pass_options(cfg, opts, estimate), params, facade_size(cfg, flight))
+
+
+def at_most(flight: Flight, max_frames: int | None) -> Flight:
+    """``flight`` with at most ``max_frames`` frames, evenly spaced along it (first and last kept),
+    and a recorded warning; a count's cost grows with its frames, and a climb filmed densely
+    (thousands of frames) says no more about the facade than a few hundred of them."""
+    n = len(flight)
+    if max_frames is None or n <= int(max_frames):
+        return flight
+    keep = np.unique(np.round(np.linspace(0, n - 1, int(max_frames))).astype(np.int64))
+    out = flight.select(keep)
+    record_warning(out.warnings, f"{flight.root}: {n} frames; {len(keep)} evenly spaced along the flight are counted "
+                                 f"(max_frames={int(max_frames)}; the others' boxes, if given, are ignored)")
+    return out
 
 
 def compose_count(overrides: Sequence[str] = ()) -> DictConfig:

@@ -65,7 +65,7 @@ RULES: dict[str, dict[str, Rule]] = {
         "video.max_frames": Rule(2, 10**5, integer=True),
         "mapping.storey_overlap": PROB, "mapping.merge_iou": PROB, "mapping.min_support": PROB,
         "mapping.auto_candidates": Rule(list=True), "depth.fallback_m": Rule(0, 100, lo_open=True),
-        "frame_workers": Rule(0, 64, integer=True, none=True),
+        "frame_workers": Rule(0, 64, integer=True, none=True), "max_frames": Rule(2, 10**6, integer=True, none=True),
     },
     "predict": {**_NETWORK, "video_stride": POSITIVE_INT},
     "evaluate": {**_NETWORK, "iou_threshold": Rule(0, 1, lo_open=True), "limit": Rule(1, 10**9, integer=True, none=True),

@@ -121,3 +121,15 @@ def test_the_terminal_summary_numbers_storeys_from_1_and_points_to_the_page(flig
         warnings.simplefilter("ignore")
         rep = build_count_report(count_cfg(sequence=seq, detections=det, **{"mapping.border_px": 0.0}))
     assert not any(line.startswith("report: ") for line in summary_lines(rep, tmp_path / "elsewhere"))  # no page there
+
+
+def test_a_flight_of_too_many_frames_is_counted_on_an_even_subset(flight, tmp_path):
+    """Thousands of frames (5,000 took 457 s): at most max_frames, evenly spaced, and said."""
+    seq, det = flight
+    doc = _run(sequence=seq, detections=det, output_dir=tmp_path / "out", max_frames=5)
+    assert doc["frames"] == 5
+    assert any("12 frames; 5 evenly spaced along the flight are counted (max_frames=5" in w for w in doc["warnings"])
+    names = list(doc["heights_m"])
+    assert names[0].endswith("_000_000100.png") and doc["windows"] > 0
+    full = _run(sequence=seq, detections=det, output_dir=tmp_path / "all")
+    assert full["frames"] == 12 and not any("evenly spaced" in w for w in full["warnings"])
