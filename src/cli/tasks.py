@@ -80,7 +80,7 @@ def synthesize(cfg: DictConfig) -> None:
 
 @hydra.main(config_path=CONFIG_PATH, config_name="export", version_base="1.3")
 def export(cfg: DictConfig) -> None:
-    require(cfg, "export", "ckpt", "out")
+    require(cfg, "export", "ckpt", "out")  # (its format checked there too)
     from windowcount.pipelines.export import export_from_config
 
     export_from_config(cfg)

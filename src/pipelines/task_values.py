@@ -32,10 +32,13 @@ class Rule:
     lo_open: bool = False
     words: tuple[str, ...] = ()
     list: bool = False
+    choices: tuple[str, ...] = ()  # one of these words (and no number)
 
     def expected(self) -> str:
         if self.list:
             return "a non-empty list"
+        if self.choices:
+            return "one of " + " | ".join(self.choices) + (" (or null)" if self.none else "")
         kind = "an integer" if self.integer else "a number"
         left = "(" if self.lo_open else "["
         rng = f" in {left}{self.lo:g}, {self.hi:g}]" if math.isfinite(self.lo) and math.isfinite(self.hi) else \
@@ -49,7 +52,8 @@ PROB = Rule(0.0, 1.0)
 SIZE_PX = Rule(32, 8192, integer=True)  # an input or a picture's side: beyond it, gigabytes
 POSITIVE_INT = Rule(1, 10**6, integer=True)
 
-_NETWORK = {"score_threshold": PROB, "predict.long_side": Rule(32, 8192, integer=True, none=True),
+_NETWORK = {"backend": Rule(choices=("torch", "onnxruntime", "openvino")), "device": Rule(choices=("cpu", "cuda", "auto")),
+            "score_threshold": PROB, "predict.long_side": Rule(32, 8192, integer=True, none=True),
             "predict.window_px": Rule(4, 1000, lo_open=False, none=True), "batch_size": Rule(1, 256, integer=True),
             "threads": Rule(1, 1024, integer=True, none=True)}
 RULES: dict[str, dict[str, Rule]] = {
@@ -65,12 +69,17 @@ RULES: dict[str, dict[str, Rule]] = {
         "video.max_frames": Rule(2, 10**5, integer=True),
         "mapping.storey_overlap": PROB, "mapping.merge_iou": PROB, "mapping.min_support": PROB,
         "mapping.auto_candidates": Rule(list=True), "depth.fallback_m": Rule(0, 100, lo_open=True),
-        "frame_workers": Rule(0, 64, integer=True, none=True), "max_frames": Rule(2, 10**6, integer=True, none=True),
+        "frame_workers": Rule(0, 64, integer=True, none=True),
+        "missing_telemetry": Rule(choices=("interpolate", "skip")),
+        "pitch_source": Rule(choices=("auto", "telemetry", "fixed", "image"), none=True),
+        "method": Rule(choices=("pinhole", "paper"), none=True), "heights": Rule(choices=("visual", "telemetry"), none=True),
+        "lateral": Rule(choices=("visual", "none"), none=True), "max_frames": Rule(2, 10**6, integer=True, none=True),
     },
-    "predict": {**_NETWORK, "video_stride": POSITIVE_INT},
-    "evaluate": {**_NETWORK, "iou_threshold": Rule(0, 1, lo_open=True), "limit": Rule(1, 10**9, integer=True, none=True),
+    "predict": {**_NETWORK, "video_stride": POSITIVE_INT, "video_output": Rule(choices=("mp4", "png"))},
+    "evaluate": {**_NETWORK, "iou_type": Rule(choices=("quad", "box")), "iou_threshold": Rule(0, 1, lo_open=True), "limit": Rule(1, 10**9, integer=True, none=True),
                  "n_worst": Rule(0, 1000, integer=True)},
-    "calibrate": {**_NETWORK, "iou_threshold": Rule(0, 1, lo_open=True), "limit": Rule(1, 10**9, integer=True, none=True)},
+    "calibrate": {**_NETWORK, "iou_type": Rule(choices=("quad", "box")), "iou_threshold": Rule(0, 1, lo_open=True), "limit": Rule(1, 10**9, integer=True, none=True)},
+    "export": {"format": Rule(choices=("safetensors", "onnx"))},
     "show": {"n": Rule(1, 10000, integer=True), "cols": Rule(1, 100, integer=True), "cell": Rule(16, 4096, integer=True)},
     "synthesize": {"sequences": Rule(1, 10**6, integer=True), "seed": Rule(0, 2**63 - 1, integer=True),
                    "png_compression": Rule(0, 9, integer=True)},
@@ -117,6 +126,10 @@ def check_values(task: str, cfg: DictConfig) -> str | None:
             if rule.none:
                 continue
             return f"{task}: {key} is null; expected {rule.expected()}"
+        if rule.choices:
+            if str(v) not in rule.choices:
+                return f"{task}: {key}={shown!r} is not {rule.expected()}"
+            continue
         if isinstance(v, str) and v in rule.words:
             continue
         x = _as_number(v)

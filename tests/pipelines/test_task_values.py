@@ -47,6 +47,11 @@ def test_the_defaults_pass_every_task():
     ("show", ["n=0"], "show: n=0 is out of range"),
     ("synthesize", ["sequences=-3", "out=/tmp/never"], "synthesize: sequences=-3 is out of range"),
     ("count", ["flights/f1", "score_threshold=abc"], "count: score_threshold='abc' is not a number"),
+    ("count", ["flights/f1", "missing_telemetry=ignore"], "count: missing_telemetry='ignore' is not one of interpolate | skip"),
+    ("count", ["flights/f1", "device=gpu"], "count: device='gpu' is not one of cpu | cuda | auto"),
+    ("evaluate", ["iou_type=mask"], "evaluate: iou_type='mask' is not one of quad | box"),
+    ("predict", ["x.jpg", "video_output=avi"], "predict: video_output='avi' is not one of mp4 | png"),
+    ("export", ["ckpt=x", "out=y", "format=pt"], "export: format='pt' is not one of safetensors | onnx"),
 ])
 def test_the_command_stops_before_any_work(task, args, said, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no run folder is left behind in the checkout
