@@ -31,6 +31,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.machine import cpu_model  # noqa: E402
+from tests.helpers.browser import headless_chromium, requests_made  # noqa: E402
 
 OFF = ["report.enabled=false", "exports.dxf=false", "exports.ifc=false", "exports.csv=false"]
 
@@ -47,36 +48,12 @@ def _count(seq: str, out: Path, extra: list[str], fresh: bool = True) -> float:
     return dt
 
 
-def _browser(profile: Path):
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = shutil.which("chromium") or "/usr/bin/chromium"
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-              "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              f"--user-data-dir={profile}", "--window-size=1280,1600"):
-        opts.add_argument(a)
-    opts.set_capability("goog:loggingPrefs", {"performance": "ALL"})
-    return webdriver.Chrome(service=Service(executable_path=shutil.which("chromedriver") or "/usr/bin/chromedriver"),
-                            options=opts)
-
-
-def _requests(driver) -> list[str]:
-    urls = []
-    for e in driver.get_log("performance"):
-        m = json.loads(e["message"])["message"]
-        if m["method"] == "Network.requestWillBeSent":
-            urls.append(m["params"]["request"]["url"])
-    return [u for u in urls if not u.startswith("chrome://")]
-
-
 def _page_check(driver, out: Path, doc: dict) -> dict:
     from selenium.webdriver.common.by import By
 
-    _requests(driver)
+    requests_made(driver)
     driver.get((out / "report.html").as_uri())
-    urls = _requests(driver)
+    urls = requests_made(driver)
     outside = [u for u in urls if not u.startswith(out.as_uri() + "/")]
     ids = {int(e.get_attribute("data-window-id")) for e in driver.find_elements(By.CSS_SELECTOR, "[data-window-id]")}
     broken = driver.execute_script("return Array.from(document.images).filter(i => !i.complete || i.naturalWidth == 0).length")
@@ -105,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     root = Path(a.out or tempfile.mkdtemp(prefix="report_targets_"))
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, {platform.python_implementation()} {platform.python_version()}")
     failed = False
-    driver = _browser(root / "profile")
+    driver = headless_chromium(root / "profile")
     try:
         for seq in a.flights:
             name = Path(seq).name

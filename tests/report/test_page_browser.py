@@ -8,7 +8,6 @@ which installs both): there a missing browser fails the test.
 import hashlib
 import json
 import os
-import shutil
 import time
 import warnings
 from pathlib import Path
@@ -17,8 +16,9 @@ import pytest
 
 from tests.helpers.count_flights import count_cfg, write_small_flight
 
-CHROMIUM, DRIVER = shutil.which("chromium") or "/usr/bin/chromium", shutil.which("chromedriver") or "/usr/bin/chromedriver"
-HAVE_BROWSER = Path(CHROMIUM).exists() and Path(DRIVER).exists()
+from tests.helpers.browser import CHROMIUM, DRIVER, have_browser, headless_chromium, requests_made
+
+HAVE_BROWSER = have_browser()
 if not HAVE_BROWSER and os.environ.get("CI", "").lower() != "true":
     pytest.skip("no chromium + chromedriver (apt-get install -y chromium chromium-driver)", allow_module_level=True)
 
@@ -42,34 +42,10 @@ def counted(tmp_path_factory):
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory):
     assert HAVE_BROWSER, f"CI=true but no browser: {CHROMIUM}, {DRIVER} (apt-get install -y chromium chromium-driver)"
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
     downloads = tmp_path_factory.mktemp("downloads")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    # the closed network: no background connections; a fresh profile
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-              "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              f"--user-data-dir={tmp_path_factory.mktemp('profile')}", "--window-size=1280,1600"):
-        opts.add_argument(a)
-    opts.set_capability("goog:loggingPrefs", {"performance": "ALL"})  # every request the page makes
-    opts.add_experimental_option("prefs", {"download.default_directory": str(downloads),
-                                           "download.prompt_for_download": False})
-    driver = webdriver.Chrome(service=Service(executable_path=DRIVER), options=opts)
-    driver.execute_cdp_cmd("Page.setDownloadBehavior", {"behavior": "allow", "downloadPath": str(downloads)})
+    driver = headless_chromium(tmp_path_factory.mktemp("profile"), downloads)
     yield driver, downloads
     driver.quit()
-
-
-def _requests(driver) -> list[str]:
-    """The URLs of the requests the browser sent since the last call (its performance log)."""
-    out = []
-    for entry in driver.get_log("performance"):
-        msg = json.loads(entry["message"])["message"]
-        if msg["method"] == "Network.requestWillBeSent":
-            out.append(msg["params"]["request"]["url"])
-    return out
 
 
 def _wait_for(path: Path, timeout: float = 10.0) -> Path:
@@ -87,11 +63,11 @@ def test_the_page_renders_offline_with_every_window_and_saves_corrections(counte
 
     seq, det, out, doc = counted
     driver, downloads = browser
-    _requests(driver)  # the browser's own start page, before ours
+    requests_made(driver)  # the browser's own start page, before ours
     driver.get((out / "report.html").as_uri())
     assert driver.find_element(By.TAG_NAME, "h1").text == f"{doc['windows']} windows, {doc['storeys']} storeys"
     # every request the page made is for a file in the output folder: no network request
-    urls = [u for u in _requests(driver) if not u.startswith("chrome://")]  # the browser's own pages are not requests out
+    urls = requests_made(driver)
     assert urls[0] == (out / "report.html").as_uri() and len(urls) > 3, urls
     assert all(u.startswith(out.as_uri() + "/") for u in urls), urls
     broken = driver.execute_script("return Array.from(document.images).filter(i => !i.complete || i.naturalWidth == 0).length")
