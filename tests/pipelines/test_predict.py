@@ -380,3 +380,14 @@ def test_verbose_prints_a_line_per_image_and_the_last_line_the_time(tmp_path, fo
     per = [ln for ln in lines if re.match(r"^\S+\.png: \d+ windows? \(\d+ ms\)$", ln)]
     assert len(per) == len(doc["images"])
     assert re.match(rf"^predict: {len(doc['images'])} images, \d+ windows .* ms per image -> ", lines[-1])
+
+
+def test_a_recursive_glob_through_a_symlink_loop_gives_each_file_once(tmp_path):
+    import cv2
+    import numpy as np
+    from windowcount.pipelines.predict import list_inputs
+
+    (tmp_path / "a").mkdir()
+    cv2.imwrite(str(tmp_path / "a" / "x.jpg"), np.zeros((8, 8, 3), np.uint8))
+    (tmp_path / "a" / "up").symlink_to("..")  # a link back to its parent: glob walks it 40 deep
+    assert [i.name for i in list_inputs(str(tmp_path / "**" / "*.jpg"))] == ["x.jpg"]
