@@ -87,6 +87,11 @@ def _blank_out_of_range(rows: dict[str, np.ndarray], log: TelemetryLog, notes: l
     for k, (lo, hi) in VALID_RANGES.items():
         v = rows[k]
         bad = np.isfinite(v) & ((v < lo) | (v > hi))
+        if k != "height_m" and bad.sum() > 0.5 * max(int(np.isfinite(v).sum()), 1) and bad.sum() >= 2:
+            # most readings out of range is no glitch but another unit: hundredths of a degree, radians x 100
+            worst = v[bad][np.argmax(np.abs(v[bad]))]
+            raise FlightError(f"{log.path}: {k} out of [{lo:g}, {hi:g}] in {int(bad.sum())} of {int(np.isfinite(v).sum())} "
+                              f"readings (e.g. {worst:g}): {k} in hundredths of a degree? expected degrees")
         if bad.any():
             record_warning(notes, f"{log.path}: {k} out of range [{lo}, {hi}] for frames "
                                   f"{[log.order[i] for i in np.flatnonzero(bad)][:10]}; interpolated", stacklevel=_CALLER)

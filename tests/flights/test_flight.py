@@ -506,3 +506,18 @@ def test_boxes_as_xywh_and_boxes_outside_the_frame_are_said(tmp_path):
     assert any("1 boxes lie wholly outside the 960x720 frames (lines [3])" in w for w in f.warnings)
     assert any("1 boxes reach beyond the 960x720 frames" in w and "lines [4]" in w for w in f.warnings)
     assert DetectionsCSVError
+
+
+def test_a_pitch_log_in_hundredths_of_a_degree_is_a_named_error(tmp_path):
+    """One reading out of range is a glitch (interpolated, warned); most of them is another unit."""
+    for n in ("a_0001.png", "a_0002.png", "a_0003.png"):
+        _png(tmp_path / "images" / n)
+    rows = "".join(f"a_000{k + 1}.png,{k},{1 + k},{-1150 - k},0,0\n" for k in range(3))
+    (tmp_path / "telemetry.csv").write_text("image,time_s,height_m,pitch_deg,roll_deg,yaw_deg\n" + rows)
+    with pytest.raises(FlightError, match=r"pitch_deg out of \[-90, 90\] in 3 of 3 readings \(e.g. -1152\): pitch_deg in "
+                                          r"hundredths of a degree\? expected degrees"):
+        read_flight(tmp_path)
+    one = rows.replace("-1151", "-11.5").replace("-1152", "-11.0").replace("-1150", "-12.0")
+    (tmp_path / "telemetry.csv").write_text("image,time_s,height_m,pitch_deg,roll_deg,yaw_deg\n" + one.replace("-11.0", "-1100"))
+    with pytest.warns(FlightWarning, match="pitch_deg out of range"):
+        assert np.isfinite(read_flight(tmp_path).pitch_deg).all()  # a single glitch: interpolated
