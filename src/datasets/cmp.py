@@ -75,5 +75,8 @@ class CmpFacade(FacadeDataset):
         if not xmls:
             raise FileNotFoundError(f"CmpFacade: no .xml annotation files in {folder} (expected ROOT/{self.subset}/*.xml)")
         keep = hash_split(list(xmls), self.split, self.fractions, self.seed)
+        # an image without its XML would pass for one without windows if it were loaded: left out, said
+        for img in sorted(p for p in folder.iterdir() if p.suffix.lower() in self.image_exts and p.stem not in xmls):
+            self.problems.note("images without their .xml annotation (not loaded)", img)
         return read_cmp_folder(self, folder, [xmls[s] for s in keep], self.labels, self.transposed,
                                self.image_exts)

@@ -150,3 +150,11 @@ def test_dataset_pickles_for_dataloader_workers(tmp_path):
     back = pickle.loads(pickle.dumps(ds))
     assert len(back) == 3 and back[1].path == ds[1].path
     np.testing.assert_array_equal(back.annotations(2).quads, ds.annotations(2).quads)
+
+
+def test_an_image_without_its_xml_is_named_not_loaded(tmp_path):
+    root = one_image_root(tmp_path, [cmp_object((0.2, 0.4), (0.1, 0.3))], ext=".jpg")
+    write_image(root / "base" / "cmp_b0002.jpg", 100, 50)  # its XML is missing
+    with pytest.warns(DatasetWarning, match=r"images without their .xml annotation \(not loaded\): 1 \(e.g. .*cmp_b0002.jpg\)"):
+        ds = CmpFacade(root, split="all")
+    assert len(ds) == 1 and ds.records[0].image_path.endswith("cmp_b0001.jpg")
