@@ -99,7 +99,7 @@ def test_export_rejects_unknown_format_and_missing_file(tmp_path):
     assert r.returncode != 0 and "none.ckpt" in r.stderr
     src = CHECKPOINT_DIR / "window_detector.safetensors"
     r = wc("export", f"ckpt={src}", f"out={tmp_path / 'm'}", "format=tflite", cwd=tmp_path)
-    assert r.returncode != 0 and "format must be one of" in r.stderr
+    assert r.returncode != 0 and "export: format='tflite' is not one of safetensors | onnx" in r.stderr
 
 
 def test_export_onnx(tmp_path):
