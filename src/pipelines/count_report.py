@@ -196,6 +196,7 @@ def write_count_report(report: CountReport, out_dir: str | Path,
     page_opts = {} if report_page is None else report_page
     want_page = _enabled(page_opts)
     pictures = None
+    _preloaded()
     if want_sheet or want_pano or want_page:
         t1 = perf_counter()
         if want_page:
@@ -220,10 +221,13 @@ def write_count_report(report: CountReport, out_dir: str | Path,
     return {k: written[k] for k in OUTPUT_FILES if k in written}
 
 
+_preloading: list = []  # the preload thread(s) started by preload_writers, joined before the writers import
+
+
 def preload_writers(exports: Mapping[str, Any] | None = None) -> None:
     """Import the exports' libraries (ifcopenshell, ezdxf: about 0.5 s) in a background thread,
-    so that it overlaps the frame pass instead of adding to the writing; harmless if they are
-    imported meanwhile (the import lock makes the other wait)."""
+    so that it overlaps the frame pass instead of adding to the writing; the writer waits for it
+    (:func:`_preloaded`) before importing them itself, so two threads never import them at once."""
     import importlib
     import threading
 
@@ -238,7 +242,15 @@ def preload_writers(exports: Mapping[str, Any] | None = None) -> None:
             except Exception:  # an import that fails here fails again, with its message, where it is used
                 pass
 
-    threading.Thread(target=run, name="count-preload", daemon=True).start()
+    t = threading.Thread(target=run, name="count-preload", daemon=True)
+    t.start()
+    _preloading.append(t)
+
+
+def _preloaded() -> None:
+    """Wait for the preload threads (they are done long before the writing, on any real flight)."""
+    while _preloading:
+        _preloading.pop().join()
 
 
 def _write_exports(doc: Mapping[str, Any], out_dir: Path, opts: Mapping[str, Any]) -> dict[str, Path]:
