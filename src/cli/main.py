@@ -73,8 +73,10 @@ def task_argv(task: str, args: Sequence[str]) -> list[str]:
 def flight_folder_names(paths: Sequence[str]) -> list[str]:
     """A distinct output folder name per flight: its folder's or video's name, with its parent's
     before it where two are alike (every card holds a DJI_0001.MP4), then a number."""
+    from windowcount.flights.video import VIDEO_SUFFIXES
+
     def stem(p: Path) -> str:
-        return p.stem if p.suffix.lower() in (".mp4", ".mov", ".m4v", ".avi", ".mkv") else p.name
+        return p.stem if p.suffix.lower() in VIDEO_SUFFIXES else p.name
 
     ps = [Path(os.path.expanduser(p)).absolute() for p in paths]
     plain = [stem(p) or "flight" for p in ps]

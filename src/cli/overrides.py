@@ -33,7 +33,7 @@ def config_keys(node: Any, prefix: str = "") -> Iterator[str]:
                 yield from config_keys(child, path + ".")
 
 
-def _groups(task: str) -> set[str]:
+def _groups() -> set[str]:
     """The config groups (``data``, ``mapping``, ``experiment``, ...): folders of conf/."""
     from importlib import resources
 
@@ -68,7 +68,7 @@ def check_overrides(task: str, args: Sequence[str]) -> str | None:
     under a file; None when all are fine, or when the config cannot be composed here (Hydra
     then says why)."""
     opts = [a for a in args if "=" in a and not a.startswith(("-", "~"))]
-    groups = _groups(task)
+    groups = _groups()
     group_args = [a for a in opts if a.lstrip("+").split("=", 1)[0].split("/")[0] in groups
                   and "." not in a.lstrip("+").split("=", 1)[0]]
     try:

@@ -47,7 +47,7 @@ from omegaconf.errors import OmegaConfBaseException
 from windowcount.flights.record import FlightError
 from windowcount.flights.video import VideoFlight, is_video, video_to_flight_folder
 from windowcount.mapping.corrections import carry_ids, match_boxes
-from windowcount.mapping.counting import choose_attitude, count_from_boxes
+from windowcount.mapping.counting import FlightCount, choose_attitude, count_from_boxes
 from windowcount.pipelines.camera_trajectory import track_camera
 from windowcount.pipelines.count_config import compose_count, read_count_setup
 from windowcount.pipelines.count_report import OUTPUT_FILES, OUTPUT_PATTERNS, CountReport, preload_writers, labelled_peaks, write_count_report
@@ -136,7 +136,7 @@ def build_count_report(cfg: DictConfig, *, detector: Detector | None = None, mod
     )
 
 
-def _removed_now(res, corrections: Corrections) -> list[int]:
+def _removed_now(res: FlightCount, corrections: Corrections) -> list[int]:
     """The ids of ``corrections.removed_ids`` whose window this count left out as ``removed``."""
     gone = [r["box_m"] for r in res.rejected if r["reason"] == "removed"]
     asked = corrections.removed_m[len(corrections.removed_m) - len(corrections.removed_ids):]
