@@ -21,6 +21,14 @@ from windowcount.structures import Detections
 __all__ = ["read_detections"]
 
 
+def _rows(keys: list[str], parsed: CsvBoxes, keep: np.ndarray) -> tuple[list[str], CsvBoxes]:
+    """The windows of ``parsed`` (and their ``keys``) where ``keep`` (N,) bool."""
+    kept = dataclasses.replace(parsed, images=[n for n, k in zip(parsed.images, keep) if k] if parsed.images else [],
+                               line=parsed.line[keep], boxes=parsed.boxes[keep], scores=parsed.scores[keep],
+                               sources=np.asarray(parsed.sources)[keep])
+    return [k for k, ok in zip(keys, keep) if ok], kept
+
+
 def _without_repeats(keys: list[str], parsed: CsvBoxes, path: Path, flight: Flight) -> tuple[list[str], CsvBoxes]:
     """Rows that repeat an earlier row exactly (same image, box and score: a concatenated or
     re-exported file) kept once, with a recorded warning; a window is never two of itself (every
@@ -38,10 +46,7 @@ def _without_repeats(keys: list[str], parsed: CsvBoxes, path: Path, flight: Flig
     record_warning(flight.warnings, f"{path}: {len(dup)} rows repeat an earlier row exactly (same image, box and score; "
                                     f"lines {parsed.line[dup][:10].tolist()}): each window counted once (a file "
                                     "concatenated or exported twice?)")
-    kept = dataclasses.replace(parsed, images=[n for n, k in zip(parsed.images, keep) if k] if parsed.images else [],
-                               line=parsed.line[keep], boxes=parsed.boxes[keep], scores=parsed.scores[keep],
-                               sources=np.asarray(parsed.sources)[keep])
-    return [k for k, ok in zip(keys, keep) if ok], kept
+    return _rows(keys, parsed, keep)
 
 
 def _inside_the_frame(keys: list[str], parsed: CsvBoxes, path: Path, flight: Flight) -> tuple[list[str], CsvBoxes]:
@@ -64,10 +69,7 @@ def _inside_the_frame(keys: list[str], parsed: CsvBoxes, path: Path, flight: Fli
     record_warning(flight.warnings, f"{path}: {int(outside.sum())} boxes lie wholly outside the {int(w)}x{int(h)} frames "
                                     f"(lines {parsed.line[outside][:10].tolist()}); not counted")
     keep = ~outside
-    kept = dataclasses.replace(parsed, images=[n for n, k in zip(parsed.images, keep) if k] if parsed.images else [],
-                               line=parsed.line[keep], boxes=parsed.boxes[keep], scores=parsed.scores[keep],
-                               sources=np.asarray(parsed.sources)[keep])
-    return [k for k, ok in zip(keys, keep) if ok], kept
+    return _rows(keys, parsed, keep)
 
 
 def read_detections(path: str | Path, flight: Flight) -> dict[str, Detections]:

@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 from typing import Iterable, Iterator
 
-__all__ = ["check_writable", "remove_owned", "describe_removed", "prepare_output_folder", "staged_output", "LOCK_NAME"]
+__all__ = ["check_writable", "remove_owned", "describe_removed", "prepare_output_folder", "staged_output", "owned_files", "LOCK_NAME"]
 
 
 def _not_a_folder(p: Path) -> NotADirectoryError:
@@ -61,6 +61,26 @@ def _probe(folder: Path) -> None:
     os.unlink(probe)
 
 
+def owned_files(out_dir: Path, names: Iterable[str] = (), patterns: Iterable[str] = (), *,
+                keep: Iterable[str | Path] = ()) -> list[tuple[Path, Path]]:
+    """The files of ``out_dir`` a task owns (``names``, relative paths, and the glob ``patterns``),
+    each once, as ``(path, real path of the entry itself)``: never a path leaving ``out_dir``
+    (``..``, absolute, or through a link to elsewhere), a folder, or a path in ``keep``."""
+    root = out_dir.resolve()
+    kept = {Path(k).resolve() for k in keep}
+    candidates = [out_dir / n for n in names if not Path(n).is_absolute() and ".." not in Path(n).parts]
+    for pat in patterns:
+        candidates += sorted(out_dir.glob(pat))
+    out = []
+    for p in dict.fromkeys(candidates):  # a name also matched by a pattern: once
+        if not (p.is_symlink() or p.is_file()):
+            continue
+        real = p.parent.resolve() / p.name  # the link itself, not its target, is what is owned
+        if real.is_relative_to(root) and real not in kept and p.resolve() not in kept:
+            out.append((p, real))
+    return out
+
+
 def remove_owned(out_dir: str | Path, names: Iterable[str] = (), patterns: Iterable[str] = (), *,
                  keep: Iterable[str | Path] = ()) -> list[str]:
     """Remove the files ``names`` (paths relative to ``out_dir``) and those matching the glob
@@ -74,18 +94,9 @@ def remove_owned(out_dir: str | Path, names: Iterable[str] = (), patterns: Itera
     if not out_dir.is_dir():
         return []
     root = out_dir.resolve()
-    kept = {Path(k).resolve() for k in keep}
-    candidates = [out_dir / n for n in names if not Path(n).is_absolute() and ".." not in Path(n).parts]
-    for pat in patterns:
-        candidates += sorted(out_dir.glob(pat))
     removed: list[str] = []
     emptied: set[Path] = set()
-    for p in dict.fromkeys(candidates):  # a name also matched by a pattern: once
-        if not (p.is_symlink() or p.is_file()):
-            continue
-        real = p.parent.resolve() / p.name  # the link itself, not its target, is what goes
-        if not real.is_relative_to(root) or real in kept or p.resolve() in kept:
-            continue
+    for p, real in owned_files(out_dir, names, patterns, keep=keep):
         try:
             p.unlink()
         except OSError as e:
@@ -177,13 +188,6 @@ def _take_lock(task: str, out_dir: Path) -> Path:
     raise SystemExit(f"{task}: cannot take the lock {lock} of output_dir {out_dir}")
 
 
-def _owned(out_dir: Path, names: Iterable[str], patterns: Iterable[str]) -> list[Path]:
-    found = [out_dir / n for n in names if (out_dir / n).is_file() or (out_dir / n).is_symlink()]
-    for pat in patterns:
-        found += [p for p in sorted(out_dir.glob(pat)) if p.is_file() or p.is_symlink()]
-    return list(dict.fromkeys(found))
-
-
 def _move_tree(src: Path, dst: Path) -> list[Path]:
     """Every file under ``src`` renamed to the same place under ``dst`` (folders made); returns
     the destinations."""
@@ -233,8 +237,7 @@ def staged_output(task: str, out_dir: str | Path, names: Iterable[str] = (), pat
             shutil.rmtree(stage, ignore_errors=True)
             raise
         aside = out_dir / f"{_ASIDE}{os.getpid()}"
-        kept = {Path(k).resolve() for k in keep}
-        old = [p for p in _owned(out_dir, names, patterns) if p.resolve() not in kept]
+        old = [p for p, _ in owned_files(out_dir, names, patterns, keep=keep)]
         for p in old:  # the earlier run's files out of the way, then this run's in
             target = aside / p.relative_to(out_dir)
             target.parent.mkdir(parents=True, exist_ok=True)

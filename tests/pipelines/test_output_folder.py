@@ -162,3 +162,16 @@ def test_a_swap_killed_half_way_is_put_back_at_the_next_run(tmp_path):
             raise RuntimeError("this run fails too")
     assert (out / "count.json").read_text() == "the earlier good run"
     assert sorted(p.name for p in out.iterdir()) == ["count.json"]
+
+
+def test_a_staged_run_never_sets_aside_a_path_leaving_the_folder(tmp_path):
+    """The same owned files as remove_owned: a name with .. (e.g. from an earlier run's record) stays put."""
+    from windowcount.pipelines.output_folder import staged_output
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (tmp_path / "outside.json").write_text("not the task's")
+    with staged_output("predict", out, ("../outside.json", str(tmp_path / "outside.json"))) as stage:
+        (stage / "predict.json").write_text("{}")
+    assert (tmp_path / "outside.json").read_text() == "not the task's"
+    assert sorted(p.name for p in out.iterdir()) == ["predict.json"]
